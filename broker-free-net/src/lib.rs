@@ -1,0 +1,10 @@
+//! broker-free-net: corral's wire.
+//!
+//! Message types as plain `#[repr(C)]` data, the `Transport` trait with its back ends, the link
+//! model applied on the receiving side (delay, jitter, loss, topology and its switching) and the
+//! obstacle shapes that world and agents share.
+
+pub mod geometry;
+pub mod graph;
+pub mod link;
+pub mod seeded;

@@ -1,0 +1,1 @@
+//! Whole-run tests live in tests/tests.
