@@ -5,9 +5,12 @@
 //! agent's per-tick step that combines them. The same code runs inside a robot's own process and
 //! inside the in-process reference.
 
+pub mod agent;
 pub mod avoidance;
+pub mod config;
 pub mod formation;
 pub mod gains;
 pub mod grape;
 pub mod laws;
+pub mod runner;
 pub mod target_motion;

@@ -89,9 +89,15 @@ impl Obstacle {
                 if *radius <= 0.0 {
                     return Err(ShapeError::NonPositiveSize(*radius));
                 }
-                (Pose::from_translation(v(*center)), Geometry::Ball(Ball::new(*radius)))
+                (
+                    Pose::from_translation(v(*center)),
+                    Geometry::Ball(Ball::new(*radius)),
+                )
             }
-            ObstacleShape::Box { center, half_extents } => {
+            ObstacleShape::Box {
+                center,
+                half_extents,
+            } => {
                 if !finite(center) || !finite(half_extents) {
                     return Err(ShapeError::NonFinite);
                 }
@@ -112,7 +118,11 @@ impl Obstacle {
                 (Pose::IDENTITY, Geometry::Polygon(polygon))
             }
         };
-        Ok(Obstacle { shape, pose, geometry })
+        Ok(Obstacle {
+            shape,
+            pose,
+            geometry,
+        })
     }
 
     /// The shape this obstacle was built from.
@@ -146,11 +156,18 @@ mod tests {
 
     #[test]
     fn distances_to_each_shape_kind() {
-        let c = Obstacle::new(ObstacleShape::Circle { center: [0.0, 0.0], radius: 1.0 }).unwrap();
+        let c = Obstacle::new(ObstacleShape::Circle {
+            center: [0.0, 0.0],
+            radius: 1.0,
+        })
+        .unwrap();
         assert!((c.signed_distance([3.0, 0.0]) - 2.0).abs() < 1e-12);
         assert!((c.signed_distance([0.5, 0.0]) + 0.5).abs() < 1e-12);
-        let b = Obstacle::new(ObstacleShape::Box { center: [1.0, 1.0], half_extents: [1.0, 0.5] })
-            .unwrap();
+        let b = Obstacle::new(ObstacleShape::Box {
+            center: [1.0, 1.0],
+            half_extents: [1.0, 0.5],
+        })
+        .unwrap();
         assert!((b.signed_distance([1.0, 3.0]) - 1.5).abs() < 1e-12);
         assert_eq!(b.nearest_point([4.0, 1.0]).0, [2.0, 1.0]);
         let p = Obstacle::new(ObstacleShape::Polygon {
@@ -163,11 +180,25 @@ mod tests {
 
     #[test]
     fn degenerate_shapes_are_rejected() {
-        let bad = ObstacleShape::Circle { center: [f64::NAN, 0.0], radius: 1.0 };
+        let bad = ObstacleShape::Circle {
+            center: [f64::NAN, 0.0],
+            radius: 1.0,
+        };
         assert_eq!(Obstacle::new(bad).unwrap_err(), ShapeError::NonFinite);
-        let flat = ObstacleShape::Polygon { points: vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]] };
-        assert_eq!(Obstacle::new(flat).unwrap_err(), ShapeError::DegeneratePolygon);
-        let neg = ObstacleShape::Box { center: [0.0, 0.0], half_extents: [1.0, -1.0] };
-        assert_eq!(Obstacle::new(neg).unwrap_err(), ShapeError::NonPositiveSize(-1.0));
+        let flat = ObstacleShape::Polygon {
+            points: vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]],
+        };
+        assert_eq!(
+            Obstacle::new(flat).unwrap_err(),
+            ShapeError::DegeneratePolygon
+        );
+        let neg = ObstacleShape::Box {
+            center: [0.0, 0.0],
+            half_extents: [1.0, -1.0],
+        };
+        assert_eq!(
+            Obstacle::new(neg).unwrap_err(),
+            ShapeError::NonPositiveSize(-1.0)
+        );
     }
 }

@@ -6,5 +6,10 @@
 
 pub mod geometry;
 pub mod graph;
+pub mod iceoryx;
 pub mod link;
+pub mod localization;
+pub mod message;
+pub mod net_config;
 pub mod seeded;
+pub mod transport;

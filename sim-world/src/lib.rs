@@ -1,1 +1,12 @@
+//! corral-world: the world every robot lives in.
+//!
+//! Single-integrator motion with actuator saturation (eq. 1, ‖u_i‖ ≤ σ_max), static obstacles,
+//! the localization published to the robots, and the observer that measures what the paper
+//! promises (formation error, containment, safety) and records events.
 
+pub mod config;
+pub mod events;
+pub mod hull;
+pub mod motion;
+pub mod observer;
+pub mod simulation;

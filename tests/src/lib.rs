@@ -1,1 +1,86 @@
-//! Whole-run tests live in tests/tests.
+//! Helpers for corral's whole-run tests: find (and if needed build) the binaries, run them,
+//! and give each test its own scratch directory that is removed afterwards.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+/// The profile this test binary was built with, so the binaries under test match it.
+fn profile() -> &'static str {
+    if cfg!(debug_assertions) {
+        "debug"
+    } else {
+        "release"
+    }
+}
+
+/// The workspace's target directory, found from this test executable (`target/<profile>/deps/…`).
+fn target_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test executable has a path");
+    exe.ancestors()
+        .nth(3)
+        .expect("tests run from target/<profile>/deps")
+        .to_path_buf()
+}
+
+/// The path of workspace binary `name`, built once per test process with the test's profile.
+pub fn binary(name: &str) -> PathBuf {
+    static BUILT: OnceLock<()> = OnceLock::new();
+    BUILT.get_or_init(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.args(["build", "--quiet", "--workspace", "--bins"]);
+        if profile() == "release" {
+            cmd.arg("--release");
+        }
+        let status = cmd.status().expect("cargo can be started");
+        assert!(status.success(), "building the workspace's binaries failed");
+    });
+    target_dir().join(profile()).join(name)
+}
+
+/// Runs `corral` with `args` and returns its output.
+pub fn corral(args: &[&str]) -> Output {
+    Command::new(binary("corral"))
+        .args(args)
+        .output()
+        .expect("corral can be started")
+}
+
+/// A scratch directory, removed when dropped.
+pub struct Scratch(PathBuf);
+
+impl Scratch {
+    /// A new empty directory named after `label`.
+    pub fn new(label: &str) -> Scratch {
+        static COUNT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir =
+            std::env::temp_dir().join(format!("corral-test-{}-{label}-{n}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("scratch directory can be created");
+        Scratch(dir)
+    }
+
+    /// Its path.
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+
+    /// A path inside it.
+    pub fn join(&self, p: &str) -> PathBuf {
+        self.0.join(p)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Reads `summary.json` from a run directory.
+pub fn summary(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json exists");
+    serde_json::from_str(&text).expect("summary.json is JSON")
+}

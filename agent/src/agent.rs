@@ -1,0 +1,493 @@
+//! One robot's controller: the per-tick step of Algorithm 2, a plain function of what the robot
+//! heard, where the camera says everything is, and the time.
+//!
+//! Lifecycle: [`Agent::new`] once, then [`Agent::tick`] once per world tick, in tick order. A tick
+//! reads top to bottom like the paper: hear, cluster (a leader's GRAPE round), choose the law
+//! (formation tracking, containment or the target's path), avoid, saturate, send.
+
+use std::sync::Arc;
+
+use broker_free_net::geometry::{Obstacle, ShapeError};
+use broker_free_net::link::Delivered;
+use broker_free_net::localization::{Localization, SpatialGrid};
+use broker_free_net::message::{
+    AGE_UNKNOWN, ControlMsg, GrapeHeader, GrapeMsg, NO_CLUSTER, Packet, RobotId, Role, StateMsg,
+};
+use broker_free_net::seeded::{Purpose, unit};
+use nalgebra::Vector2;
+
+use crate::avoidance::{obstacle_repulsion, robot_repulsion};
+use crate::config::AgentConfig;
+use crate::formation::slot_index;
+use crate::grape::{ClusteringProblem, GrapeState, LeaderWeights, Partition, UtilityModel};
+use crate::laws::{
+    AdaptiveCoupling, containment_control, containment_error, formation_error,
+    formation_tracking_control, saturate,
+};
+use crate::target_motion::TargetMotion;
+
+/// What a robot gets each tick.
+pub struct TickInput<'a> {
+    /// The tick being computed.
+    pub tick: u64,
+    /// The camera's view at this tick.
+    pub localization: &'a Localization,
+    /// A spatial index over `localization.positions`.
+    pub grid: &'a SpatialGrid,
+    /// Packets the link model delivers at this tick, sorted by (sender, sent tick).
+    pub heard: &'a [Delivered<Packet>],
+}
+
+/// What a robot produces each tick.
+pub struct TickOutput {
+    /// Its control and diagnostics, for the world.
+    pub control: ControlMsg,
+    /// Its broadcast, for the peers.
+    pub packet: Packet,
+}
+
+/// Why an agent cannot start.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// The id is not part of the team.
+    #[error("robot id {0} is not part of the team")]
+    UnknownId(RobotId),
+    /// An obstacle cannot be built.
+    #[error("obstacle {index}: {source}")]
+    Obstacle {
+        /// Its index in the scenario.
+        index: usize,
+        /// What is wrong with it.
+        source: ShapeError,
+    },
+}
+
+/// The newest state heard from one peer.
+#[derive(Clone, Copy)]
+struct Heard {
+    state: StateMsg,
+    at_tick: u64,
+}
+
+/// Leader state: GRAPE (Algorithm 1) and the CFT protocol (eq. 18).
+struct LeaderState {
+    slot: usize,
+    grape: GrapeState,
+    problem: ClusteringProblem,
+    draws: u64,
+    coupling: AdaptiveCoupling,
+    /// Per leader slot, the latest tick at which that leader is known to have been alive:
+    /// heard directly, or reported by a neighbour's liveness ages (gossip over the graph).
+    alive_at: Vec<Option<u64>>,
+    /// Leaders this one has decided are gone (silent for the heartbeat timeout), by slot.
+    gone: Vec<bool>,
+    /// The partition as broadcast, rebuilt only when it changes.
+    wire: Arc<[u16]>,
+}
+
+/// Follower state: the containment protocol (eq. 24).
+struct FollowerState {
+    cluster: Option<usize>,
+    coupling: AdaptiveCoupling,
+}
+
+enum RoleState {
+    Target(TargetMotion),
+    Leader(Box<LeaderState>),
+    Follower(FollowerState),
+}
+
+/// One robot's controller.
+pub struct Agent {
+    config: AgentConfig,
+    role: Role,
+    obstacles: Vec<Obstacle>,
+    heard: Vec<Option<Heard>>,
+    state: RoleState,
+}
+
+/// The heartbeat timeout in ticks.
+fn timeout_ticks(config: &AgentConfig) -> u64 {
+    (config.section.heartbeat_timeout_s / config.dt).ceil() as u64
+}
+
+fn vec2(p: [f64; 2]) -> Vector2<f64> {
+    Vector2::new(p[0], p[1])
+}
+
+impl Agent {
+    /// The controller of robot `config.id`.
+    pub fn new(config: AgentConfig) -> Result<Agent, AgentError> {
+        let team = config.team.clone();
+        let role = team
+            .role_of(config.id)
+            .ok_or(AgentError::UnknownId(config.id))?;
+        let obstacles = config
+            .obstacles
+            .iter()
+            .enumerate()
+            .map(|(index, s)| {
+                Obstacle::new(s.clone()).map_err(|source| AgentError::Obstacle { index, source })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let c0 = config.section.gains.initial_coupling;
+        let state = match role {
+            Role::Target => RoleState::Target(TargetMotion::new(
+                config
+                    .behaviour
+                    .clone()
+                    .unwrap_or(crate::target_motion::TargetBehaviour::Static),
+            )),
+            Role::Leader => {
+                let slot = team
+                    .leader_slot(config.id)
+                    .ok_or(AgentError::UnknownId(config.id))?;
+                let grape = GrapeState::new(slot, team.leaders);
+                let wire = Arc::from(grape.partition().as_slice());
+                let weights = LeaderWeights {
+                    reward: config.weights.w_r,
+                    distance: config.weights.w_d,
+                };
+                let problem = ClusteringProblem {
+                    leaders: vec![[0.0; 2]; team.leaders],
+                    targets: team.targets.iter().map(|t| t.position).collect(),
+                    importance: team.targets.iter().map(|t| t.importance).collect(),
+                    utility: UtilityModel::Eq3 {
+                        weights: vec![weights; team.leaders],
+                    },
+                };
+                RoleState::Leader(Box::new(LeaderState {
+                    slot,
+                    grape,
+                    problem,
+                    draws: 0,
+                    coupling: AdaptiveCoupling::new(c0),
+                    alive_at: vec![None; team.leaders],
+                    gone: vec![false; team.leaders],
+                    wire,
+                }))
+            }
+            Role::Follower => RoleState::Follower(FollowerState {
+                cluster: None,
+                coupling: AdaptiveCoupling::new(c0),
+            }),
+        };
+        Ok(Agent {
+            heard: vec![None; team.robots()],
+            config,
+            role,
+            obstacles,
+            state,
+        })
+    }
+
+    /// This robot's role.
+    pub fn role(&self) -> Role {
+        self.role
+    }
+
+    /// One tick of Algorithm 2 for this robot.
+    pub fn tick(&mut self, input: &TickInput<'_>) -> TickOutput {
+        let id = self.config.id as usize;
+        let x = vec2(input.localization.positions[id]);
+        self.hear(input);
+        let t = input.tick as f64 * self.config.dt;
+        let mut control = ControlMsg::idle(self.config.id, self.role, input.tick);
+        let mut grape = None;
+        let mut offset = Vector2::zeros();
+        let protocol = match &mut self.state {
+            RoleState::Target(motion) => motion.velocity(x, self.config.dt),
+            RoleState::Leader(leader) => {
+                let config = &self.config;
+                leader.cluster(config, input.tick, x);
+                let (u, xi, h, cluster) = leader.track(config, t, x, &self.heard, input.tick);
+                offset = h;
+                control.error = [xi.x, xi.y];
+                control.coupling = leader.coupling.value();
+                control.cluster = cluster.map_or(NO_CLUSTER, |k| k as i32);
+                control.evolution = leader.grape.evolution();
+                control.stamp = leader.grape.stamp();
+                grape = Some(GrapeMsg {
+                    header: GrapeHeader {
+                        sender: config.id,
+                        evolution: leader.grape.evolution(),
+                        stamp: leader.grape.stamp(),
+                        tick: input.tick,
+                    },
+                    partition: leader.wire.clone(),
+                    liveness: leader.liveness(config, input.tick),
+                });
+                u
+            }
+            RoleState::Follower(follower) => {
+                let (u, varsigma) = follower.contain(&self.config, x, &self.heard, input.tick);
+                control.error = [varsigma.x, varsigma.y];
+                control.coupling = follower.coupling.value();
+                control.cluster = follower.cluster.map_or(NO_CLUSTER, |k| k as i32);
+                if follower.cluster.is_some() {
+                    control.flags |= StateMsg::FLAG_ACTIVE;
+                }
+                u
+            }
+        };
+        let limit = self.config.actuator_limit;
+        let u = saturate(saturate(protocol, limit) + self.avoidance(input, x), limit);
+        control.control = [u.x, u.y];
+        control.offset = [offset.x, offset.y];
+        let state = StateMsg {
+            sender: self.config.id,
+            role: self.role as u8,
+            flags: control.flags,
+            reserved: [0; 2],
+            cluster: control.cluster,
+            tick: input.tick,
+            position: [x.x, x.y],
+            offset: control.offset,
+        };
+        TickOutput {
+            control,
+            packet: Packet { state, grape },
+        }
+    }
+
+    /// Hear: keep the newest state of every peer, and run GRAPE's consensus (Algorithm 1,
+    /// lines 14–20) over the received messages in sender order.
+    fn hear(&mut self, input: &TickInput<'_>) {
+        for d in input.heard {
+            let slot = &mut self.heard[d.sender as usize];
+            if slot.is_none_or(|h| h.state.tick <= d.payload.state.tick) {
+                *slot = Some(Heard {
+                    state: d.payload.state,
+                    at_tick: input.tick,
+                });
+            }
+            if let (RoleState::Leader(leader), Some(g)) = (&mut self.state, &d.payload.grape) {
+                leader.note_alive(&self.config, d.sender, g);
+                if leader
+                    .grape
+                    .consider(g.header.evolution, g.header.stamp, &g.partition)
+                {
+                    leader.refresh_wire();
+                }
+            }
+        }
+    }
+
+    /// Avoid: DAPF repulsion from robots within d_c (eq. 27) and obstacles within d_o (eq. 28),
+    /// as the camera sees them. A virtual target does not avoid.
+    fn avoidance(&self, input: &TickInput<'_>, x: Vector2<f64>) -> Vector2<f64> {
+        if self.role == Role::Target {
+            return Vector2::zeros();
+        }
+        let p = &self.config.section.avoidance;
+        let loc = input.localization;
+        let me = self.config.id;
+        let mut near = Vec::new();
+        input
+            .grid
+            .for_each_within(&loc.positions, [x.x, x.y], p.d_c, |j| {
+                let virtual_target = self
+                    .config
+                    .team
+                    .targets
+                    .get(j as usize)
+                    .is_some_and(|t| !t.physical);
+                if j != me && !virtual_target {
+                    near.push(vec2(loc.positions[j as usize]));
+                }
+            });
+        robot_repulsion(x, near, p) + obstacle_repulsion(x, &self.obstacles, p)
+    }
+}
+
+impl LeaderState {
+    fn draw(&mut self, config: &AgentConfig) -> f64 {
+        self.draws += 1;
+        unit(&[
+            config.seed,
+            config.id as u64,
+            Purpose::GrapeStamp as u64,
+            self.draws,
+        ])
+    }
+
+    /// Records what `g` from `sender` says about who is alive.
+    fn note_alive(&mut self, config: &AgentConfig, sender: RobotId, g: &GrapeMsg) {
+        let sent = g.header.tick;
+        let mut seen = |slot: usize, at: u64| {
+            if let Some(a) = self.alive_at.get_mut(slot) {
+                *a = Some(a.map_or(at, |t| t.max(at)));
+            }
+        };
+        if let Some(slot) = config.team.leader_slot(sender) {
+            seen(slot, sent);
+        }
+        for (slot, &age) in g.liveness.iter().flat_map(|a| a.iter()).enumerate() {
+            if age != AGE_UNKNOWN {
+                seen(slot, sent.saturating_sub(age as u64));
+            }
+        }
+    }
+
+    /// This leader's liveness ages, sent every tenth of the heartbeat timeout.
+    fn liveness(&self, config: &AgentConfig, tick: u64) -> Option<Arc<[u16]>> {
+        let period = (timeout_ticks(config) / 10).max(1);
+        if !tick.is_multiple_of(period) {
+            return None;
+        }
+        let age = |(slot, at): (usize, &Option<u64>)| {
+            if slot == self.slot {
+                return 0;
+            }
+            at.map_or(AGE_UNKNOWN, |t| {
+                tick.saturating_sub(t).min(AGE_UNKNOWN as u64 - 1) as u16
+            })
+        };
+        Some(self.alive_at.iter().enumerate().map(age).collect())
+    }
+
+    fn refresh_wire(&mut self) {
+        if *self.wire != *self.grape.partition().as_slice() {
+            self.wire = Arc::from(self.grape.partition().as_slice());
+        }
+    }
+
+    /// Cluster: notice leaders that fell silent (Remark 7), then make a GRAPE decision if
+    /// needed (Algorithm 1, lines 4–12), using the leader's position as its distance d_ik.
+    fn cluster(&mut self, config: &AgentConfig, tick: u64, x: Vector2<f64>) {
+        let timeout = timeout_ticks(config);
+        for (slot, at) in self.alive_at.iter().enumerate() {
+            let silent = at.is_some_and(|t| tick.saturating_sub(t) > timeout);
+            self.gone[slot] = slot != self.slot && silent;
+        }
+        let lingering = (0..self.gone.len())
+            .any(|s| self.gone[s] && self.grape.partition().cluster_of(s).is_some());
+        if lingering {
+            let gone = self.gone.clone();
+            let draw = self.draw(config);
+            self.grape.edit(
+                |p: &mut Partition| {
+                    for (s, g) in gone.iter().enumerate() {
+                        if *g {
+                            p.move_to(s, None);
+                        }
+                    }
+                },
+                &mut || draw,
+            );
+        }
+        if !self.grape.satisfied() {
+            self.problem.leaders[self.slot] = [x.x, x.y];
+            let mut draws = self.draws;
+            let (seed, id) = (config.seed, config.id as u64);
+            self.grape.decide(&self.problem, &mut || {
+                draws += 1;
+                unit(&[seed, id, Purpose::GrapeStamp as u64, draws])
+            });
+            self.draws = draws;
+        }
+        self.refresh_wire();
+    }
+
+    /// Choose the law: formation tracking of eq. (18) with the error of eq. (15), over the
+    /// leaders of this leader's cluster (by its own partition) whose states it has heard and the
+    /// cluster's target if heard. Returns (u, ξ_i, h_i, cluster).
+    fn track(
+        &mut self,
+        config: &AgentConfig,
+        t: f64,
+        x: Vector2<f64>,
+        heard: &[Option<Heard>],
+        tick: u64,
+    ) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>, Option<usize>) {
+        let team = &config.team;
+        let section = &config.section;
+        let Some(k) = self.grape.partition().cluster_of(self.slot) else {
+            return (Vector2::zeros(), Vector2::zeros(), Vector2::zeros(), None);
+        };
+        let members: Vec<RobotId> = self
+            .grape
+            .partition()
+            .members(k)
+            .map(|s| team.leader_id(s))
+            .collect();
+        let me = team.leader_id(self.slot);
+        let formation = team.formation_of(k, &section.formation);
+        let slot = slot_index(me, &members).and_then(|s| formation.slot(s, members.len(), t).ok());
+        let Some(slot) = slot else {
+            return (
+                Vector2::zeros(),
+                Vector2::zeros(),
+                Vector2::zeros(),
+                Some(k),
+            );
+        };
+        let timeout = timeout_ticks(config);
+        let fresh = |id: RobotId| {
+            heard[id as usize]
+                .filter(|h| tick.saturating_sub(h.at_tick) <= timeout)
+                .map(|h| h.state)
+        };
+        let neighbours = members
+            .iter()
+            .filter(|&&j| j != me)
+            .filter_map(|&j| fresh(j))
+            .map(|s| vec2(s.position) - vec2(s.offset));
+        let target = fresh(k as RobotId).map(|s| vec2(s.position));
+        let xi = formation_error(x - slot.h, neighbours, target);
+        if section.clustering_only {
+            return (Vector2::zeros(), xi, slot.h, Some(k));
+        }
+        let u = formation_tracking_control(xi, self.coupling.value(), &section.gains, slot.dh);
+        self.coupling.advance(xi, section.gains.q, config.dt);
+        (u, xi, slot.h, Some(k))
+    }
+}
+
+impl FollowerState {
+    /// Choose the law: containment of eq. (24) with the error of eq. (23), over the heard leaders
+    /// of one cluster (the nearest heard leader's) and the heard followers of the same cluster,
+    /// all within the sensing range (Assumption 4). Returns (u, ς_i).
+    fn contain(
+        &mut self,
+        config: &AgentConfig,
+        x: Vector2<f64>,
+        heard: &[Option<Heard>],
+        tick: u64,
+    ) -> (Vector2<f64>, Vector2<f64>) {
+        let section = &config.section;
+        let timeout = timeout_ticks(config);
+        let range2 = section.sensing_range * section.sensing_range;
+        let sensed: Vec<StateMsg> = heard
+            .iter()
+            .flatten()
+            .filter(|h| tick.saturating_sub(h.at_tick) <= timeout)
+            .map(|h| h.state)
+            .filter(|s| s.cluster != NO_CLUSTER && (vec2(s.position) - x).norm_squared() <= range2)
+            .collect();
+        let leaders = || sensed.iter().filter(|s| s.role == Role::Leader as u8);
+        let current_still_heard = self
+            .cluster
+            .is_some_and(|k| leaders().any(|s| s.cluster as usize == k));
+        if !current_still_heard {
+            self.cluster = leaders()
+                .min_by(|a, b| {
+                    let (da, db) = ((vec2(a.position) - x).norm(), (vec2(b.position) - x).norm());
+                    da.total_cmp(&db).then(a.sender.cmp(&b.sender))
+                })
+                .map(|s| s.cluster as usize);
+        }
+        let Some(k) = self.cluster else {
+            return (Vector2::zeros(), Vector2::zeros());
+        };
+        let neighbours = sensed
+            .iter()
+            .filter(|s| s.cluster as usize == k && s.sender != config.id)
+            .filter(|s| s.role == Role::Leader as u8 || s.flags & StateMsg::FLAG_ACTIVE != 0)
+            .map(|s| vec2(s.position));
+        let varsigma = containment_error(x, neighbours);
+        let u = containment_control(varsigma, self.coupling.value(), &section.gains);
+        self.coupling.advance(varsigma, section.gains.q, config.dt);
+        (u, varsigma)
+    }
+}

@@ -1,0 +1,296 @@
+//! Drives one [`Agent`] over any [`Transport`]: receive, check, link model, tick, publish.
+//!
+//! The runner is where the network meets the controller: it rejects and counts malformed
+//! packets, applies the communication graph in force at each packet's send tick (leaders:
+//! the scheduled graph; followers: the sensing disk, Assumption 4), runs the receiver's link
+//! model, and hands the agent exactly the packets due at its tick. Packets stamped with the
+//! current tick are held to the next one, so the order in which robots run within a tick never
+//! changes what any of them hears.
+
+use std::collections::BTreeSet;
+
+use broker_free_net::graph::{CompiledSchedule, GraphError, GraphSpec};
+use broker_free_net::link::{Delivered, Inbox, LinkConfigError, LinkModel};
+use broker_free_net::localization::{Localization, SpatialGrid};
+use broker_free_net::message::{ControlMsg, Packet, RobotId, Role};
+use broker_free_net::transport::Transport;
+
+use crate::agent::{Agent, AgentError, TickInput};
+use crate::config::{AgentConfig, Team};
+
+/// Packets a robot refused before the link model.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct RejectCounters {
+    /// Failed [`broker_free_net::message::StateMsg::check`] or
+    /// [`broker_free_net::message::GrapeMsg::check`], or claimed a role the sender does not have.
+    malformed: u64,
+    /// Stamped with a tick that has not happened yet.
+    from_the_future: u64,
+    /// Sent over a link that the graph did not have at the send tick.
+    no_link: u64,
+}
+
+/// Why a runner cannot start.
+#[derive(Debug, thiserror::Error)]
+pub enum RunnerError {
+    /// The agent cannot start.
+    #[error(transparent)]
+    Agent(#[from] AgentError),
+    /// The link model's settings are invalid.
+    #[error(transparent)]
+    Link(#[from] LinkConfigError),
+    /// The graph or its schedule is invalid.
+    #[error(transparent)]
+    Graph(#[from] GraphError),
+}
+
+/// Whom a robot subscribes to: a fixed set of publishers, plus — where links depend on distance
+/// (a disk graph among leaders, a follower's sensing range) — the candidates near enough to
+/// matter, subscribed as they come within range plus a margin and dropped once well beyond it.
+struct Hearing {
+    fixed: Vec<RobotId>,
+    ranged: Option<Ranged>,
+    current: BTreeSet<RobotId>,
+}
+
+struct Ranged {
+    /// Who may be heard when near enough.
+    candidates: std::ops::Range<RobotId>,
+    radius: f64,
+    /// Covers two ticks of relative motion, so a subscription exists one tick before a link can.
+    margin: f64,
+}
+
+impl Hearing {
+    fn new(config: &AgentConfig) -> Result<Hearing, GraphError> {
+        let team = &config.team;
+        let id = config.id;
+        let p = team.targets.len() as RobotId;
+        let leaders = p..p + team.leaders as RobotId;
+        let margin = 4.0 * config.actuator_limit * config.dt + 1e-6;
+        let (fixed, ranged) = match team.role_of(id) {
+            Some(Role::Leader) => {
+                let slot = team.leader_slot(id).unwrap_or(0);
+                let mut fixed: BTreeSet<RobotId> = (0..p).collect();
+                let mut radius: Option<f64> = None;
+                let net = &config.net;
+                for spec in std::iter::once(&net.graph).chain(net.schedule.iter().map(|s| &s.graph))
+                {
+                    match spec {
+                        GraphSpec::Disk { radius: r } => {
+                            radius = Some(radius.map_or(*r, |m| m.max(*r)))
+                        }
+                        _ => {
+                            let graph = spec.compile(team.leaders)?;
+                            let near = graph.neighbours_static(slot).unwrap_or_default();
+                            fixed.extend(near.into_iter().map(|s| team.leader_id(s)));
+                        }
+                    }
+                }
+                let ranged = radius.map(|radius| Ranged {
+                    candidates: leaders,
+                    radius,
+                    margin,
+                });
+                (fixed.into_iter().collect(), ranged)
+            }
+            Some(Role::Follower) => {
+                let candidates = leaders.start..team.robots() as RobotId;
+                (
+                    Vec::new(),
+                    Some(Ranged {
+                        candidates,
+                        radius: config.section.sensing_range,
+                        margin,
+                    }),
+                )
+            }
+            _ => (Vec::new(), None),
+        };
+        Ok(Hearing {
+            fixed,
+            ranged,
+            current: BTreeSet::new(),
+        })
+    }
+
+    /// Brings the transport's subscriptions up to date with the camera's positions.
+    fn update<T: Transport>(
+        &mut self,
+        me: RobotId,
+        loc: &Localization,
+        grid: &SpatialGrid,
+        transport: &mut T,
+    ) -> Result<(), T::Error> {
+        for &peer in &self.fixed {
+            if self.current.insert(peer) {
+                transport.subscribe(peer)?;
+            }
+        }
+        let Some(r) = &self.ranged else { return Ok(()) };
+        let here = loc.positions[me as usize];
+        let mut near = Vec::new();
+        grid.for_each_within(&loc.positions, here, r.radius + r.margin, |j| {
+            if j != me && r.candidates.contains(&j) {
+                near.push(j);
+            }
+        });
+        for peer in near {
+            if self.current.insert(peer) {
+                transport.subscribe(peer)?;
+            }
+        }
+        let far = r.radius + 3.0 * r.margin;
+        let gone: Vec<RobotId> = self
+            .current
+            .iter()
+            .copied()
+            .filter(|&j| r.candidates.contains(&j) && !self.fixed.contains(&j))
+            .filter(|&j| {
+                let q = loc.positions[j as usize];
+                (q[0] - here[0]).powi(2) + (q[1] - here[1]).powi(2) > far * far
+            })
+            .collect();
+        for peer in gone {
+            self.current.remove(&peer);
+            transport.unsubscribe(peer)?;
+        }
+        Ok(())
+    }
+}
+
+/// One robot's agent wired to a transport.
+pub struct AgentRunner<T: Transport> {
+    agent: Agent,
+    transport: T,
+    inbox: Inbox<Packet>,
+    schedule: CompiledSchedule,
+    hearing: Hearing,
+    team: std::sync::Arc<Team>,
+    id: RobotId,
+    sensing_range: f64,
+    /// Packets stamped with the current tick, offered at the next one.
+    held: Vec<Packet>,
+    arrived: Vec<Packet>,
+    delivered: Vec<Delivered<Packet>>,
+    /// This robot's position at the previous tick (the disk graph is evaluated at send time).
+    previous_position: [f64; 2],
+    rejects: RejectCounters,
+}
+
+impl<T: Transport> AgentRunner<T> {
+    /// The runner of robot `config.id` over `transport`.
+    pub fn new(config: AgentConfig, transport: T) -> Result<Self, RunnerError> {
+        let n = config.team.robots();
+        let model = LinkModel::new(
+            config.net.link.clone(),
+            config.seed,
+            config.dt,
+            config.id,
+            n,
+        )?;
+        let schedule = config
+            .net
+            .topology()
+            .compile(config.team.leaders, config.dt)?;
+        let hearing = Hearing::new(&config)?;
+        Ok(AgentRunner {
+            hearing,
+            team: config.team.clone(),
+            id: config.id,
+            sensing_range: config.section.sensing_range,
+            agent: Agent::new(config)?,
+            transport,
+            inbox: Inbox::new(model),
+            schedule,
+            held: Vec::new(),
+            arrived: Vec::new(),
+            delivered: Vec::new(),
+            previous_position: [f64::NAN; 2],
+            rejects: RejectCounters::default(),
+        })
+    }
+
+    /// Runs one tick: hear what is due, compute, publish. Returns the answer for the world.
+    pub fn step(&mut self, loc: &Localization, grid: &SpatialGrid) -> Result<ControlMsg, T::Error> {
+        let tick = loc.tick;
+        self.hearing
+            .update(self.id, loc, grid, &mut self.transport)?;
+        let arrived = &mut self.arrived;
+        self.transport.receive(&mut |p| arrived.push(p))?;
+        let mut pending = std::mem::take(&mut self.held);
+        pending.append(&mut self.arrived);
+        for packet in pending.drain(..) {
+            self.admit(packet, tick);
+        }
+        self.arrived = pending;
+        self.delivered.clear();
+        self.inbox.release(tick, &mut self.delivered);
+        let out = self.agent.tick(&TickInput {
+            tick,
+            localization: loc,
+            grid,
+            heard: &self.delivered,
+        });
+        self.previous_position = loc.positions[self.id as usize];
+        self.transport.publish(&out.packet)?;
+        let (c, r) = (self.inbox.counters(), self.rejects);
+        let mut control = out.control;
+        control.link_counts = [c.offered, c.delivered, c.dropped];
+        control.reject_counts = [r.malformed, r.from_the_future, r.no_link];
+        Ok(control)
+    }
+
+    fn admit(&mut self, packet: Packet, tick: u64) {
+        let team = &self.team;
+        let (robots, targets) = (team.robots(), team.targets.len());
+        let s = &packet.state;
+        let valid = s.check(robots, targets).is_ok()
+            && team.role_of(s.sender).map(|r| r as u8) == Some(s.role)
+            && packet.grape.as_ref().is_none_or(|g| {
+                g.check(robots, team.leaders, targets).is_ok() && g.header.sender == s.sender
+            });
+        if !valid {
+            self.rejects.malformed += 1;
+            return;
+        }
+        if s.tick > tick {
+            self.rejects.from_the_future += 1;
+            return;
+        }
+        if s.tick == tick {
+            self.held.push(packet);
+            return;
+        }
+        if !self.link_exists(&packet) {
+            self.rejects.no_link += 1;
+            return;
+        }
+        let (sender, sent) = (s.sender, s.tick);
+        if self.inbox.offer(sender, sent, packet).is_err() {
+            self.rejects.malformed += 1;
+        }
+    }
+
+    fn link_exists(&self, packet: &Packet) -> bool {
+        let s = &packet.state;
+        let team = &self.team;
+        match (team.role_of(s.sender), team.role_of(self.id)) {
+            (Some(Role::Target), Some(Role::Leader)) => true,
+            (Some(Role::Leader), Some(Role::Leader)) => {
+                let (Some(a), Some(b)) = (team.leader_slot(s.sender), team.leader_slot(self.id))
+                else {
+                    return false;
+                };
+                self.schedule
+                    .graph_at(s.tick)
+                    .connects(a, b, s.position, self.previous_position)
+            }
+            (Some(Role::Leader | Role::Follower), Some(Role::Follower)) => {
+                let (p, q) = (s.position, self.previous_position);
+                (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) <= self.sensing_range.powi(2)
+            }
+            _ => false,
+        }
+    }
+}

@@ -1,0 +1,547 @@
+//! The tick channel between the world and the robots.
+//!
+//! Four services, each sized for the run's robot count:
+//!
+//! | service | pattern | who sends → who receives |
+//! | --- | --- | --- |
+//! | `world/localization` | publish-subscribe, `[BodyState]` + [`TickHeader`] | world → every agent |
+//! | `world/tick` | event | world → every agent |
+//! | `world/controls` | publish-subscribe, [`ControlMsg`] | every agent → world |
+//! | `world/reply` | event | every agent → world |
+//!
+//! Lockstep: the world publishes tick k and notifies ([`WorldPorts::publish_tick`]); every agent
+//! wakes ([`AgentPorts::wait_tick`]), computes and answers ([`AgentPorts::reply`]); the world
+//! blocks until every awaited agent answered tick k or the tick's deadline passed
+//! ([`WorldPorts::collect`]). Realtime: the world ticks on the wall clock and takes whatever
+//! arrived ([`WorldPorts::collect_available`]). Every wait is a timed wait on an event listener.
+//!
+//! Readiness: an agent creates its controls publisher last and then notifies `world/reply` once,
+//! so [`WorldPorts::wait_for_agents`] can block until enough publishers are connected.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::{
+    CallbackProgression, Node, PortFactory as _, PortName, ServiceName, ZeroCopySend, ipc,
+};
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+use super::{IceoryxError, RunNamespace};
+use crate::localization::Localization;
+use crate::message::{ControlMsg, RobotId};
+
+/// Ports and nodes allowed beyond the run's robots (tools, tests, a restarted world).
+const SPARE: usize = 4;
+/// Replies a world's subscriber keeps per agent; in lockstep one per tick is outstanding.
+const CONTROL_BUFFER: usize = 8;
+
+/// One body's entry in the localization: what the overhead camera reports.
+#[repr(C)]
+#[derive(ZeroCopySend, Clone, Copy, Debug, Default, PartialEq)]
+pub struct BodyState {
+    /// The body's position x_i (m).
+    pub position: [f64; 2],
+    /// 1 when the body has stopped (killed or not answering), else 0.
+    pub stopped: u8,
+    /// Padding, always zero.
+    pub reserved: [u8; 7],
+}
+
+/// The header of a localization sample.
+#[repr(C)]
+#[derive(ZeroCopySend, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TickHeader {
+    /// The tick the localization belongs to.
+    pub tick: u64,
+    /// The number of bodies in the sample.
+    pub robots: u32,
+    /// Bit flags, see [`TickHeader::FLAG_STOP`].
+    pub flags: u32,
+}
+
+impl TickHeader {
+    /// The run is over: agents exit.
+    pub const FLAG_STOP: u32 = 1;
+}
+
+/// What [`WorldPorts::collect`] gathered for one tick.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Collected {
+    /// Awaited robots that answered the tick.
+    pub answered: usize,
+    /// Awaited robots that did not answer before the deadline, ascending.
+    pub late: Vec<RobotId>,
+    /// Replies dropped: for another tick, from a robot not awaited or not of this run, or a
+    /// second answer of the same robot.
+    pub dropped: usize,
+}
+
+/// What [`WorldPorts::collect_available`] drained.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Drained {
+    /// Replies stored (each at least as new as the one it replaced).
+    pub stored: usize,
+    /// Replies dropped: from a robot not of this run, or older than the stored one.
+    pub dropped: usize,
+}
+
+/// How [`AgentPorts::wait_tick`] ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TickWait {
+    /// A tick newer than the last one arrived; the localization was filled.
+    Tick(TickHeader),
+    /// The world ended the run (the localization was filled with the final state).
+    Stop,
+    /// No new tick before the timeout.
+    TimedOut,
+}
+
+type LocalizationService = publish_subscribe::PortFactory<ipc::Service, [BodyState], TickHeader>;
+type ControlService = publish_subscribe::PortFactory<ipc::Service, ControlMsg, ()>;
+
+/// The names of the four services.
+#[derive(Clone, Copy)]
+struct Names {
+    localization: ServiceName,
+    tick: ServiceName,
+    controls: ServiceName,
+    reply: ServiceName,
+}
+
+/// The four services of a run, opened or created with the same sizing on every side.
+struct ClockServices {
+    names: Names,
+    localization: LocalizationService,
+    tick: event::PortFactory<ipc::Service>,
+    controls: ControlService,
+    reply: event::PortFactory<ipc::Service>,
+}
+
+impl ClockServices {
+    fn open(
+        node: &Node<ipc::Service>,
+        ns: &RunNamespace,
+        robots: usize,
+    ) -> Result<ClockServices, IceoryxError> {
+        let nodes = robots + 1 + 2 * SPARE;
+        let name = |part| ns.service_name(&["world", part]);
+        let names = Names {
+            localization: name("localization")?,
+            tick: name("tick")?,
+            controls: name("controls")?,
+            reply: name("reply")?,
+        };
+
+        let localization = node
+            .service_builder(&names.localization)
+            .publish_subscribe::<[BodyState]>()
+            .user_header::<TickHeader>()
+            .max_publishers(1 + SPARE)
+            .max_subscribers(robots + SPARE)
+            .max_nodes(nodes)
+            // Only the newest localization matters; the buffer holds one, overwritten.
+            .subscriber_max_buffer_size(1)
+            .subscriber_max_borrowed_samples(2)
+            .enable_safe_overflow(true)
+            .history_size(0)
+            .open_or_create()
+            .map_err(|e| IceoryxError::service(&names.localization, e))?;
+
+        let controls = node
+            .service_builder(&names.controls)
+            .publish_subscribe::<ControlMsg>()
+            .max_publishers(robots + SPARE)
+            .max_subscribers(1 + SPARE)
+            .max_nodes(nodes)
+            .subscriber_max_buffer_size(CONTROL_BUFFER)
+            .subscriber_max_borrowed_samples(1)
+            .enable_safe_overflow(true)
+            .history_size(0)
+            .open_or_create()
+            .map_err(|e| IceoryxError::service(&names.controls, e))?;
+
+        let event = |name: &ServiceName, listeners, notifiers| {
+            node.service_builder(name)
+                .event()
+                .max_listeners(listeners)
+                .max_notifiers(notifiers)
+                .max_nodes(nodes)
+                .open_or_create()
+                .map_err(|e| IceoryxError::service(name, e))
+        };
+        Ok(ClockServices {
+            tick: event(&names.tick, robots + SPARE, 1 + SPARE)?,
+            reply: event(&names.reply, 1 + SPARE, robots + SPARE)?,
+            names,
+            localization,
+            controls,
+        })
+    }
+}
+
+fn listener(
+    name: &ServiceName,
+    service: &event::PortFactory<ipc::Service>,
+) -> Result<Listener<ipc::Service>, IceoryxError> {
+    service
+        .listener_builder()
+        .create()
+        .map_err(|e| IceoryxError::port(name, "listener", e))
+}
+
+fn notifier(
+    name: &ServiceName,
+    service: &event::PortFactory<ipc::Service>,
+) -> Result<Notifier<ipc::Service>, IceoryxError> {
+    service
+        .notifier_builder()
+        .create()
+        .map_err(|e| IceoryxError::port(name, "notifier", e))
+}
+
+/// Blocks on `listener` until it is notified or `timeout` passed; the notifications are consumed.
+fn wait(
+    name: &ServiceName,
+    listener: &Listener<ipc::Service>,
+    timeout: Duration,
+) -> Result<(), IceoryxError> {
+    listener
+        .timed_wait(|_| {}, timeout)
+        .map(drop)
+        .map_err(|e| IceoryxError::wait(name, e))
+}
+
+/// An agent's controls publisher is named this followed by its id, so the world can tell who is
+/// connected.
+const AGENT_PORT_PREFIX: &str = "agent-";
+
+/// The world's end of the tick channel.
+pub struct WorldPorts {
+    robots: usize,
+    names: Names,
+    localization: Publisher<ipc::Service, [BodyState], TickHeader>,
+    tick: Notifier<ipc::Service>,
+    controls_service: ControlService,
+    controls: Subscriber<ipc::Service, ControlMsg, ()>,
+    reply: Listener<ipc::Service>,
+}
+
+impl WorldPorts {
+    /// The world's ports for a run of `robots` robots (up to 500 and more: every service is sized
+    /// for the count).
+    pub fn new(
+        node: &Node<ipc::Service>,
+        ns: &RunNamespace,
+        robots: usize,
+    ) -> Result<Self, IceoryxError> {
+        let services = ClockServices::open(node, ns, robots)?;
+        let names = services.names;
+        let localization = services
+            .localization
+            .publisher_builder()
+            .initial_max_slice_len(robots.max(1))
+            .create()
+            .map_err(|e| IceoryxError::port(&names.localization, "publisher", e))?;
+        let controls = services
+            .controls
+            .subscriber_builder()
+            .buffer_size(CONTROL_BUFFER)
+            .create()
+            .map_err(|e| IceoryxError::port(&names.controls, "subscriber", e))?;
+        Ok(WorldPorts {
+            robots,
+            names,
+            localization,
+            tick: notifier(&names.tick, &services.tick)?,
+            controls_service: services.controls,
+            controls,
+            reply: listener(&names.reply, &services.reply)?,
+        })
+    }
+
+    /// Blocks until at least `count` agents are connected (their controls publishers exist) or
+    /// `timeout` passed. Returns how long it waited.
+    pub fn wait_for_agents(
+        &mut self,
+        count: usize,
+        timeout: Duration,
+    ) -> Result<Duration, IceoryxError> {
+        let start = Instant::now();
+        let deadline = start + timeout;
+        loop {
+            let connected = self
+                .controls_service
+                .dynamic_config()
+                .number_of_publishers();
+            if connected >= count {
+                return Ok(start.elapsed());
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(IceoryxError::Timeout {
+                    what: format!(
+                        "{count} agents to connect (connected: {:?})",
+                        self.connected_agents()
+                    ),
+                    waited: now - start,
+                });
+            }
+            wait(&self.names.reply, &self.reply, deadline - now)?;
+        }
+    }
+
+    /// The ids of the agents whose controls publishers are connected, ascending.
+    pub fn connected_agents(&self) -> Vec<RobotId> {
+        let mut ids = Vec::new();
+        self.controls_service
+            .dynamic_config()
+            .list_publishers(|details| {
+                let id = details
+                    .publisher_name
+                    .as_str()
+                    .strip_prefix(AGENT_PORT_PREFIX);
+                if let Some(id) = id.and_then(|id| id.parse().ok()) {
+                    ids.push(id);
+                }
+                CallbackProgression::Continue
+            });
+        ids.sort_unstable();
+        ids
+    }
+
+    /// Publishes `loc` as tick `loc.tick` with `flags` (e.g. [`TickHeader::FLAG_STOP`]) and wakes
+    /// every agent. `loc` must hold one entry per robot.
+    pub fn publish_tick(&self, loc: &Localization, flags: u32) -> Result<(), IceoryxError> {
+        for got in [loc.positions.len(), loc.stopped.len()] {
+            if got != self.robots {
+                return Err(IceoryxError::BodyCount {
+                    expected: self.robots,
+                    got,
+                });
+            }
+        }
+        let name = &self.names.localization;
+        let mut sample = self
+            .localization
+            .loan_slice_uninit(self.robots)
+            .map_err(|e| IceoryxError::send(name, e))?;
+        *sample.user_header_mut() = TickHeader {
+            tick: loc.tick,
+            robots: self.robots as u32,
+            flags,
+        };
+        sample
+            .write_from_fn(|i| BodyState {
+                position: loc.positions[i],
+                stopped: loc.stopped[i] as u8,
+                reserved: [0; 7],
+            })
+            .send()
+            .map_err(|e| IceoryxError::send(name, e))?;
+        self.tick
+            .notify()
+            .map_err(|e| IceoryxError::send(&self.names.tick, e))?;
+        Ok(())
+    }
+
+    /// Lockstep: gathers the answers to `tick` into `answers` (cleared first; indexed by robot)
+    /// until every robot with `awaited[id]` answered or `deadline` passed, blocking on the reply
+    /// event in between.
+    pub fn collect(
+        &mut self,
+        tick: u64,
+        awaited: &[bool],
+        deadline: Instant,
+        answers: &mut [Option<ControlMsg>],
+    ) -> Result<Collected, IceoryxError> {
+        answers.fill(None);
+        let robots = self.robots.min(awaited.len()).min(answers.len());
+        let expected = awaited[..robots].iter().filter(|&&a| a).count();
+        let mut collected = Collected::default();
+        loop {
+            let (stored, dropped) = self.drain(|msg| {
+                let id = msg.sender as usize;
+                if msg.tick != tick || id >= robots || !awaited[id] || answers[id].is_some() {
+                    return false;
+                }
+                answers[id] = Some(msg);
+                true
+            })?;
+            collected.answered += stored;
+            collected.dropped += dropped;
+            let now = Instant::now();
+            if collected.answered >= expected || now >= deadline {
+                break;
+            }
+            wait(&self.names.reply, &self.reply, deadline - now)?;
+        }
+        collected.late = (0..robots)
+            .filter(|&id| awaited[id] && answers[id].is_none())
+            .map(|id| id as RobotId)
+            .collect();
+        Ok(collected)
+    }
+
+    /// Realtime: drains what arrived without waiting and keeps, per robot, the newest answer in
+    /// `answers` (indexed by robot; an answer replaces the stored one when its tick is not older).
+    pub fn collect_available(
+        &mut self,
+        answers: &mut [Option<ControlMsg>],
+    ) -> Result<Drained, IceoryxError> {
+        let robots = self.robots.min(answers.len());
+        let (stored, dropped) = self.drain(|msg| {
+            let id = msg.sender as usize;
+            if id >= robots || answers[id].is_some_and(|old| old.tick > msg.tick) {
+                return false;
+            }
+            answers[id] = Some(msg);
+            true
+        })?;
+        Ok(Drained { stored, dropped })
+    }
+
+    /// Receives every pending reply and offers it to `accept`; counts (accepted, refused).
+    fn drain(
+        &self,
+        mut accept: impl FnMut(ControlMsg) -> bool,
+    ) -> Result<(usize, usize), IceoryxError> {
+        let (mut accepted, mut refused) = (0, 0);
+        while let Some(sample) = self
+            .controls
+            .receive()
+            .map_err(|e| IceoryxError::receive(&self.names.controls, e))?
+        {
+            if accept(*sample.payload()) {
+                accepted += 1;
+            } else {
+                refused += 1;
+            }
+        }
+        Ok((accepted, refused))
+    }
+}
+
+/// One robot's end of the tick channel.
+pub struct AgentPorts {
+    names: Names,
+    localization: Subscriber<ipc::Service, [BodyState], TickHeader>,
+    tick: Listener<ipc::Service>,
+    controls: Publisher<ipc::Service, ControlMsg, ()>,
+    reply: Notifier<ipc::Service>,
+    last_tick: Option<u64>,
+}
+
+impl AgentPorts {
+    /// Robot `me`'s ports for a run of `robots` robots. The controls publisher is created last and
+    /// announced on the reply event, so that [`WorldPorts::wait_for_agents`] sees a robot only
+    /// when it can receive ticks.
+    pub fn new(
+        node: &Node<ipc::Service>,
+        ns: &RunNamespace,
+        me: RobotId,
+        robots: usize,
+    ) -> Result<Self, IceoryxError> {
+        let services = ClockServices::open(node, ns, robots)?;
+        let names = services.names;
+        let localization = services
+            .localization
+            .subscriber_builder()
+            .buffer_size(1)
+            .create()
+            .map_err(|e| IceoryxError::port(&names.localization, "subscriber", e))?;
+        let tick = listener(&names.tick, &services.tick)?;
+        let reply = notifier(&names.reply, &services.reply)?;
+        let port_name = PortName::new(&format!("{AGENT_PORT_PREFIX}{me}"))
+            .map_err(|e| IceoryxError::port(&names.controls, "publisher", e))?;
+        let controls = services
+            .controls
+            .publisher_builder()
+            .name(&port_name)
+            .create()
+            .map_err(|e| IceoryxError::port(&names.controls, "publisher", e))?;
+        reply
+            .notify()
+            .map_err(|e| IceoryxError::send(&names.reply, e))?;
+        Ok(AgentPorts {
+            names,
+            localization,
+            tick,
+            controls,
+            reply,
+            last_tick: None,
+        })
+    }
+
+    /// Blocks until a tick newer than the last one returned arrives, the world stops the run, or
+    /// `timeout` passes. On a tick or a stop, `loc` holds the newest localization.
+    pub fn wait_tick(
+        &mut self,
+        loc: &mut Localization,
+        timeout: Duration,
+    ) -> Result<TickWait, IceoryxError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(outcome) = self.read_newest(loc)? {
+                return Ok(outcome);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(TickWait::TimedOut);
+            }
+            wait(&self.names.tick, &self.tick, deadline - now)?;
+        }
+    }
+
+    /// Drains the localization and fills `loc` from the newest sample if it is a new tick or a
+    /// stop.
+    fn read_newest(&mut self, loc: &mut Localization) -> Result<Option<TickWait>, IceoryxError> {
+        let mut newest = None;
+        while let Some(sample) = self
+            .localization
+            .receive()
+            .map_err(|e| IceoryxError::receive(&self.names.localization, e))?
+        {
+            newest = Some(sample);
+        }
+        let Some(sample) = newest else {
+            return Ok(None);
+        };
+        let header = *sample.user_header();
+        let stop = header.flags & TickHeader::FLAG_STOP != 0;
+        if !stop && self.last_tick.is_some_and(|last| header.tick <= last) {
+            return Ok(None);
+        }
+        self.last_tick = Some(header.tick);
+        let bodies = sample.payload();
+        loc.tick = header.tick;
+        loc.positions.clear();
+        loc.positions.extend(bodies.iter().map(|b| b.position));
+        loc.stopped.clear();
+        loc.stopped.extend(bodies.iter().map(|b| b.stopped != 0));
+        Ok(Some(if stop {
+            TickWait::Stop
+        } else {
+            TickWait::Tick(header)
+        }))
+    }
+
+    /// Sends `msg` to the world and wakes it.
+    pub fn reply(&self, msg: &ControlMsg) -> Result<(), IceoryxError> {
+        let name = &self.names.controls;
+        let sample = self
+            .controls
+            .loan_uninit()
+            .map_err(|e| IceoryxError::send(name, e))?;
+        sample
+            .write_payload(*msg)
+            .send()
+            .map_err(|e| IceoryxError::send(name, e))?;
+        self.reply
+            .notify()
+            .map_err(|e| IceoryxError::send(&self.names.reply, e))?;
+        Ok(())
+    }
+}

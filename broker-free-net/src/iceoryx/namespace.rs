@@ -1,0 +1,267 @@
+//! One run's isolated iceoryx2 instance.
+//!
+//! Every file iceoryx2 creates starts with the config's `global.prefix`; a run gets the prefix
+//! `corral_<run>.` so that two runs with different names never see each other's services. The
+//! `.` cannot occur in a run name, so no run's prefix is the beginning of another's
+//! (`corral_a.` vs `corral_a_b.`), and [`RunNamespace::remove_leftovers`] of one run never touches
+//! another run's files.
+//!
+//! iceoryx2 by default scans all nodes for dead ones whenever a node is created or dropped or a
+//! service is opened, which makes the start of N processes cost O(N²). A namespace turns those
+//! scans off; the launcher runs [`RunNamespace::cleanup_dead_nodes`] once instead, and
+//! [`RunNamespace::remove_leftovers`] after the run (iceoryx2 leaves one `global_mgmt` file per
+//! prefix behind even after a clean exit).
+
+use std::io;
+use std::path::{Path, PathBuf};
+
+use iceoryx2::config::Config;
+use iceoryx2::prelude::{
+    CallbackProgression, FileName, Node, NodeBuilder, NodeName, NodeState, SemanticString,
+    ServiceName, SignalHandlingMode, ipc,
+};
+
+use super::IceoryxError;
+
+/// Where POSIX shared memory objects appear as files on Linux.
+const SHM_DIR: &str = "/dev/shm";
+
+/// The longest accepted run name.
+pub const MAX_RUN_NAME_LEN: usize = 24;
+
+/// One run's iceoryx2 instance: the config every node of the run uses, and the clean-up of the
+/// run's files.
+#[derive(Debug, Clone)]
+pub struct RunNamespace {
+    run: String,
+    prefix: String,
+    config: Config,
+}
+
+impl RunNamespace {
+    /// The namespace of run `run`: 1 to [`MAX_RUN_NAME_LEN`] characters of `[a-z0-9_-]`. Pass a
+    /// name unique on this machine (for instance with the launcher's process id in it).
+    pub fn new(run: &str) -> Result<Self, IceoryxError> {
+        let invalid = |reason| IceoryxError::InvalidRunName {
+            name: run.to_string(),
+            reason,
+        };
+        if run.is_empty() {
+            return Err(invalid("empty"));
+        }
+        if run.len() > MAX_RUN_NAME_LEN {
+            return Err(invalid("longer than 24 characters"));
+        }
+        if !run
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-')
+        {
+            return Err(invalid("only a-z, 0-9, '_' and '-' are allowed"));
+        }
+        let prefix = format!("corral_{run}.");
+        let mut config = Config::default();
+        config.global.prefix = FileName::new(prefix.as_bytes())
+            .map_err(|_| invalid("not a valid iceoryx2 file name prefix"))?;
+        config.global.node.cleanup_dead_nodes_on_creation = false;
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
+        config.global.service.cleanup_dead_nodes_on_open = false;
+        Ok(RunNamespace {
+            run: run.to_string(),
+            prefix,
+            config,
+        })
+    }
+
+    /// The run's name.
+    pub fn run(&self) -> &str {
+        &self.run
+    }
+
+    /// The prefix of every file of this run, `corral_<run>.`.
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    /// The iceoryx2 config every node of this run must use.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// A node of this run named `name` (for instance `agent-7` or `world`). Signals keep their
+    /// default action: a killed process leaves its files to [`RunNamespace::cleanup_dead_nodes`].
+    pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, IceoryxError> {
+        let node_name = NodeName::new(name).map_err(|e| IceoryxError::InvalidName {
+            kind: "node",
+            name: name.to_string(),
+            reason: e.to_string(),
+        })?;
+        NodeBuilder::new()
+            .name(&node_name)
+            .config(&self.config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| IceoryxError::NodeCreation {
+                node: name.to_string(),
+                reason: e.to_string(),
+            })
+    }
+
+    /// The service name `corral/<run>/<parts joined by '/'>`, e.g. `["peer", "7"]`.
+    pub fn service_name(&self, parts: &[&str]) -> Result<ServiceName, IceoryxError> {
+        let name = format!("corral/{}/{}", self.run, parts.join("/"));
+        ServiceName::new(&name).map_err(|e| IceoryxError::InvalidName {
+            kind: "service",
+            name,
+            reason: e.to_string(),
+        })
+    }
+
+    /// Removes the resources of every dead node of this run (a process that was killed without
+    /// cleaning up). Returns how many dead nodes were removed.
+    pub fn cleanup_dead_nodes(&self) -> usize {
+        let mut removed = 0;
+        // A failed listing removes nothing, which the count reports.
+        let _ = Node::<ipc::Service>::list(&self.config, |state| {
+            if let NodeState::Dead(view) = state
+                && view.try_remove_stale_resources().is_ok()
+            {
+                removed += 1;
+            }
+            CallbackProgression::Continue
+        });
+        removed
+    }
+
+    /// Deletes every file of this run in `/dev/shm` and under iceoryx2's root directory
+    /// (`/tmp/iceoryx2/` by default), and the directories that held them once they are empty.
+    /// Call it after every process of the run has ended. Returns how many entries it removed.
+    pub fn remove_leftovers(&self) -> io::Result<usize> {
+        let mut removed = 0;
+        for root in self.roots() {
+            removed += self.sweep(&root, 0, &mut remove)?.removed;
+        }
+        Ok(removed)
+    }
+
+    /// Every file of this run that still exists in `/dev/shm` or under iceoryx2's root directory.
+    pub fn leftover_files(&self) -> Vec<PathBuf> {
+        let mut found = Vec::new();
+        for root in self.roots() {
+            // An unreadable directory has no files to report.
+            let _ = self.sweep(&root, 0, &mut |path, is_dir| {
+                if !is_dir {
+                    found.push(path.to_path_buf());
+                }
+                Ok(false)
+            });
+        }
+        found
+    }
+
+    fn roots(&self) -> [PathBuf; 2] {
+        [
+            PathBuf::from(SHM_DIR),
+            PathBuf::from(self.config.global.root_path().as_str()),
+        ]
+    }
+
+    /// Walks `dir`, at `depth` below a root, without following links, and calls
+    /// `visit(path, is_dir)` for every file whose name starts with the prefix and for every
+    /// directory below the top level that held such a file and is now empty (a node's directory;
+    /// shared directories such as `services/` stay). `visit` returns whether it removed the entry.
+    fn sweep(
+        &self,
+        dir: &Path,
+        depth: usize,
+        visit: &mut dyn FnMut(&Path, bool) -> io::Result<bool>,
+    ) -> io::Result<Swept> {
+        let entries = match std::fs::read_dir(dir) {
+            Ok(entries) => entries,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Swept::default()),
+            Err(e) => return Err(e),
+        };
+        let mut swept = Swept::default();
+        for entry in entries {
+            let entry = entry?;
+            let path = entry.path();
+            if entry.file_type()?.is_dir() {
+                let inner = self.sweep(&path, depth + 1, visit)?;
+                swept.removed += inner.removed;
+                if inner.own && depth >= 1 && is_empty_dir(&path) && visit(&path, true)? {
+                    swept.removed += 1;
+                }
+            } else if entry
+                .file_name()
+                .to_string_lossy()
+                .starts_with(&self.prefix)
+            {
+                swept.own = true;
+                if visit(&path, false)? {
+                    swept.removed += 1;
+                }
+            }
+        }
+        Ok(swept)
+    }
+}
+
+/// What `RunNamespace::sweep` found in one directory.
+#[derive(Default)]
+struct Swept {
+    /// The directory held a file of this run.
+    own: bool,
+    /// Entries removed in and below it.
+    removed: usize,
+}
+
+fn remove(path: &Path, is_dir: bool) -> io::Result<bool> {
+    let result = if is_dir {
+        std::fs::remove_dir(path)
+    } else {
+        std::fs::remove_file(path)
+    };
+    match result {
+        Ok(()) => Ok(true),
+        // Removed meanwhile by iceoryx2 itself, or (a directory) refilled: nothing to do.
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(false),
+        Err(_) if is_dir => Ok(false),
+        Err(e) => Err(e),
+    }
+}
+
+fn is_empty_dir(path: &Path) -> bool {
+    std::fs::read_dir(path)
+        .map(|mut entries| entries.next().is_none())
+        .unwrap_or(false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_names_are_checked() {
+        assert!(RunNamespace::new("run-1_a").is_ok());
+        assert!(RunNamespace::new("a".repeat(24).as_str()).is_ok());
+        for bad in ["", "Run", "a.b", "a/b", "a b", "ä", &"a".repeat(25)] {
+            assert!(
+                matches!(
+                    RunNamespace::new(bad),
+                    Err(IceoryxError::InvalidRunName { .. })
+                ),
+                "{bad:?} was accepted"
+            );
+        }
+    }
+
+    #[test]
+    fn no_prefix_begins_another() {
+        let a = RunNamespace::new("a").unwrap();
+        let ab = RunNamespace::new("a_b").unwrap();
+        assert!(!ab.prefix().starts_with(a.prefix()));
+        assert_eq!(a.config().global.prefix.as_str(), "corral_a.");
+        assert!(!a.config().global.node.cleanup_dead_nodes_on_creation);
+        assert!(!a.config().global.node.cleanup_dead_nodes_on_destruction);
+        assert!(!a.config().global.service.cleanup_dead_nodes_on_open);
+    }
+}

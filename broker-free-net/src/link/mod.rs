@@ -1,0 +1,17 @@
+//! The link model, applied on the receiving side of every directed link (sender → receiver)
+//! before a robot sees a message: constant delay plus jitter, Bernoulli or Gilbert–Elliott loss.
+//!
+//! Time is counted in ticks of `dt` seconds. A message stamped at tick k is delivered at tick
+//! k + max(1, round(delay / dt)), so within a tick the order in which processes run never matters.
+//! Every random draw is counter-based ([`crate::seeded`]): a pure function of (run seed, purpose,
+//! sender, receiver, sent tick), so the same seed gives the same drops and delays in every back
+//! end and whatever the arrival order. Which links exist is the communication graph's business
+//! ([`crate::graph`]); this module decides the fate of packets that travel on an existing link.
+
+mod config;
+mod inbox;
+mod model;
+
+pub use config::{Jitter, LinkConfig, LinkConfigError, Loss};
+pub use inbox::{Delivered, Inbox, LinkCounters};
+pub use model::{Admission, LinkModel, UnknownSender};

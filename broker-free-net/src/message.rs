@@ -1,0 +1,350 @@
+//! The messages robots exchange, as plain `#[repr(C)]` data that a zero-copy transport can place
+//! in shared memory unchanged.
+//!
+//! Every tick each robot broadcasts one [`Packet`]: its [`StateMsg`] and, for a leader, its GRAPE
+//! message `M^i = (Π^i, σ^i, τ^i)` of Algorithm 1 as a [`GrapeHeader`] plus the partition slice.
+//! A receiver checks every field with [`StateMsg::check`] and [`GrapeMsg::check`] before use;
+//! what fails is counted and dropped, never trusted.
+
+use std::sync::Arc;
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// A robot's id: targets `0..p`, then leaders, then followers (the paper's indexing).
+pub type RobotId = u32;
+
+/// What a robot does in the team.
+#[repr(u8)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// A target (an explorer in the rescue mission): the leaders of its cluster track it.
+    Target = 0,
+    /// A leader (a rescuer): clusters with GRAPE and keeps a formation around its target.
+    Leader = 1,
+    /// A follower (a lost robot): is contained in the convex hull of its cluster's leaders.
+    Follower = 2,
+}
+
+impl Role {
+    /// The role encoded as `code`, if any.
+    pub fn from_code(code: u8) -> Option<Role> {
+        match code {
+            0 => Some(Role::Target),
+            1 => Some(Role::Leader),
+            2 => Some(Role::Follower),
+            _ => None,
+        }
+    }
+
+    /// The role's lower-case name, as used in scenarios and traces.
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Target => "target",
+            Role::Leader => "leader",
+            Role::Follower => "follower",
+        }
+    }
+}
+
+/// "No cluster": the value of [`StateMsg::cluster`] for a robot outside every cluster.
+pub const NO_CLUSTER: i32 = -1;
+
+/// A robot's state broadcast, sent every tick.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+pub struct StateMsg {
+    /// The sender's id.
+    pub sender: RobotId,
+    /// The sender's [`Role`] as its `u8` code.
+    pub role: u8,
+    /// Bit flags, see [`StateMsg::FLAG_ACTIVE`].
+    pub flags: u8,
+    /// Padding, always zero.
+    pub reserved: [u8; 2],
+    /// The target index of the sender's cluster, or [`NO_CLUSTER`].
+    pub cluster: i32,
+    /// The tick at which the message was sent.
+    pub tick: u64,
+    /// The sender's position x_i (m).
+    pub position: [f64; 2],
+    /// A leader's formation offset h_i (m); zero for other roles. Receivers use x_j − h_j (eq. 15).
+    pub offset: [f64; 2],
+}
+
+impl StateMsg {
+    /// Set when the sender takes part in the protocol (a follower: it has been contacted).
+    pub const FLAG_ACTIVE: u8 = 1;
+
+    /// The sender's role, if its code is valid.
+    pub fn role(&self) -> Option<Role> {
+        Role::from_code(self.role)
+    }
+
+    /// Checks a received message against a run of `robots` robots and `targets` targets.
+    pub fn check(&self, robots: usize, targets: usize) -> Result<(), Malformed> {
+        if self.sender as usize >= robots {
+            return Err(Malformed::SenderOutOfRange(self.sender));
+        }
+        if self.role().is_none() {
+            return Err(Malformed::UnknownRole(self.role));
+        }
+        if self.cluster != NO_CLUSTER && !(0..targets as i64).contains(&(self.cluster as i64)) {
+            return Err(Malformed::ClusterOutOfRange(self.cluster));
+        }
+        if !self
+            .position
+            .iter()
+            .chain(&self.offset)
+            .all(|v| v.is_finite())
+        {
+            return Err(Malformed::NonFinite);
+        }
+        Ok(())
+    }
+}
+
+/// The fixed part of a leader's GRAPE message (Algorithm 1, line 9): sender, σ^i, τ^i.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+pub struct GrapeHeader {
+    /// The sender's id.
+    pub sender: RobotId,
+    /// σ^i: how many times the partition evolved (the evolution count).
+    pub evolution: u32,
+    /// τ^i: the random stamp in [0, 1] drawn at the last evolution.
+    pub stamp: f64,
+    /// The tick at which the message was sent.
+    pub tick: u64,
+}
+
+/// A leader's GRAPE message: the header, the partition Π^i (one target index per leader slot)
+/// and, every few ticks, the sender's liveness ages that let leaders notice a silent peer
+/// several hops away (Remark 7) without mistaking a topology switch for a death.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GrapeMsg {
+    /// σ^i, τ^i and the sender.
+    pub header: GrapeHeader,
+    /// Π^i as one entry per leader slot: a target index or `u16::MAX` for none. Shared, so a
+    /// broadcast to many receivers in one process does not copy it.
+    pub partition: Arc<[u16]>,
+    /// Per leader slot, how many ticks before `header.tick` the sender last knew that leader
+    /// alive (`u16::MAX`: never, or longer ago than that).
+    pub liveness: Option<Arc<[u16]>>,
+}
+
+/// "Not known alive": the liveness age of a leader never heard of.
+pub const AGE_UNKNOWN: u16 = u16::MAX;
+
+impl GrapeMsg {
+    /// Checks a received message for a run with `leaders` leader slots and `targets` targets.
+    pub fn check(&self, robots: usize, leaders: usize, targets: usize) -> Result<(), Malformed> {
+        if self.header.sender as usize >= robots {
+            return Err(Malformed::SenderOutOfRange(self.header.sender));
+        }
+        if !(0.0..=1.0).contains(&self.header.stamp) {
+            return Err(Malformed::NonFinite);
+        }
+        if self.partition.len() != leaders {
+            return Err(Malformed::PartitionLength {
+                expected: leaders,
+                got: self.partition.len(),
+            });
+        }
+        if let Some(ages) = self.liveness.as_ref().filter(|a| a.len() != leaders) {
+            return Err(Malformed::PartitionLength {
+                expected: leaders,
+                got: ages.len(),
+            });
+        }
+        if let Some(bad) = self
+            .partition
+            .iter()
+            .find(|&&k| k != u16::MAX && k as usize >= targets)
+        {
+            return Err(Malformed::ClusterOutOfRange(*bad as i32));
+        }
+        Ok(())
+    }
+}
+
+/// What one robot broadcasts in one tick.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Packet {
+    /// The sender's state.
+    pub state: StateMsg,
+    /// A leader's GRAPE message.
+    pub grape: Option<GrapeMsg>,
+}
+
+/// A robot's answer to the world for one tick: its control input and its diagnostics.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+pub struct ControlMsg {
+    /// The sender's id.
+    pub sender: RobotId,
+    /// The sender's [`Role`] code.
+    pub role: u8,
+    /// [`StateMsg::FLAG_ACTIVE`] and [`ControlMsg::FLAG_DETECTING`].
+    pub flags: u8,
+    /// Padding, always zero.
+    pub reserved: [u8; 2],
+    /// The tick this control answers.
+    pub tick: u64,
+    /// The control input u_i, already saturated by the agent (m/s).
+    pub control: [f64; 2],
+    /// ξ_i (eq. 15) for a leader, ς_i (eq. 23) for a follower, zero for a target.
+    pub error: [f64; 2],
+    /// The adaptive coupling gain c_i (eq. 18) or ĉ_i (eq. 24).
+    pub coupling: f64,
+    /// The target index of the robot's cluster, or [`NO_CLUSTER`].
+    pub cluster: i32,
+    /// A leader's evolution count σ^i.
+    pub evolution: u32,
+    /// A leader's stamp τ^i.
+    pub stamp: f64,
+    /// A leader's formation offset h_i (m).
+    pub offset: [f64; 2],
+    /// Link-model counts of packets to this robot so far: offered, delivered, dropped.
+    pub link_counts: [u64; 3],
+    /// Packets this robot refused so far: malformed, from the future, no link at send time.
+    pub reject_counts: [u64; 3],
+}
+
+impl ControlMsg {
+    /// Set by a target that senses a follower within its sensing radius.
+    pub const FLAG_DETECTING: u8 = 2;
+
+    /// A zero control from `sender` for `tick`: what a robot that has nothing to do answers.
+    pub fn idle(sender: RobotId, role: Role, tick: u64) -> ControlMsg {
+        ControlMsg {
+            sender,
+            role: role as u8,
+            flags: 0,
+            reserved: [0; 2],
+            tick,
+            control: [0.0; 2],
+            error: [0.0; 2],
+            coupling: 0.0,
+            cluster: NO_CLUSTER,
+            evolution: 0,
+            stamp: 0.0,
+            offset: [0.0; 2],
+            link_counts: [0; 3],
+            reject_counts: [0; 3],
+        }
+    }
+}
+
+/// Why a received message was rejected.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum Malformed {
+    /// The sender id is not a robot of this run.
+    #[error("sender id {0} is not a robot of this run")]
+    SenderOutOfRange(RobotId),
+    /// The role code is not a [`Role`].
+    #[error("unknown role code {0}")]
+    UnknownRole(u8),
+    /// A cluster index is not a target of this run.
+    #[error("cluster {0} is not a target of this run")]
+    ClusterOutOfRange(i32),
+    /// A position, offset or stamp is NaN, infinite or out of its range.
+    #[error("a number is NaN, infinite or out of range")]
+    NonFinite,
+    /// The partition or the liveness ages do not have one entry per leader slot.
+    #[error("partition has {got} entries, expected {expected}")]
+    PartitionLength {
+        /// Leader slots of the run.
+        expected: usize,
+        /// Entries received.
+        got: usize,
+    },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state() -> StateMsg {
+        StateMsg {
+            sender: 3,
+            role: Role::Leader as u8,
+            flags: 0,
+            reserved: [0; 2],
+            cluster: 1,
+            tick: 7,
+            position: [1.0, 2.0],
+            offset: [0.0, 0.5],
+        }
+    }
+
+    #[test]
+    fn malformed_states_are_named() {
+        assert_eq!(state().check(5, 2), Ok(()));
+        let s = StateMsg {
+            sender: 5,
+            ..state()
+        };
+        assert_eq!(s.check(5, 2), Err(Malformed::SenderOutOfRange(5)));
+        let s = StateMsg {
+            position: [f64::NAN, 0.0],
+            ..state()
+        };
+        assert_eq!(s.check(5, 2), Err(Malformed::NonFinite));
+        let s = StateMsg {
+            cluster: 2,
+            ..state()
+        };
+        assert_eq!(s.check(5, 2), Err(Malformed::ClusterOutOfRange(2)));
+        let s = StateMsg { role: 9, ..state() };
+        assert_eq!(s.check(5, 2), Err(Malformed::UnknownRole(9)));
+    }
+
+    #[test]
+    fn malformed_grape_messages_are_named() {
+        let header = GrapeHeader {
+            sender: 1,
+            evolution: 2,
+            stamp: 0.5,
+            tick: 3,
+        };
+        let msg = |partition: Vec<u16>| GrapeMsg {
+            header,
+            partition: Arc::from(partition),
+            liveness: None,
+        };
+        let ok = msg(vec![0u16, 1, u16::MAX]);
+        assert_eq!(ok.check(5, 3, 2), Ok(()));
+        let short = msg(vec![0u16]);
+        assert_eq!(
+            short.check(5, 3, 2),
+            Err(Malformed::PartitionLength {
+                expected: 3,
+                got: 1
+            })
+        );
+        let ages = GrapeMsg {
+            liveness: Some(Arc::from(vec![0u16; 2])),
+            ..ok.clone()
+        };
+        assert_eq!(
+            ages.check(5, 3, 2),
+            Err(Malformed::PartitionLength {
+                expected: 3,
+                got: 2
+            })
+        );
+        let wrong = msg(vec![0u16, 2, 0]);
+        assert_eq!(wrong.check(5, 3, 2), Err(Malformed::ClusterOutOfRange(2)));
+        let nan = GrapeMsg {
+            header: GrapeHeader {
+                stamp: f64::NAN,
+                ..header
+            },
+            ..ok
+        };
+        assert_eq!(nan.check(5, 3, 2), Err(Malformed::NonFinite));
+    }
+}

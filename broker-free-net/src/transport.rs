@@ -1,0 +1,168 @@
+//! How packets travel between robots, behind one trait, so the agent's per-tick code never knows
+//! which back end carries them.
+//!
+//! | back end | where | used by |
+//! | --- | --- | --- |
+//! | [`MemoryNetwork`] | one process, shared queues | the in-process reference, unit tests |
+//!
+//! A transport only moves bytes. Delay, loss and topology are the receiver's link model
+//! ([`crate::link`]), applied after [`Transport::receive`].
+
+use std::cell::RefCell;
+use std::rc::Rc;
+
+use crate::message::{Packet, RobotId};
+
+/// One robot's end of the network.
+pub trait Transport {
+    /// What can go wrong in this back end.
+    type Error: std::error::Error + Send + Sync + 'static;
+
+    /// Sends `packet` to every robot subscribed to this one.
+    fn publish(&mut self, packet: &Packet) -> Result<(), Self::Error>;
+
+    /// Hands every packet that arrived since the last call to `sink`, in arrival order.
+    fn receive(&mut self, sink: &mut dyn FnMut(Packet)) -> Result<(), Self::Error>;
+
+    /// Starts hearing `peer` (no effect if already subscribed).
+    fn subscribe(&mut self, peer: RobotId) -> Result<(), Self::Error>;
+
+    /// Stops hearing `peer` (no effect if not subscribed).
+    fn unsubscribe(&mut self, peer: RobotId) -> Result<(), Self::Error>;
+}
+
+/// The in-memory back end: per-subscriber queues shared by all endpoints of one process.
+#[derive(Clone, Default)]
+pub struct MemoryNetwork {
+    inner: Rc<RefCell<MemoryQueues>>,
+}
+
+#[derive(Default)]
+struct MemoryQueues {
+    /// `subscribers[p]`: who hears publisher `p`.
+    subscribers: Vec<Vec<RobotId>>,
+    /// `queues[s]`: packets waiting for subscriber `s`.
+    queues: Vec<Vec<Packet>>,
+}
+
+impl MemoryNetwork {
+    /// A network for robots `0..robots`, with no subscriptions yet.
+    pub fn new(robots: usize) -> Self {
+        let queues = MemoryQueues {
+            subscribers: vec![Vec::new(); robots],
+            queues: vec![Vec::new(); robots],
+        };
+        MemoryNetwork {
+            inner: Rc::new(RefCell::new(queues)),
+        }
+    }
+
+    /// The endpoint of robot `id`, subscribed to nobody yet.
+    pub fn endpoint(&self, id: RobotId) -> MemoryEndpoint {
+        MemoryEndpoint {
+            id,
+            network: self.clone(),
+        }
+    }
+}
+
+/// One robot's endpoint of a [`MemoryNetwork`].
+pub struct MemoryEndpoint {
+    id: RobotId,
+    network: MemoryNetwork,
+}
+
+/// The in-memory back end cannot fail.
+#[derive(Debug, thiserror::Error)]
+#[error("in-memory transport error")]
+pub enum MemoryError {}
+
+impl Transport for MemoryEndpoint {
+    type Error = MemoryError;
+
+    fn publish(&mut self, packet: &Packet) -> Result<(), MemoryError> {
+        let mut q = self.network.inner.borrow_mut();
+        let MemoryQueues {
+            subscribers,
+            queues,
+        } = &mut *q;
+        if let Some(list) = subscribers.get(self.id as usize) {
+            for &s in list {
+                queues[s as usize].push(packet.clone());
+            }
+        }
+        Ok(())
+    }
+
+    fn receive(&mut self, sink: &mut dyn FnMut(Packet)) -> Result<(), MemoryError> {
+        let taken = {
+            let mut q = self.network.inner.borrow_mut();
+            q.queues
+                .get_mut(self.id as usize)
+                .map(std::mem::take)
+                .unwrap_or_default()
+        };
+        taken.into_iter().for_each(sink);
+        Ok(())
+    }
+
+    fn subscribe(&mut self, peer: RobotId) -> Result<(), MemoryError> {
+        let mut q = self.network.inner.borrow_mut();
+        if let Some(list) = q.subscribers.get_mut(peer as usize)
+            && !list.contains(&self.id)
+        {
+            list.push(self.id);
+        }
+        Ok(())
+    }
+
+    fn unsubscribe(&mut self, peer: RobotId) -> Result<(), MemoryError> {
+        let mut q = self.network.inner.borrow_mut();
+        if let Some(list) = q.subscribers.get_mut(peer as usize) {
+            list.retain(|&s| s != self.id);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::message::{Role, StateMsg};
+
+    fn packet(sender: RobotId) -> Packet {
+        let state = StateMsg {
+            sender,
+            role: Role::Leader as u8,
+            flags: 0,
+            reserved: [0; 2],
+            cluster: -1,
+            tick: 0,
+            position: [0.0; 2],
+            offset: [0.0; 2],
+        };
+        Packet { state, grape: None }
+    }
+
+    #[test]
+    fn only_subscribers_receive() {
+        let net = MemoryNetwork::new(3);
+        let mut a = net.endpoint(0);
+        let mut b = net.endpoint(1);
+        let mut c = net.endpoint(2);
+        b.subscribe(0).unwrap();
+        c.subscribe(1).unwrap();
+        a.publish(&packet(0)).unwrap();
+        let mut got_b = Vec::new();
+        b.receive(&mut |p| got_b.push(p.state.sender)).unwrap();
+        let mut got_c = Vec::new();
+        c.receive(&mut |p| got_c.push(p.state.sender)).unwrap();
+        assert_eq!(got_b, vec![0]);
+        assert!(got_c.is_empty());
+        b.unsubscribe(0).unwrap();
+        a.publish(&packet(0)).unwrap();
+        got_b.clear();
+        b.receive(&mut |p| got_b.push(p.state.sender)).unwrap();
+        assert!(got_b.is_empty());
+    }
+}

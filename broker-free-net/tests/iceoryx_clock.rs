@@ -1,0 +1,221 @@
+//! The lockstep clock over iceoryx2: a world and three agent threads run 100 ticks, every answer
+//! belongs to its tick, a silent agent is reported late exactly at the deadline, and the stop flag
+//! ends the agents.
+
+mod iceoryx_common;
+
+use std::time::{Duration, Instant};
+
+use broker_free_net::iceoryx::RunNamespace;
+use broker_free_net::iceoryx::clock::{AgentPorts, TickHeader, TickWait, WorldPorts};
+use broker_free_net::localization::Localization;
+use broker_free_net::message::{ControlMsg, RobotId, Role};
+use iceoryx_common::TestRun;
+
+const AGENTS: usize = 3;
+const TICKS: u64 = 100;
+/// At this tick agent 2 answers for the previous tick instead: a stale reply, so it is late.
+const SILENT_TICK: u64 = TICKS;
+/// A generous bound for one lockstep tick on a loaded 2-core machine; only a broken wake-up
+/// reaches it.
+const TICK_DEADLINE: Duration = Duration::from_secs(5);
+/// How long the world waits for the silent agent; long enough that agent 2 reads the silent
+/// tick before the next one replaces it, even on a loaded machine.
+const SHORT_DEADLINE: Duration = Duration::from_millis(200);
+
+/// The world's localization for `tick`: body i at (tick, i); every third body stopped at odd ticks.
+fn localization(tick: u64) -> Localization {
+    Localization {
+        tick,
+        positions: (0..AGENTS).map(|i| [tick as f64, i as f64]).collect(),
+        stopped: (0..AGENTS).map(|i| tick % 2 == 1 && i % 3 == 0).collect(),
+    }
+}
+
+fn answer(me: RobotId, tick: u64) -> ControlMsg {
+    ControlMsg {
+        control: [tick as f64, me as f64],
+        ..ControlMsg::idle(me, Role::Follower, tick)
+    }
+}
+
+/// An agent: answers every tick until the stop flag; returns the ticks it saw.
+fn agent(ns: RunNamespace, me: RobotId) -> Result<Vec<u64>, String> {
+    let node = ns.node(&format!("agent-{me}")).map_err(|e| e.to_string())?;
+    let mut ports = AgentPorts::new(&node, &ns, me, AGENTS).map_err(|e| e.to_string())?;
+    let mut loc = Localization::default();
+    let mut seen = Vec::new();
+    loop {
+        match ports
+            .wait_tick(&mut loc, TICK_DEADLINE * 2)
+            .map_err(|e| e.to_string())?
+        {
+            TickWait::Tick(header) => {
+                if loc != localization(header.tick) || header.robots as usize != AGENTS {
+                    return Err(format!(
+                        "agent {me}: wrong localization {loc:?} for {header:?}"
+                    ));
+                }
+                seen.push(header.tick);
+                match (me, header.tick) {
+                    (2, SILENT_TICK) => ports.reply(&answer(me, SILENT_TICK - 1)),
+                    (_, t) => ports.reply(&answer(me, t)),
+                }
+                .map_err(|e| e.to_string())?;
+            }
+            TickWait::Stop => return Ok(seen),
+            TickWait::TimedOut => return Err(format!("agent {me}: no tick after {seen:?}")),
+        }
+    }
+}
+
+#[test]
+fn lockstep_ticks_reach_every_agent_and_back() {
+    let run = TestRun::new("clock");
+    let ns = &run.ns;
+    {
+        let start = Instant::now();
+        let node = ns.node("world").unwrap();
+        let mut world = WorldPorts::new(&node, ns, AGENTS).unwrap();
+        let agents: Vec<_> = (0..AGENTS as RobotId)
+            .map(|me| {
+                let ns = ns.clone();
+                std::thread::spawn(move || agent(ns, me))
+            })
+            .collect();
+        world
+            .wait_for_agents(AGENTS, Duration::from_secs(10))
+            .unwrap();
+        let startup = start.elapsed();
+        assert_eq!(world.connected_agents(), vec![0, 1, 2]);
+
+        let awaited = [true; AGENTS];
+        let mut answers = [None; AGENTS];
+        let ticking = Instant::now();
+        for tick in 0..TICKS {
+            world.publish_tick(&localization(tick), 0).unwrap();
+            let got = world
+                .collect(tick, &awaited, Instant::now() + TICK_DEADLINE, &mut answers)
+                .unwrap();
+            assert_eq!(
+                (got.answered, got.late.as_slice(), got.dropped),
+                (AGENTS, &[][..], 0),
+                "tick {tick}"
+            );
+            for (me, a) in answers.iter().enumerate() {
+                assert_eq!(*a, Some(answer(me as RobotId, tick)), "tick {tick}");
+            }
+        }
+        let per_tick = ticking.elapsed() / TICKS as u32;
+        println!(
+            "iceoryx2 clock, {AGENTS} agent threads: startup {startup:?}, {per_tick:?} per lockstep tick"
+        );
+
+        // Agent 2 answers the silent tick with a stale reply: it is late at the deadline, and
+        // its reply is dropped, by this collect or, if it came after the deadline, by the next
+        // (agent 2's later answer travels behind it, so the next collect sees it first).
+        let before = Instant::now();
+        world.publish_tick(&localization(SILENT_TICK), 0).unwrap();
+        let silent = world
+            .collect(SILENT_TICK, &awaited, before + SHORT_DEADLINE, &mut answers)
+            .unwrap();
+        let waited = before.elapsed();
+        assert_eq!((silent.answered, silent.late.as_slice()), (2, &[2][..]));
+        assert!(answers[2].is_none());
+        assert!(
+            waited >= SHORT_DEADLINE,
+            "returned after {waited:?}, before the deadline"
+        );
+        let tick = SILENT_TICK + 1;
+        world.publish_tick(&localization(tick), 0).unwrap();
+        let next = world
+            .collect(tick, &awaited, Instant::now() + TICK_DEADLINE, &mut answers)
+            .unwrap();
+        assert_eq!((next.answered, next.late.as_slice()), (AGENTS, &[][..]));
+        assert_eq!(silent.dropped + next.dropped, 1);
+
+        world
+            .publish_tick(&localization(tick + 1), TickHeader::FLAG_STOP)
+            .unwrap();
+        for (me, handle) in agents.into_iter().enumerate() {
+            let seen = handle.join().expect("agent thread").expect("agent ran");
+            assert_eq!(seen, (0..=tick).collect::<Vec<_>>(), "agent {me}");
+        }
+    }
+    run.finish();
+}
+
+#[test]
+fn a_world_without_agents_times_out() {
+    let run = TestRun::new("noagent");
+    let ns = &run.ns;
+    {
+        let node = ns.node("world").unwrap();
+        let mut world = WorldPorts::new(&node, ns, 2).unwrap();
+        let agent_node = ns.node("agent-1").unwrap();
+        let _one = AgentPorts::new(&agent_node, ns, 1, 2).unwrap();
+        assert!(world.wait_for_agents(1, Duration::ZERO).is_ok());
+        let before = Instant::now();
+        let err = world.wait_for_agents(2, SHORT_DEADLINE).unwrap_err();
+        assert!(before.elapsed() >= SHORT_DEADLINE);
+        assert!(err.to_string().contains("connected: [1]"), "{err}");
+        // A localization that does not cover the run is refused, not sent.
+        assert!(world.publish_tick(&localization(0), 0).is_err());
+    }
+    run.finish();
+}
+
+#[test]
+fn replies_are_filtered_by_tick_and_sender() {
+    let run = TestRun::new("filter");
+    let ns = &run.ns;
+    {
+        let node = ns.node("world").unwrap();
+        let mut world = WorldPorts::new(&node, ns, 2).unwrap();
+        let agent_node = ns.node("agent-1").unwrap();
+        let agent = AgentPorts::new(&agent_node, ns, 1, 2).unwrap();
+
+        // Lockstep: wrong tick, foreign sender and a repeat are dropped; the deadline has passed
+        // already, so collect only drains.
+        for msg in [answer(1, 6), answer(9, 7), answer(1, 7), answer(1, 7)] {
+            agent.reply(&msg).unwrap();
+        }
+        let mut answers = [None; 2];
+        let got = world
+            .collect(7, &[true, true], Instant::now(), &mut answers)
+            .unwrap();
+        assert_eq!(
+            got,
+            broker_free_net::iceoryx::clock::Collected {
+                answered: 1,
+                late: vec![0],
+                dropped: 3
+            }
+        );
+        assert_eq!(answers, [None, Some(answer(1, 7))]);
+
+        // A robot that is not awaited does not hold the tick up: collect returns as soon as
+        // every awaited robot answered, long before its deadline.
+        agent.reply(&answer(1, 8)).unwrap();
+        let before = Instant::now();
+        let deadline = before + Duration::from_secs(5);
+        let got = world
+            .collect(8, &[false, true], deadline, &mut answers)
+            .unwrap();
+        assert_eq!((got.answered, got.late.as_slice()), (1, &[][..]));
+        assert!(Instant::now() < deadline);
+
+        // Realtime: the newest answer per robot is kept, older ones and foreign senders dropped.
+        for msg in [answer(1, 5), answer(1, 3), answer(2, 5), answer(0, 4)] {
+            agent.reply(&msg).unwrap();
+        }
+        let mut latest = [None; 2];
+        let drained = world.collect_available(&mut latest).unwrap();
+        assert_eq!((drained.stored, drained.dropped), (2, 2));
+        assert_eq!(latest, [Some(answer(0, 4)), Some(answer(1, 5))]);
+        agent.reply(&answer(1, 6)).unwrap();
+        assert_eq!(world.collect_available(&mut latest).unwrap().stored, 1);
+        assert_eq!(latest[1], Some(answer(1, 6)));
+    }
+    run.finish();
+}

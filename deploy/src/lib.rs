@@ -1,0 +1,7 @@
+//! corral's launcher as a library: scenarios, runs, summaries, benchmarks. The `corral` binary
+//! only parses arguments and calls into these modules.
+
+pub mod reference;
+pub mod run;
+pub mod scenario;
+pub mod summary;

@@ -1,0 +1,52 @@
+//! One run of a scenario: lay it out, step the world until the duration is over, write
+//! `summary.json` and `trace.csv` into the output directory.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Context;
+use corral_world::simulation::Simulation;
+
+use crate::reference::InProcessTeam;
+use crate::scenario::RunPlan;
+use crate::summary::{RunInfo, Summary, summarize};
+
+/// Runs `plan` in-process (the reference) and writes its outputs into `out`.
+pub fn run_reference(plan: &RunPlan, out: &Path) -> anyhow::Result<Summary> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let obstacles = plan.scenario.world.validate()?;
+    let trace_path = out.join("trace.csv");
+    let trace = BufWriter::new(
+        File::create(&trace_path).with_context(|| format!("creating {}", trace_path.display()))?,
+    );
+    let mut sim = Simulation::new(
+        &plan.scenario.world,
+        obstacles,
+        &plan.bodies,
+        trace,
+        plan.scenario.run.trace_every,
+    )?;
+    let mut team = InProcessTeam::new(plan)?;
+    let started = Instant::now();
+    for _ in 0..plan.ticks {
+        sim.step(&mut team)?;
+    }
+    let info = RunInfo {
+        transport: "memory",
+        clock: "lockstep",
+        wall_time_s: started.elapsed().as_secs_f64(),
+    };
+    let summary = summarize(plan, &sim, info);
+    sim.finish()?;
+    write_summary(&summary, out)?;
+    Ok(summary)
+}
+
+/// Writes `summary.json` into `out`.
+pub fn write_summary(summary: &Summary, out: &Path) -> anyhow::Result<()> {
+    let path = out.join("summary.json");
+    let text = serde_json::to_string_pretty(summary)?;
+    std::fs::write(&path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}

@@ -1,0 +1,546 @@
+//! Scenario files: the TOML an experimenter writes, parsed into typed sections with defaults
+//! and checked before anything starts.
+//!
+//! A scenario is the sections of the crates side by side — `[world]` (corral-world),
+//! `[net]` (broker-free-net), `[agent]` (corral-agent) — plus `[run]` and the team:
+//! `[[targets]]`, `[[leaders]]`, `[[followers]]` and `[[spawn]]` groups placed at random.
+//! Unknown fields are errors, and every error names the file, the field and what was expected.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use broker_free_net::geometry::Obstacle;
+use broker_free_net::message::Role;
+use broker_free_net::net_config::NetConfig;
+use broker_free_net::seeded::{Purpose, unit};
+use corral_agent::config::{AgentConfig, AgentSection, GrapeWeights, TargetInfo, Team};
+use corral_agent::formation::FormationShape;
+use corral_agent::target_motion::TargetBehaviour;
+use corral_world::config::WorldConfig;
+use corral_world::motion::BodySpec;
+use serde::Deserialize;
+
+/// `[run]`: how long, which seed, and the observer's tolerances.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSection {
+    /// Simulated duration (s).
+    pub duration_s: f64,
+    /// Default seed (the command line's `--seed` overrides it).
+    #[serde(default)]
+    pub seed: u64,
+    /// ‖ξ_L‖ below this counts as formed; the settling time is the first time after which
+    /// ‖ξ_L‖ stays below it (m). Default 0.05.
+    #[serde(default = "default_tolerance")]
+    pub formation_tolerance: f64,
+    /// A follower within this distance of its leaders' hull counts as inside it (m). Default 0.02.
+    #[serde(default = "default_hull_margin")]
+    pub hull_margin: f64,
+    /// Write every n-th tick to trace.csv. Default 1.
+    #[serde(default = "default_trace_every")]
+    pub trace_every: u64,
+}
+
+fn default_tolerance() -> f64 {
+    0.05
+}
+fn default_hull_margin() -> f64 {
+    0.02
+}
+fn default_trace_every() -> u64 {
+    1
+}
+
+/// One `[[targets]]` entry.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetEntry {
+    /// Initial position (m).
+    pub position: [f64; 2],
+    /// r_k > 0: importance in eq. (3). Default 1.
+    #[serde(default = "one")]
+    pub importance: f64,
+    /// How it moves. Default static.
+    #[serde(default = "static_behaviour")]
+    pub behaviour: TargetBehaviour,
+    /// The formation of its cluster, if not `[agent.formation]`.
+    #[serde(default)]
+    pub formation: Option<FormationShape>,
+    /// A physical target (an explorer robot) has a body that robots avoid and that counts in
+    /// the safety metrics; a virtual one (the default) is a point robots may pass through.
+    #[serde(default)]
+    pub physical: bool,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn static_behaviour() -> TargetBehaviour {
+    TargetBehaviour::Static
+}
+
+/// One `[[leaders]]` entry.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LeaderEntry {
+    /// Initial position (m).
+    pub position: [f64; 2],
+    /// This leader's GRAPE weights, if not `[agent.grape]`.
+    #[serde(default)]
+    pub grape: Option<GrapeWeights>,
+}
+
+/// One `[[followers]]` entry.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FollowerEntry {
+    /// Initial position (m).
+    pub position: [f64; 2],
+}
+
+/// One `[[spawn]]` group: `count` robots of `role` placed uniformly in a rectangle, drawn from the
+/// run's seed.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpawnEntry {
+    /// `leader` or `follower`.
+    pub role: Role,
+    /// How many.
+    pub count: usize,
+    /// Lower-left corner of the rectangle (m).
+    pub min: [f64; 2],
+    /// Upper-right corner of the rectangle (m).
+    pub max: [f64; 2],
+}
+
+/// A whole scenario file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// `[run]`.
+    pub run: RunSection,
+    /// `[world]`.
+    #[serde(default)]
+    pub world: WorldConfig,
+    /// `[net]`.
+    #[serde(default)]
+    pub net: NetConfig,
+    /// `[agent]`.
+    #[serde(default)]
+    pub agent: AgentSection,
+    /// `[[targets]]`.
+    #[serde(default)]
+    pub targets: Vec<TargetEntry>,
+    /// `[[leaders]]`.
+    #[serde(default)]
+    pub leaders: Vec<LeaderEntry>,
+    /// `[[followers]]`.
+    #[serde(default)]
+    pub followers: Vec<FollowerEntry>,
+    /// `[[spawn]]`.
+    #[serde(default)]
+    pub spawn: Vec<SpawnEntry>,
+}
+
+/// A scenario that cannot be used; the message names the file and the field.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file cannot be read.
+    #[error("{file}: cannot read: {source}")]
+    Read {
+        /// The file.
+        file: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The TOML does not parse into a scenario (syntax, unknown field, wrong type).
+    #[error("{file}: {message}")]
+    Parse {
+        /// The file.
+        file: String,
+        /// The parser's message, which names the field and the line.
+        message: String,
+    },
+    /// A field has an impossible value.
+    #[error("{file}: {field}: {message}")]
+    Invalid {
+        /// The file.
+        file: String,
+        /// The field's path.
+        field: String,
+        /// What was expected and what was found.
+        message: String,
+    },
+}
+
+/// The built-in scenarios: (name, one-line description, TOML).
+pub const BUILT_IN: &[(&str, &str, &str)] = &[
+    (
+        "formation",
+        "Fig. 5: 1 target, 6 leaders in a hexagon, 2 followers contained",
+        include_str!("../scenarios/formation.toml"),
+    ),
+    (
+        "clusters",
+        "3 targets of different importance, 15 leaders, 5 followers, a box obstacle",
+        include_str!("../scenarios/clusters.toml"),
+    ),
+    (
+        "grape320",
+        "Fig. 3: 320 leaders cluster around 5 targets (clustering only)",
+        include_str!("../scenarios/grape320.toml"),
+    ),
+    (
+        "impaired",
+        "formation with 0.5 s delay, jitter, 20% loss and a switch to a ring",
+        include_str!("../scenarios/impaired.toml"),
+    ),
+];
+
+/// Reads a scenario from a path or a built-in name. Returns (name, scenario).
+pub fn load(spec: &str) -> Result<(String, Scenario), ScenarioError> {
+    if let Some((name, _, text)) = BUILT_IN.iter().find(|(n, _, _)| *n == spec) {
+        return parse(text, &format!("built-in scenario '{name}'")).map(|s| (name.to_string(), s));
+    }
+    let path = Path::new(spec);
+    let file = spec.to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+        file: file.clone(),
+        source,
+    })?;
+    let name = path
+        .file_stem()
+        .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
+    parse(&text, &file).map(|s| (name, s))
+}
+
+/// Parses and validates scenario text; `file` names it in errors.
+pub fn parse(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
+    let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+        file: file.into(),
+        message: e.to_string(),
+    })?;
+    scenario.validate(file)?;
+    Ok(scenario)
+}
+
+fn invalid(file: &str, field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
+    ScenarioError::Invalid {
+        file: file.into(),
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+fn finite_point(file: &str, field: String, p: [f64; 2]) -> Result<(), ScenarioError> {
+    if p.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(invalid(
+            file,
+            field,
+            format!("expected finite coordinates, got {p:?}"),
+        ))
+    }
+}
+
+impl Scenario {
+    /// Checks every section and the team as a whole.
+    pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
+        let r = &self.run;
+        if !(r.duration_s.is_finite() && r.duration_s > 0.0) {
+            return Err(invalid(
+                file,
+                "run.duration_s",
+                format!("expected a finite number > 0, got {}", r.duration_s),
+            ));
+        }
+        if !(r.formation_tolerance.is_finite() && r.formation_tolerance > 0.0) {
+            return Err(invalid(
+                file,
+                "run.formation_tolerance",
+                format!("expected > 0, got {}", r.formation_tolerance),
+            ));
+        }
+        if !(r.hull_margin.is_finite() && r.hull_margin >= 0.0) {
+            return Err(invalid(
+                file,
+                "run.hull_margin",
+                format!("expected >= 0, got {}", r.hull_margin),
+            ));
+        }
+        if r.trace_every == 0 {
+            return Err(invalid(file, "run.trace_every", "expected >= 1, got 0"));
+        }
+        let obstacles = self.world.validate().map_err(|e| {
+            invalid(
+                file,
+                e.field.clone(),
+                format!("expected {}, got {}", e.expected, e.got),
+            )
+        })?;
+        let a = &self.agent;
+        a.gains
+            .validate()
+            .map_err(|e| invalid(file, "agent.gains", e.to_string()))?;
+        a.avoidance
+            .validate()
+            .map_err(|e| invalid(file, "agent.avoidance", e.to_string()))?;
+        a.formation
+            .validate()
+            .map_err(|e| invalid(file, "agent.formation", e.to_string()))?;
+        check_weights(file, "agent.grape", &a.grape)?;
+        for (field, v) in [
+            ("agent.sensing_range", a.sensing_range),
+            ("agent.heartbeat_timeout_s", a.heartbeat_timeout_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(
+                    file,
+                    field,
+                    format!("expected a finite number > 0, got {v}"),
+                ));
+            }
+        }
+        self.net
+            .link
+            .validate()
+            .map_err(|e| invalid(file, "net.link", e.to_string()))?;
+        if self.targets.is_empty() {
+            return Err(invalid(
+                file,
+                "targets",
+                "expected at least one [[targets]] entry",
+            ));
+        }
+        if self.targets.len() >= u16::MAX as usize {
+            return Err(invalid(file, "targets", "too many targets"));
+        }
+        for (i, t) in self.targets.iter().enumerate() {
+            finite_point(file, format!("targets[{i}].position"), t.position)?;
+            if !(t.importance.is_finite() && t.importance > 0.0) {
+                return Err(invalid(
+                    file,
+                    format!("targets[{i}].importance"),
+                    format!("expected > 0, got {}", t.importance),
+                ));
+            }
+            t.behaviour
+                .validate(a.gains.target_speed_bound)
+                .map_err(|e| invalid(file, format!("targets[{i}].behaviour"), e.to_string()))?;
+            if let Some(f) = &t.formation {
+                f.validate()
+                    .map_err(|e| invalid(file, format!("targets[{i}].formation"), e.to_string()))?;
+            }
+        }
+        for (i, l) in self.leaders.iter().enumerate() {
+            finite_point(file, format!("leaders[{i}].position"), l.position)?;
+            if let Some(w) = &l.grape {
+                check_weights(file, &format!("leaders[{i}].grape"), w)?;
+            }
+        }
+        for (i, s) in self.spawn.iter().enumerate() {
+            finite_point(file, format!("spawn[{i}].min"), s.min)?;
+            finite_point(file, format!("spawn[{i}].max"), s.max)?;
+            if s.role == Role::Target {
+                return Err(invalid(
+                    file,
+                    format!("spawn[{i}].role"),
+                    "expected \"leader\" or \"follower\"",
+                ));
+            }
+            if s.min[0] > s.max[0] || s.min[1] > s.max[1] {
+                return Err(invalid(
+                    file,
+                    format!("spawn[{i}]"),
+                    "expected min <= max on both axes",
+                ));
+            }
+        }
+        let leaders = self.leader_positions(0).len();
+        if leaders == 0 {
+            return Err(invalid(file, "leaders", "expected at least one leader"));
+        }
+        self.net
+            .topology()
+            .compile(leaders, self.world.dt)
+            .map_err(|e| invalid(file, "net.graph", e.to_string()))?;
+        for (i, f) in self.followers.iter().enumerate() {
+            finite_point(file, format!("followers[{i}].position"), f.position)?;
+            check_reachable(
+                file,
+                &format!("followers[{i}]"),
+                f.position,
+                &obstacles,
+                &self.world,
+            )?;
+        }
+        Ok(())
+    }
+
+    fn spawned(&self, role: Role, seed: u64) -> Vec<[f64; 2]> {
+        let mut out = Vec::new();
+        for (g, s) in self
+            .spawn
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.role == role)
+        {
+            for i in 0..s.count as u64 {
+                let draw = |axis: u64| unit(&[seed, Purpose::Placement as u64, g as u64, i, axis]);
+                out.push([
+                    s.min[0] + (s.max[0] - s.min[0]) * draw(0),
+                    s.min[1] + (s.max[1] - s.min[1]) * draw(1),
+                ]);
+            }
+        }
+        out
+    }
+
+    /// Every leader's initial position: the `[[leaders]]` entries, then the spawned ones.
+    pub fn leader_positions(&self, seed: u64) -> Vec<[f64; 2]> {
+        let mut v: Vec<[f64; 2]> = self.leaders.iter().map(|l| l.position).collect();
+        v.extend(self.spawned(Role::Leader, seed));
+        v
+    }
+
+    /// Every follower's initial position: the `[[followers]]` entries, then the spawned ones.
+    pub fn follower_positions(&self, seed: u64) -> Vec<[f64; 2]> {
+        let mut v: Vec<[f64; 2]> = self.followers.iter().map(|f| f.position).collect();
+        v.extend(self.spawned(Role::Follower, seed));
+        v
+    }
+}
+
+fn check_weights(file: &str, field: &str, w: &GrapeWeights) -> Result<(), ScenarioError> {
+    for (name, v) in [("w_r", w.w_r), ("w_d", w.w_d)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(invalid(
+                file,
+                format!("{field}.{name}"),
+                format!("expected a finite number > 0, got {v}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A follower no leader can ever reach: outside the arena or inside an obstacle.
+fn check_reachable(
+    file: &str,
+    field: &str,
+    p: [f64; 2],
+    obstacles: &[Obstacle],
+    world: &WorldConfig,
+) -> Result<(), ScenarioError> {
+    let a = &world.arena;
+    if p[0] < a.min[0] || p[0] > a.max[0] || p[1] < a.min[1] || p[1] > a.max[1] {
+        return Err(invalid(
+            file,
+            format!("{field}.position"),
+            format!(
+                "no leader can ever reach a follower at {p:?}: it is outside the arena {:?}..{:?}",
+                a.min, a.max
+            ),
+        ));
+    }
+    if let Some(k) = obstacles
+        .iter()
+        .position(|o| o.signed_distance(p) < world.robot_radius)
+    {
+        return Err(invalid(
+            file,
+            format!("{field}.position"),
+            format!(
+                "no leader can ever reach a follower at {p:?}: it lies inside world.obstacles[{k}]"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A validated scenario laid out for one run: bodies by id and each robot's configuration.
+pub struct RunPlan {
+    /// The scenario's name.
+    pub name: String,
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The seed of this run.
+    pub seed: u64,
+    /// Number of ticks to run.
+    pub ticks: u64,
+    /// Every body, by id.
+    pub bodies: Vec<BodySpec>,
+    /// The team layout.
+    pub team: Arc<Team>,
+    /// Each robot's controller configuration, by id.
+    pub agents: Vec<AgentConfig>,
+}
+
+impl RunPlan {
+    /// Lays out `scenario` for a run with `seed`.
+    pub fn new(name: String, scenario: Scenario, seed: u64) -> RunPlan {
+        let leaders = scenario.leader_positions(seed);
+        let followers = scenario.follower_positions(seed);
+        let team = Arc::new(Team {
+            targets: scenario
+                .targets
+                .iter()
+                .map(|t| TargetInfo {
+                    position: t.position,
+                    importance: t.importance,
+                    formation: t.formation.clone(),
+                    physical: t.physical,
+                })
+                .collect(),
+            leaders: leaders.len(),
+            followers: followers.len(),
+        });
+        let body = |role, position, solid| BodySpec {
+            role,
+            position,
+            solid,
+        };
+        let mut bodies: Vec<BodySpec> = scenario
+            .targets
+            .iter()
+            .map(|t| body(Role::Target, t.position, t.physical))
+            .collect();
+        bodies.extend(leaders.iter().map(|p| body(Role::Leader, *p, true)));
+        bodies.extend(followers.iter().map(|p| body(Role::Follower, *p, true)));
+        let section = Arc::new(scenario.agent.clone());
+        let net = Arc::new(scenario.net.clone());
+        let obstacles = Arc::new(scenario.world.obstacles.clone());
+        let agents = (0..bodies.len())
+            .map(|id| {
+                let weights = id
+                    .checked_sub(team.targets.len())
+                    .and_then(|slot| scenario.leaders.get(slot))
+                    .and_then(|l| l.grape)
+                    .unwrap_or(scenario.agent.grape);
+                AgentConfig {
+                    id: id as u32,
+                    seed,
+                    dt: scenario.world.dt,
+                    actuator_limit: scenario.world.actuator_limit,
+                    team: team.clone(),
+                    section: section.clone(),
+                    net: net.clone(),
+                    obstacles: obstacles.clone(),
+                    weights,
+                    behaviour: scenario.targets.get(id).map(|t| t.behaviour.clone()),
+                }
+            })
+            .collect();
+        let ticks = (scenario.run.duration_s / scenario.world.dt).round() as u64;
+        RunPlan {
+            name,
+            scenario,
+            seed,
+            ticks,
+            bodies,
+            team,
+            agents,
+        }
+    }
+}

@@ -1,0 +1,262 @@
+//! `summary.json`: what a run measured, in one file that later versions can be compared against.
+
+use std::collections::BTreeMap;
+
+use broker_free_net::message::{ControlMsg, NO_CLUSTER};
+use corral_agent::grape::{
+    ClusteringProblem, LeaderWeights, Partition, UtilityModel, aggregate_utility, is_nash_stable,
+    suboptimality_bound,
+};
+use corral_world::events::Event;
+use corral_world::observer::{Observer, follower_outcomes};
+use corral_world::simulation::Simulation;
+use serde::Serialize;
+
+use crate::scenario::RunPlan;
+
+/// Robots by role.
+#[derive(Serialize)]
+pub struct RoleCounts {
+    /// Targets.
+    pub targets: usize,
+    /// Leaders.
+    pub leaders: usize,
+    /// Followers.
+    pub followers: usize,
+}
+
+/// GRAPE's outcome as the observer saw it.
+#[derive(Serialize)]
+pub struct GrapeSummary {
+    /// Ticks (one consensus round each) until all leaders first agreed on the final partition.
+    pub rounds: Option<u64>,
+    /// The tick from which the leaders agree, if they do at the end.
+    pub converged_tick: Option<u64>,
+    /// Whether all live leaders hold the same partition at the end.
+    pub partition_agreed: bool,
+    /// Definition 1 for the final partition, with the leaders' and targets' initial positions.
+    pub nash_stable: bool,
+    /// J of eq. (4).
+    pub utility: f64,
+    /// Theorem 1's lower bound on J/J* (eq. 6); null when J is not positive.
+    pub suboptimality_bound: Option<f64>,
+    /// Target id → its cluster's leader ids.
+    pub clusters: BTreeMap<String, Vec<u32>>,
+}
+
+/// ‖ξ_L(t)‖ at the start and end, and when it settled.
+#[derive(Serialize)]
+pub struct FormationSummary {
+    /// When the leaders first agreed on a partition (before that a leader without a cluster
+    /// has no ξ_i).
+    pub initial: f64,
+    /// At the end.
+    #[serde(rename = "final")]
+    pub final_: f64,
+    /// The first time after which ‖ξ_L‖ stays below `run.formation_tolerance`, if it does.
+    pub settling_time_s: Option<f64>,
+    /// The tolerance used.
+    pub tolerance: f64,
+}
+
+/// Where the followers ended.
+#[derive(Serialize)]
+pub struct ContainmentSummary {
+    /// ‖ς_F‖ at the end.
+    pub error_final: f64,
+    /// Followers inside the convex hull of their cluster's live leaders.
+    pub followers_inside_hull: usize,
+    /// All followers.
+    pub followers_total: usize,
+    /// Followers outside any cluster's hull at the end (none, or stranded).
+    pub outside: Vec<u32>,
+}
+
+/// Packets on the network, over all receivers.
+#[derive(Serialize)]
+pub struct NetSummary {
+    /// Packets that reached a receiver's link model.
+    pub sent: u64,
+    /// Delivered to the agent.
+    pub delivered: u64,
+    /// Lost on the link (Bernoulli or Gilbert–Elliott).
+    pub dropped: u64,
+    /// Refused before the link model.
+    pub rejected: Rejected,
+}
+
+/// Packets refused before the link model, over all receivers.
+#[derive(Serialize)]
+pub struct Rejected {
+    /// Malformed: out-of-range id, NaN, a partition of the wrong length, a wrong role.
+    pub malformed: u64,
+    /// Stamped with a tick that had not happened yet.
+    pub from_the_future: u64,
+    /// Sent over a link the graph did not have at the send tick.
+    pub no_link: u64,
+}
+
+/// The whole `summary.json`.
+#[derive(Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Seed.
+    pub seed: u64,
+    /// `memory` or `iceoryx2`.
+    pub transport: String,
+    /// `lockstep` or `realtime`.
+    pub clock: String,
+    /// Tick length (s).
+    pub dt: f64,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Simulated time (s).
+    pub sim_time_s: f64,
+    /// Wall time of the run loop (s).
+    pub wall_time_s: f64,
+    /// Robots by role.
+    pub robots: RoleCounts,
+    /// Clustering.
+    pub grape: GrapeSummary,
+    /// Formation tracking.
+    pub formation_error: FormationSummary,
+    /// Containment.
+    pub containment: ContainmentSummary,
+    /// Safety.
+    pub safety: corral_world::observer::Safety,
+    /// Network counters.
+    pub net: NetSummary,
+    /// Events in time order.
+    pub events: Vec<Event>,
+}
+
+/// How a run was carried.
+pub struct RunInfo {
+    /// `memory` or `iceoryx2`.
+    pub transport: &'static str,
+    /// `lockstep` or `realtime`.
+    pub clock: &'static str,
+    /// Wall time of the run loop (s).
+    pub wall_time_s: f64,
+}
+
+/// The GRAPE problem of a plan: leaders' and targets' initial positions, eq. (3) weights.
+pub fn clustering_problem(plan: &RunPlan) -> ClusteringProblem {
+    let p = plan.team.targets.len();
+    let leaders: Vec<usize> = (p..p + plan.team.leaders).collect();
+    ClusteringProblem {
+        leaders: leaders.iter().map(|&id| plan.bodies[id].position).collect(),
+        targets: plan.team.targets.iter().map(|t| t.position).collect(),
+        importance: plan.team.targets.iter().map(|t| t.importance).collect(),
+        utility: UtilityModel::Eq3 {
+            weights: leaders
+                .iter()
+                .map(|&id| {
+                    let w = plan.agents[id].weights;
+                    LeaderWeights {
+                        reward: w.w_r,
+                        distance: w.w_d,
+                    }
+                })
+                .collect(),
+        },
+    }
+}
+
+/// Builds the summary of a finished simulation.
+pub fn summarize<W: std::io::Write>(plan: &RunPlan, sim: &Simulation<W>, info: RunInfo) -> Summary {
+    let observer: &Observer = sim.observer();
+    let loc = sim.localization();
+    let answers = sim.last_answers();
+    let team = &plan.team;
+    let p = team.targets.len();
+    let mut partition = Partition::new(team.leaders);
+    let mut clusters: BTreeMap<String, Vec<u32>> = BTreeMap::new();
+    for slot in 0..team.leaders {
+        let id = p + slot;
+        let cluster = answers[id].as_ref().map_or(NO_CLUSTER, |c| c.cluster);
+        if cluster != NO_CLUSTER && !loc.stopped[id] {
+            partition.move_to(slot, Some(cluster as usize));
+            clusters
+                .entry(cluster.to_string())
+                .or_default()
+                .push(id as u32);
+        }
+    }
+    let problem = clustering_problem(plan);
+    let converged_tick = observer.agreed_since();
+    let samples = observer.samples();
+    let last = samples.last();
+    let outcomes = follower_outcomes(loc, sim.roles(), answers, plan.scenario.run.hull_margin);
+    let mut events = sim.events().to_vec();
+    events.sort_by(|a, b| a.t.total_cmp(&b.t));
+    let tolerance = plan.scenario.run.formation_tolerance;
+    Summary {
+        scenario: plan.name.clone(),
+        seed: plan.seed,
+        transport: info.transport.into(),
+        clock: info.clock.into(),
+        dt: plan.scenario.world.dt,
+        ticks: samples.len() as u64,
+        sim_time_s: samples.len() as f64 * plan.scenario.world.dt,
+        wall_time_s: info.wall_time_s,
+        robots: RoleCounts {
+            targets: p,
+            leaders: team.leaders,
+            followers: team.followers,
+        },
+        grape: GrapeSummary {
+            rounds: converged_tick,
+            converged_tick,
+            partition_agreed: converged_tick.is_some(),
+            nash_stable: is_nash_stable(&problem, &partition),
+            utility: aggregate_utility(&problem, &partition),
+            suboptimality_bound: suboptimality_bound(&problem, &partition),
+            clusters,
+        },
+        formation_error: FormationSummary {
+            initial: observer
+                .first_agreed()
+                .and_then(|k| samples.get(k as usize))
+                .map_or(0.0, |s| s.formation),
+            final_: last.map_or(0.0, |s| s.formation),
+            settling_time_s: observer.settling_time(tolerance),
+            tolerance,
+        },
+        containment: ContainmentSummary {
+            error_final: last.map_or(0.0, |s| s.containment),
+            followers_inside_hull: outcomes.iter().filter(|o| o.inside_hull).count(),
+            followers_total: outcomes.len(),
+            outside: outcomes
+                .iter()
+                .filter(|o| !o.inside_hull)
+                .map(|o| o.robot)
+                .collect(),
+        },
+        safety: observer.safety(),
+        net: net_summary(sim.last_seen()),
+        events,
+    }
+}
+
+/// Sums the counters every robot last reported.
+fn net_summary(last_seen: &[Option<ControlMsg>]) -> NetSummary {
+    let (mut link, mut rejected) = ([0u64; 3], [0u64; 3]);
+    for c in last_seen.iter().flatten() {
+        for i in 0..3 {
+            link[i] += c.link_counts[i];
+            rejected[i] += c.reject_counts[i];
+        }
+    }
+    NetSummary {
+        sent: link[0],
+        delivered: link[1],
+        dropped: link[2],
+        rejected: Rejected {
+            malformed: rejected[0],
+            from_the_future: rejected[1],
+            no_link: rejected[2],
+        },
+    }
+}

@@ -1,0 +1,299 @@
+//! The observer: measures, from outside the team, what the paper promises.
+//!
+//! Per tick it takes the bodies' positions and every robot's [`ControlMsg`] diagnostics and keeps
+//! ‖ξ_L(t)‖ (eq. 15 over all leaders), ‖ς_F(t)‖ (eq. 23 over the active followers), whether the
+//! leaders agree on one partition, and safety (closest pair, collisions, obstacle penetrations).
+
+use std::collections::HashSet;
+
+use broker_free_net::geometry::Obstacle;
+use broker_free_net::localization::{Localization, SpatialGrid};
+use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role, StateMsg};
+use serde::Serialize;
+
+use crate::events::Event;
+use crate::hull::inside_hull;
+
+/// One sample of the error norms.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ErrorSample {
+    /// Simulated time (s).
+    pub t: f64,
+    /// ‖ξ_L(t)‖ over all live leaders.
+    pub formation: f64,
+    /// ‖ς_F(t)‖ over all active followers.
+    pub containment: f64,
+}
+
+/// Safety over a whole run.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Safety {
+    /// Smallest centre distance between two robots seen at any tick (m); robots further apart
+    /// than the observer's search radius are not compared, so this is at most that radius.
+    pub min_robot_distance: f64,
+    /// Times two robots came closer than a robot diameter (each contact counted once).
+    pub collisions: u64,
+    /// Times a robot's body entered an obstacle (each entry counted once).
+    pub obstacle_penetrations: u64,
+}
+
+/// Where a follower ended relative to its cluster's leaders.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FollowerOutcome {
+    /// The follower's id.
+    pub robot: u32,
+    /// The cluster it chose, if any.
+    pub cluster: Option<u32>,
+    /// Whether it lies in the convex hull of that cluster's live leaders.
+    pub inside_hull: bool,
+}
+
+/// The observer's state.
+pub struct Observer {
+    dt: f64,
+    robot_radius: f64,
+    search_radius: f64,
+    obstacles: Vec<Obstacle>,
+    solid: Vec<bool>,
+    samples: Vec<ErrorSample>,
+    min_distance: f64,
+    contacts: HashSet<(u32, u32)>,
+    collisions: u64,
+    inside_obstacle: HashSet<(u32, u32)>,
+    penetrations: u64,
+    agreement: Option<(u32, u64)>,
+    agreed_since: Option<u64>,
+    first_agreed: Option<u64>,
+    grid: SpatialGrid,
+}
+
+impl Observer {
+    /// An observer for bodies of `robot_radius` among `obstacles`, sampling every dt; only
+    /// bodies marked in `solid` count for safety.
+    pub fn new(dt: f64, robot_radius: f64, obstacles: Vec<Obstacle>, solid: Vec<bool>) -> Observer {
+        let search_radius = (8.0 * robot_radius).max(1.0);
+        Observer {
+            dt,
+            robot_radius,
+            search_radius,
+            obstacles,
+            solid,
+            samples: Vec::new(),
+            min_distance: search_radius,
+            contacts: HashSet::new(),
+            collisions: 0,
+            inside_obstacle: HashSet::new(),
+            penetrations: 0,
+            agreement: None,
+            agreed_since: None,
+            first_agreed: None,
+            grid: SpatialGrid::default(),
+        }
+    }
+
+    /// Records one tick: `controls[id]` is robot `id`'s answer, `None` if it gave none.
+    pub fn record(
+        &mut self,
+        loc: &Localization,
+        roles: &[Role],
+        controls: &[Option<ControlMsg>],
+        events: &mut Vec<Event>,
+    ) {
+        let t = loc.tick as f64 * self.dt;
+        let mut formation = 0.0;
+        let mut containment = 0.0;
+        for (id, c) in controls.iter().enumerate() {
+            let (Some(c), false) = (c, loc.stopped[id]) else {
+                continue;
+            };
+            let e2 = c.error[0] * c.error[0] + c.error[1] * c.error[1];
+            match roles[id] {
+                Role::Leader => formation += e2,
+                Role::Follower if c.flags & StateMsg::FLAG_ACTIVE != 0 => containment += e2,
+                _ => {}
+            }
+        }
+        self.samples.push(ErrorSample {
+            t,
+            formation: formation.sqrt(),
+            containment: containment.sqrt(),
+        });
+        self.track_agreement(loc, roles, controls, t, events);
+        self.track_safety(loc);
+    }
+
+    fn track_agreement(
+        &mut self,
+        loc: &Localization,
+        roles: &[Role],
+        controls: &[Option<ControlMsg>],
+        t: f64,
+        events: &mut Vec<Event>,
+    ) {
+        let mut leaders = (0..roles.len()).filter(|&i| roles[i] == Role::Leader && !loc.stopped[i]);
+        let key = |c: &ControlMsg| (c.evolution, c.stamp.to_bits());
+        let first = leaders.next().and_then(|i| controls[i].as_ref().map(key));
+        let agreed = first.filter(|f| leaders.all(|i| controls[i].as_ref().map(key) == Some(*f)));
+        if agreed != self.agreement {
+            self.agreement = agreed;
+            self.agreed_since = agreed.map(|_| loc.tick);
+            self.first_agreed = self.first_agreed.or(self.agreed_since);
+            if let Some((evolution, _)) = agreed {
+                events.push(Event::new(t, "clustered", None).with_detail(format!(
+                    "all leaders agree on the partition of evolution {evolution}"
+                )));
+            }
+        }
+    }
+
+    fn track_safety(&mut self, loc: &Localization) {
+        let pos = &loc.positions;
+        self.grid.rebuild(pos, self.search_radius);
+        let diameter = 2.0 * self.robot_radius;
+        let mut now_touching = HashSet::new();
+        let solid = &self.solid;
+        for (i, p) in pos.iter().enumerate().filter(|(i, _)| solid[*i]) {
+            let i = i as u32;
+            self.grid.for_each_within(pos, *p, self.search_radius, |j| {
+                if j <= i || !solid[j as usize] {
+                    return;
+                }
+                let q = pos[j as usize];
+                let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+                self.min_distance = self.min_distance.min(d);
+                if d < diameter {
+                    now_touching.insert((i, j));
+                }
+            });
+        }
+        self.collisions += now_touching.difference(&self.contacts).count() as u64;
+        self.contacts = now_touching;
+        let mut now_inside = HashSet::new();
+        for (i, p) in pos.iter().enumerate().filter(|(i, _)| solid[*i]) {
+            for (k, o) in self.obstacles.iter().enumerate() {
+                if o.signed_distance(*p) < self.robot_radius {
+                    now_inside.insert((i as u32, k as u32));
+                }
+            }
+        }
+        self.penetrations += now_inside.difference(&self.inside_obstacle).count() as u64;
+        self.inside_obstacle = now_inside;
+    }
+
+    /// The tick length (s).
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The error norms, one sample per recorded tick.
+    pub fn samples(&self) -> &[ErrorSample] {
+        &self.samples
+    }
+
+    /// Safety over the ticks recorded so far.
+    pub fn safety(&self) -> Safety {
+        Safety {
+            min_robot_distance: self.min_distance,
+            collisions: self.collisions,
+            obstacle_penetrations: self.penetrations,
+        }
+    }
+
+    /// The tick since which all live leaders agree on one partition, if they do now.
+    pub fn agreed_since(&self) -> Option<u64> {
+        self.agreed_since
+    }
+
+    /// The first tick at which all live leaders agreed on one partition.
+    pub fn first_agreed(&self) -> Option<u64> {
+        self.first_agreed
+    }
+
+    /// The first time after which ‖ξ_L‖ stays below `tolerance` to the end, if it does.
+    pub fn settling_time(&self, tolerance: f64) -> Option<f64> {
+        settling_time(self.samples.iter().map(|s| (s.t, s.formation)), tolerance)
+    }
+}
+
+/// The first time after which `series` stays below `tolerance` to its end (None if its last
+/// value is not below).
+pub fn settling_time(
+    series: impl DoubleEndedIterator<Item = (f64, f64)>,
+    tolerance: f64,
+) -> Option<f64> {
+    let mut settled = None;
+    for (t, v) in series.rev() {
+        if v < tolerance {
+            settled = Some(t);
+        } else {
+            break;
+        }
+    }
+    settled
+}
+
+/// Whether each active follower lies in the hull of the live leaders of the cluster it reports.
+pub fn follower_outcomes(
+    loc: &Localization,
+    roles: &[Role],
+    controls: &[Option<ControlMsg>],
+    margin: f64,
+) -> Vec<FollowerOutcome> {
+    let cluster_of = |i: usize| {
+        controls[i]
+            .as_ref()
+            .map(|c| c.cluster)
+            .filter(|&c| c != NO_CLUSTER)
+            .map(|c| c as u32)
+    };
+    (0..roles.len())
+        .filter(|&i| roles[i] == Role::Follower)
+        .map(|i| {
+            let cluster = cluster_of(i);
+            let leaders: Vec<[f64; 2]> = (0..roles.len())
+                .filter(|&j| roles[j] == Role::Leader && !loc.stopped[j])
+                .filter(|&j| cluster.is_some() && cluster_of(j) == cluster)
+                .map(|j| loc.positions[j])
+                .collect();
+            let inside_hull =
+                !leaders.is_empty() && inside_hull(&leaders, loc.positions[i], margin);
+            FollowerOutcome {
+                robot: i as u32,
+                cluster,
+                inside_hull,
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settling_time_is_the_start_of_the_final_run_below_tolerance() {
+        let s = [(0.0, 5.0), (1.0, 0.1), (2.0, 2.0), (3.0, 0.5), (4.0, 0.2)];
+        assert_eq!(settling_time(s.iter().copied(), 1.0), Some(3.0));
+        assert_eq!(settling_time(s.iter().copied(), 0.1), None);
+    }
+
+    #[test]
+    fn collisions_are_counted_once_per_contact() {
+        let mut obs = Observer::new(0.1, 0.05, Vec::new(), vec![true; 2]);
+        let roles = [Role::Leader, Role::Leader];
+        let mut events = Vec::new();
+        let mut loc = Localization {
+            tick: 0,
+            positions: vec![[0.0, 0.0], [0.05, 0.0]],
+            stopped: vec![false; 2],
+        };
+        for _ in 0..3 {
+            obs.record(&loc, &roles, &[None, None], &mut events);
+            loc.tick += 1;
+        }
+        loc.positions[1] = [1.0, 0.0];
+        obs.record(&loc, &roles, &[None, None], &mut events);
+        assert_eq!(obs.safety().collisions, 1);
+        assert!((obs.safety().min_robot_distance - 0.05).abs() < 1e-12);
+    }
+}

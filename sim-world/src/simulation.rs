@@ -1,0 +1,177 @@
+//! The world's loop, whatever carries the robots' answers: publish localization for tick k,
+//! collect every robot's control for k, record, integrate, go to k + 1.
+//!
+//! | clock | who answers | where |
+//! | --- | --- | --- |
+//! | lockstep | [`Robots::answer`] returns once every live robot answered (or its deadline passed) | in-process reference, processes |
+
+use std::io::Write;
+
+use broker_free_net::geometry::Obstacle;
+use broker_free_net::localization::Localization;
+use broker_free_net::message::{ControlMsg, Role};
+
+use crate::config::WorldConfig;
+use crate::events::Event;
+use crate::motion::{BodySpec, World};
+use crate::observer::Observer;
+
+/// Whatever produces the robots' controls for one tick.
+pub trait Robots {
+    /// What can go wrong while asking.
+    type Error;
+
+    /// Fills `answers[id]` with robot `id`'s control for `loc.tick`, or `None` if it gave none.
+    fn answer(
+        &mut self,
+        loc: &Localization,
+        answers: &mut [Option<ControlMsg>],
+    ) -> Result<(), Self::Error>;
+}
+
+/// A run of the world: motion, observer, events and the trace.
+pub struct Simulation<W: Write> {
+    world: World,
+    observer: Observer,
+    events: Vec<Event>,
+    answers: Vec<Option<ControlMsg>>,
+    last_seen: Vec<Option<ControlMsg>>,
+    trace: W,
+    trace_every: u64,
+}
+
+/// Writes `trace.csv`'s header.
+pub const TRACE_HEADER: &str = "t,robot,role,x,y,u_x,u_y,cluster\n";
+
+impl<W: Write> Simulation<W> {
+    /// A simulation of `bodies` writing every `trace_every`-th tick to `trace`.
+    pub fn new(
+        config: &WorldConfig,
+        obstacles: Vec<Obstacle>,
+        bodies: &[BodySpec],
+        mut trace: W,
+        trace_every: u64,
+    ) -> std::io::Result<Self> {
+        trace.write_all(TRACE_HEADER.as_bytes())?;
+        Ok(Simulation {
+            world: World::new(config, bodies),
+            observer: Observer::new(
+                config.dt,
+                config.robot_radius,
+                obstacles,
+                bodies.iter().map(|b| b.solid).collect(),
+            ),
+            events: Vec::new(),
+            answers: vec![None; bodies.len()],
+            last_seen: vec![None; bodies.len()],
+            trace,
+            trace_every: trace_every.max(1),
+        })
+    }
+
+    /// Runs one tick. Errors from `robots` end the run.
+    pub fn step<R: Robots>(&mut self, robots: &mut R) -> Result<(), StepError<R::Error>> {
+        self.answers.iter_mut().for_each(|a| *a = None);
+        robots
+            .answer(self.world.localization(), &mut self.answers)
+            .map_err(StepError::Robots)?;
+        for (seen, a) in self.last_seen.iter_mut().zip(&self.answers) {
+            if a.is_some() {
+                *seen = *a;
+            }
+        }
+        let loc = self.world.localization();
+        self.observer
+            .record(loc, self.world.roles(), &self.answers, &mut self.events);
+        if loc.tick.is_multiple_of(self.trace_every) {
+            self.write_trace().map_err(StepError::Trace)?;
+        }
+        let controls: Vec<Option<[f64; 2]>> = self
+            .answers
+            .iter()
+            .map(|a| a.as_ref().map(|c| c.control))
+            .collect();
+        self.world.step(&controls, &mut self.events);
+        Ok(())
+    }
+
+    fn write_trace(&mut self) -> std::io::Result<()> {
+        let loc = self.world.localization();
+        let t = loc.tick as f64 * self.observer.dt();
+        for (id, p) in loc.positions.iter().enumerate() {
+            let (u, cluster) = match &self.answers[id] {
+                Some(c) if !loc.stopped[id] => (c.control, c.cluster),
+                _ => ([0.0; 2], -1),
+            };
+            writeln!(
+                self.trace,
+                "{t:.2},{id},{},{:.6},{:.6},{:.6},{:.6},{cluster}",
+                self.world.roles()[id].name(),
+                p[0],
+                p[1],
+                u[0],
+                u[1]
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Stops `robot` (killed): it stays in place as an obstacle. Records a `kind` event.
+    pub fn stop(&mut self, robot: usize, kind: &str) {
+        self.world.stop(robot);
+        let t = self.world.localization().tick as f64 * self.observer.dt();
+        self.events.push(Event::new(t, kind, Some(robot as u32)));
+    }
+
+    /// The bodies now.
+    pub fn localization(&self) -> &Localization {
+        self.world.localization()
+    }
+
+    /// The robots' roles.
+    pub fn roles(&self) -> &[Role] {
+        self.world.roles()
+    }
+
+    /// The answers of the last tick.
+    pub fn last_answers(&self) -> &[Option<ControlMsg>] {
+        &self.answers
+    }
+
+    /// Each robot's most recent answer, from whatever tick it last answered.
+    pub fn last_seen(&self) -> &[Option<ControlMsg>] {
+        &self.last_seen
+    }
+
+    /// The observer.
+    pub fn observer(&self) -> &Observer {
+        &self.observer
+    }
+
+    /// Events so far.
+    pub fn events(&self) -> &[Event] {
+        &self.events
+    }
+
+    /// Adds an event found outside the world (e.g. by the launcher).
+    pub fn push_event(&mut self, event: Event) {
+        self.events.push(event);
+    }
+
+    /// Flushes the trace and returns it.
+    pub fn finish(mut self) -> std::io::Result<(W, Observer, Vec<Event>)> {
+        self.trace.flush()?;
+        Ok((self.trace, self.observer, self.events))
+    }
+}
+
+/// Why a tick failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StepError<E> {
+    /// The robots could not answer.
+    #[error("robots: {0}")]
+    Robots(E),
+    /// The trace could not be written.
+    #[error("trace: {0}")]
+    Trace(std::io::Error),
+}

@@ -1,0 +1,110 @@
+//! Bad scenario files: each exits non-zero with a message that names the file and the field,
+//! and never panics.
+
+use corral_tests::{Scratch, corral};
+
+const GOOD: &str = r#"
+[run]
+duration_s = 1.0
+
+[[targets]]
+position = [0.0, 0.0]
+
+[[leaders]]
+position = [1.0, 1.0]
+
+[[followers]]
+position = [2.0, 0.0]
+"#;
+
+fn check(text: &str) -> (bool, String) {
+    let dir = Scratch::new("bad");
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, text).unwrap();
+    let o = corral(&["check", path.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!err.contains("panicked"), "corral panicked: {err}");
+    assert!(
+        o.status.success() || err.contains("scenario.toml"),
+        "the message names the file: {err}"
+    );
+    (o.status.success(), err)
+}
+
+fn rejected(text: &str, names: &[&str]) {
+    let (ok, err) = check(text);
+    assert!(!ok, "accepted a bad scenario:\n{text}");
+    for n in names {
+        assert!(err.contains(n), "message does not name {n:?}: {err}");
+    }
+}
+
+#[test]
+fn a_good_scenario_passes() {
+    assert!(check(GOOD).0);
+}
+
+#[test]
+fn unknown_field_is_named() {
+    rejected(
+        &GOOD.replace("duration_s = 1.0", "duration_s = 1.0\nbogus_field = 3"),
+        &["bogus_field"],
+    );
+}
+
+#[test]
+fn wrong_type_is_named() {
+    rejected(
+        &GOOD.replace("duration_s = 1.0", "duration_s = \"long\""),
+        &["duration_s"],
+    );
+}
+
+#[test]
+fn nan_gain_is_named() {
+    rejected(&format!("{GOOD}\n[agent.gains]\nq = nan\n"), &["q"]);
+}
+
+#[test]
+fn eta_not_above_mu_is_rejected_naming_both() {
+    rejected(
+        &format!("{GOOD}\n[agent.gains]\nmu = 0.5\neta = 0.4\n"),
+        &["eta", "mu", "0.5", "0.4"],
+    );
+    // The same gains are accepted when the scenario asks to run outside the theorems.
+    let allowed =
+        format!("{GOOD}\n[agent.gains]\nmu = 0.5\neta = 0.4\nallow_unproven_gains = true\n");
+    assert!(check(&allowed).0);
+}
+
+#[test]
+fn follower_no_leader_can_reach_is_rejected() {
+    let inside_obstacle = GOOD.replace(
+        "[[targets]]",
+        "[world]\nobstacles = [{ kind = \"circle\", center = [2.0, 0.0], radius = 1.0 }]\n\n[[targets]]",
+    );
+    rejected(&inside_obstacle, &["followers[0]", "obstacles[0]"]);
+    rejected(
+        &GOOD.replace("position = [2.0, 0.0]", "position = [200.0, 0.0]"),
+        &["followers[0]", "arena"],
+    );
+}
+
+#[test]
+fn impossible_network_settings_are_named() {
+    rejected(
+        &format!("{GOOD}\n[net.link]\nloss = {{ kind = \"bernoulli\", p = 1.5 }}\n"),
+        &["p"],
+    );
+    rejected(
+        &format!("{GOOD}\n[net]\ngraph = {{ kind = \"harary\", k = 0 }}\n"),
+        &["k"],
+    );
+}
+
+#[test]
+fn missing_file_is_reported() {
+    let o = corral(&["check", "/nonexistent/scenario.toml"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/scenario.toml"));
+}
