@@ -179,4 +179,7 @@ pub struct AgentConfig {
     pub weights: GrapeWeights,
     /// A target's motion.
     pub behaviour: Option<TargetBehaviour>,
+    /// Every body's position at t = 0, by id: what the camera shows before the first tick, so
+    /// a robot subscribes to the peers near it before anyone publishes.
+    pub start_positions: Arc<Vec<[f64; 2]>>,
 }

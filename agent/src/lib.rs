@@ -12,5 +12,6 @@ pub mod formation;
 pub mod gains;
 pub mod grape;
 pub mod laws;
+pub mod process;
 pub mod runner;
 pub mod target_motion;

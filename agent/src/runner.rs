@@ -42,6 +42,9 @@ pub enum RunnerError {
     /// The graph or its schedule is invalid.
     #[error(transparent)]
     Graph(#[from] GraphError),
+    /// The transport failed while subscribing.
+    #[error("transport: {0}")]
+    Transport(String),
 }
 
 /// Whom a robot subscribes to: a fixed set of publishers, plus — where links depend on distance
@@ -193,7 +196,22 @@ impl<T: Transport> AgentRunner<T> {
             .net
             .topology()
             .compile(config.team.leaders, config.dt)?;
-        let hearing = Hearing::new(&config)?;
+        let mut hearing = Hearing::new(&config)?;
+        let mut transport = transport;
+        let start = Localization {
+            tick: 0,
+            positions: config.start_positions.to_vec(),
+            stopped: vec![false; config.start_positions.len()],
+        };
+        let grid = SpatialGrid::build(&start.positions, config.section.avoidance.d_c);
+        hearing
+            .update(config.id, &start, &grid, &mut transport)
+            .map_err(|e| RunnerError::Transport(e.to_string()))?;
+        let previous_position = start
+            .positions
+            .get(config.id as usize)
+            .copied()
+            .unwrap_or([f64::NAN; 2]);
         Ok(AgentRunner {
             hearing,
             team: config.team.clone(),
@@ -206,7 +224,7 @@ impl<T: Transport> AgentRunner<T> {
             held: Vec::new(),
             arrived: Vec::new(),
             delivered: Vec::new(),
-            previous_position: [f64::NAN; 2],
+            previous_position,
             rejects: RejectCounters::default(),
         })
     }

@@ -2,7 +2,7 @@
 //! have stopped, plus a uniform grid so that "who is within r of me" costs O(neighbours), not O(N).
 
 /// The world's localization for one tick.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Localization {
     /// The tick this snapshot belongs to.
     pub tick: u64,

@@ -181,7 +181,7 @@ pub struct Packet {
 
 /// A robot's answer to the world for one tick: its control input and its diagnostics.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 pub struct ControlMsg {
     /// The sender's id.
     pub sender: RobotId,

@@ -146,6 +146,7 @@ fn garbage_from_a_peer_reaches_the_checks() {
         header.state.sender = 4_000_000;
         header.state.role = 77;
         header.has_grape = 200;
+        header.has_liveness = 0;
         send(header);
         header.grape.stamp = f64::NAN;
         send(header);

@@ -1,6 +1,9 @@
 //! corral's launcher as a library: scenarios, runs, summaries, benchmarks. The `corral` binary
 //! only parses arguments and calls into these modules.
 
+pub mod bench;
+pub mod grape_cmd;
+pub mod processes;
 pub mod reference;
 pub mod run;
 pub mod scenario;

@@ -3,9 +3,13 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
-use corral::run::run_reference;
+use corral::processes::{AgentOverride, ProcessOptions};
+use corral::run::{run_reference, run_through_processes};
 use corral::scenario::{BUILT_IN, RunPlan, load};
+use corral::summary::Summary;
+use corral_world::plan::Clock;
 
 #[derive(Parser)]
 #[command(
@@ -18,10 +22,20 @@ struct Cli {
     command: Command,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum TransportChoice {
+    /// One process per robot and one for the world, over iceoryx2 shared memory.
+    Iceoryx2,
     /// Every robot in this process, over the in-memory transport (the reference).
     Memory,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ClockChoice {
+    /// Tick k + 1 once every live robot answered tick k: deterministic for a seed.
+    Lockstep,
+    /// The world ticks on the wall clock at 1/dt.
+    Realtime,
 }
 
 #[derive(Subcommand)]
@@ -38,8 +52,18 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
         /// How robots talk.
-        #[arg(long, value_enum, default_value = "memory")]
+        #[arg(long, value_enum, default_value = "iceoryx2")]
         transport: TransportChoice,
+        /// How the world's clock advances (processes only; the reference is lockstep).
+        #[arg(long, value_enum, default_value = "lockstep")]
+        clock: ClockChoice,
+        /// Lockstep: wall-clock deadline for a robot's answer, after which it holds still for
+        /// that tick (ms).
+        #[arg(long, default_value_t = 200)]
+        deadline_ms: u64,
+        /// Run PROGRAM instead of corral-agent for robot ID (ID=PROGRAM; for testing peers).
+        #[arg(long = "agent-program", hide = true, value_parser = parse_override)]
+        overrides: Vec<AgentOverride>,
     },
     /// Validate a scenario without running it.
     Check {
@@ -48,6 +72,19 @@ enum Command {
     },
     /// List the built-in scenarios.
     Scenarios,
+    /// Run GRAPE clustering alone on an instance of the GRAPE demo's format; prints JSON.
+    Grape(corral::grape_cmd::GrapeArgs),
+    /// Benchmark the runtime; prints a table and writes bench.json.
+    Bench(corral::bench::BenchArgs),
+}
+
+fn parse_override(s: &str) -> Result<AgentOverride, String> {
+    let (id, program) = s.split_once('=').ok_or("expected ID=PROGRAM")?;
+    let robot = id.parse().map_err(|_| format!("not a robot id: {id}"))?;
+    Ok(AgentOverride {
+        robot,
+        program: PathBuf::from(program),
+    })
 }
 
 fn main() -> ExitCode {
@@ -61,30 +98,58 @@ fn main() -> ExitCode {
     }
 }
 
+fn print_summary(summary: &Summary, out: &std::path::Path) {
+    println!(
+        "{} ({}, {}): {} ticks in {:.2} s wall; formation error {:.4} -> {:.4}; followers inside hull {}/{}; collisions {}; wrote {}",
+        summary.scenario,
+        summary.transport,
+        summary.clock,
+        summary.ticks,
+        summary.wall_time_s,
+        summary.formation_error.initial,
+        summary.formation_error.final_,
+        summary.containment.followers_inside_hull,
+        summary.containment.followers_total,
+        summary.safety.collisions,
+        out.display()
+    );
+}
+
 fn execute(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Run {
             scenario,
             out,
             seed,
-            transport: TransportChoice::Memory,
+            transport,
+            clock,
+            deadline_ms,
+            overrides,
         } => {
             let (name, scenario) = load(&scenario)?;
             let seed = seed.unwrap_or(scenario.run.seed);
             let plan = RunPlan::new(name, scenario, seed);
-            let summary = run_reference(&plan, &out)?;
-            println!(
-                "{}: {} ticks in {:.2} s wall; formation error {:.4} -> {:.4}; followers inside hull {}/{}; collisions {}; wrote {}",
-                summary.scenario,
-                summary.ticks,
-                summary.wall_time_s,
-                summary.formation_error.initial,
-                summary.formation_error.final_,
-                summary.containment.followers_inside_hull,
-                summary.containment.followers_total,
-                summary.safety.collisions,
-                out.display()
-            );
+            let clock = match clock {
+                ClockChoice::Lockstep => Clock::Lockstep,
+                ClockChoice::Realtime => Clock::Realtime,
+            };
+            let summary = match transport {
+                TransportChoice::Memory => {
+                    if clock == Clock::Realtime {
+                        bail!(
+                            "--clock realtime needs --transport iceoryx2: the in-process reference is lockstep"
+                        );
+                    }
+                    run_reference(&plan, &out)?
+                }
+                TransportChoice::Iceoryx2 => run_through_processes(
+                    &plan,
+                    &out,
+                    ProcessOptions { clock, deadline_ms },
+                    &overrides,
+                )?,
+            };
+            print_summary(&summary, &out);
             Ok(())
         }
         Command::Check { scenario } => {
@@ -106,5 +171,14 @@ fn execute(command: Command) -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Command::Grape(args) => {
+            let result = corral::grape_cmd::run(&args)?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&result).context("printing the result")?
+            );
+            Ok(())
+        }
+        Command::Bench(args) => corral::bench::run(&args).map(|_| ()),
     }
 }

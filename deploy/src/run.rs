@@ -1,5 +1,6 @@
 //! One run of a scenario: lay it out, step the world until the duration is over, write
-//! `summary.json` and `trace.csv` into the output directory.
+//! `summary.json` and `trace.csv` into the output directory — in-process (the reference) or
+//! through one process per robot.
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -9,13 +10,14 @@ use std::time::Instant;
 use anyhow::Context;
 use corral_world::simulation::Simulation;
 
+use crate::processes::{AgentOverride, ProcessOptions, run_processes};
 use crate::reference::InProcessTeam;
 use crate::scenario::RunPlan;
 use crate::summary::{RunInfo, Summary, summarize};
 
 /// Runs `plan` in-process (the reference) and writes its outputs into `out`.
 pub fn run_reference(plan: &RunPlan, out: &Path) -> anyhow::Result<Summary> {
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    create_out(out)?;
     let obstacles = plan.scenario.world.validate()?;
     let trace_path = out.join("trace.csv");
     let trace = BufWriter::new(
@@ -30,18 +32,47 @@ pub fn run_reference(plan: &RunPlan, out: &Path) -> anyhow::Result<Summary> {
     )?;
     let mut team = InProcessTeam::new(plan)?;
     let started = Instant::now();
-    for _ in 0..plan.ticks {
+    let mut faults = plan.faults.iter().peekable();
+    for tick in 0..plan.ticks {
+        while let Some(f) = faults.next_if(|f| f.tick <= tick) {
+            sim.stop(f.robot as usize, "kill");
+        }
         sim.step(&mut team)?;
     }
     let info = RunInfo {
         transport: "memory",
         clock: "lockstep",
         wall_time_s: started.elapsed().as_secs_f64(),
+        processes: None,
     };
-    let summary = summarize(plan, &sim, info);
+    let summary = summarize(plan, &sim.report(), info);
     sim.finish()?;
     write_summary(&summary, out)?;
     Ok(summary)
+}
+
+/// Runs `plan` with one process per robot over iceoryx2 and writes its outputs into `out`.
+pub fn run_through_processes(
+    plan: &RunPlan,
+    out: &Path,
+    options: ProcessOptions,
+    overrides: &[AgentOverride],
+) -> anyhow::Result<Summary> {
+    create_out(out)?;
+    let (report, stats) = run_processes(plan, out, options, overrides)?;
+    let info = RunInfo {
+        transport: "iceoryx2",
+        clock: options.clock.name(),
+        wall_time_s: report.wall_time_s,
+        processes: Some(stats),
+    };
+    let summary = summarize(plan, &report.world, info);
+    write_summary(&summary, out)?;
+    Ok(summary)
+}
+
+fn create_out(out: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))
 }
 
 /// Writes `summary.json` into `out`.

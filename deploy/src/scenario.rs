@@ -18,6 +18,7 @@ use corral_agent::formation::FormationShape;
 use corral_agent::target_motion::TargetBehaviour;
 use corral_world::config::WorldConfig;
 use corral_world::motion::BodySpec;
+use corral_world::plan::Fault;
 use serde::Deserialize;
 
 /// `[run]`: how long, which seed, and the observer's tolerances.
@@ -113,6 +114,17 @@ pub struct SpawnEntry {
     pub max: [f64; 2],
 }
 
+/// One `[[faults]]` entry: SIGKILL a robot's process at a simulated time. The robot stays in
+/// the arena as a stopped body.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultEntry {
+    /// The robot's id (targets first, then leaders, then followers).
+    pub robot: u32,
+    /// When (s).
+    pub t: f64,
+}
+
 /// A whole scenario file.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -140,6 +152,9 @@ pub struct Scenario {
     /// `[[spawn]]`.
     #[serde(default)]
     pub spawn: Vec<SpawnEntry>,
+    /// `[[faults]]`.
+    #[serde(default)]
+    pub faults: Vec<FaultEntry>,
 }
 
 /// A scenario that cannot be used; the message names the file and the field.
@@ -375,6 +390,17 @@ impl Scenario {
                 &self.world,
             )?;
         }
+        let robots = self.targets.len() + leaders + self.follower_positions(0).len();
+        for (i, f) in self.faults.iter().enumerate() {
+            if f.robot as usize >= robots {
+                let got = format!("expected a robot id below {robots}, got {}", f.robot);
+                return Err(invalid(file, format!("faults[{i}].robot"), got));
+            }
+            if !(f.t.is_finite() && (0.0..=r.duration_s).contains(&f.t)) {
+                let got = format!("expected a time in [0, {}] s, got {}", r.duration_s, f.t);
+                return Err(invalid(file, format!("faults[{i}].t"), got));
+            }
+        }
         Ok(())
     }
 
@@ -475,6 +501,8 @@ pub struct RunPlan {
     pub team: Arc<Team>,
     /// Each robot's controller configuration, by id.
     pub agents: Vec<AgentConfig>,
+    /// The kills to carry out, in tick order.
+    pub faults: Vec<Fault>,
 }
 
 impl RunPlan {
@@ -509,6 +537,7 @@ impl RunPlan {
         bodies.extend(leaders.iter().map(|p| body(Role::Leader, *p, true)));
         bodies.extend(followers.iter().map(|p| body(Role::Follower, *p, true)));
         let section = Arc::new(scenario.agent.clone());
+        let start_positions = Arc::new(bodies.iter().map(|b| b.position).collect::<Vec<_>>());
         let net = Arc::new(scenario.net.clone());
         let obstacles = Arc::new(scenario.world.obstacles.clone());
         let agents = (0..bodies.len())
@@ -529,10 +558,20 @@ impl RunPlan {
                     obstacles: obstacles.clone(),
                     weights,
                     behaviour: scenario.targets.get(id).map(|t| t.behaviour.clone()),
+                    start_positions: start_positions.clone(),
                 }
             })
             .collect();
         let ticks = (scenario.run.duration_s / scenario.world.dt).round() as u64;
+        let mut faults: Vec<Fault> = scenario
+            .faults
+            .iter()
+            .map(|f| Fault {
+                robot: f.robot,
+                tick: (f.t / scenario.world.dt).round() as u64,
+            })
+            .collect();
+        faults.sort_by_key(|f| (f.tick, f.robot));
         RunPlan {
             name,
             scenario,
@@ -541,6 +580,7 @@ impl RunPlan {
             bodies,
             team,
             agents,
+            faults,
         }
     }
 }

@@ -8,10 +8,11 @@ use corral_agent::grape::{
     suboptimality_bound,
 };
 use corral_world::events::Event;
-use corral_world::observer::{Observer, follower_outcomes};
-use corral_world::simulation::Simulation;
+use corral_world::observer::{follower_outcomes, settling_time};
+use corral_world::simulation::WorldReport;
 use serde::Serialize;
 
+use crate::processes::ProcessStats;
 use crate::scenario::RunPlan;
 
 /// Robots by role.
@@ -129,6 +130,9 @@ pub struct Summary {
     pub net: NetSummary,
     /// Events in time order.
     pub events: Vec<Event>,
+    /// Processes, their peak memory and start-up/shut-down times (runs through processes).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub runtime: Option<ProcessStats>,
 }
 
 /// How a run was carried.
@@ -139,6 +143,8 @@ pub struct RunInfo {
     pub clock: &'static str,
     /// Wall time of the run loop (s).
     pub wall_time_s: f64,
+    /// The processes of a run through processes.
+    pub processes: Option<ProcessStats>,
 }
 
 /// The GRAPE problem of a plan: leaders' and targets' initial positions, eq. (3) weights.
@@ -164,11 +170,10 @@ pub fn clustering_problem(plan: &RunPlan) -> ClusteringProblem {
     }
 }
 
-/// Builds the summary of a finished simulation.
-pub fn summarize<W: std::io::Write>(plan: &RunPlan, sim: &Simulation<W>, info: RunInfo) -> Summary {
-    let observer: &Observer = sim.observer();
-    let loc = sim.localization();
-    let answers = sim.last_answers();
+/// Builds the summary of a finished run from what the world reported.
+pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary {
+    let loc = &report.localization;
+    let answers = &report.last_answers;
     let team = &plan.team;
     let p = team.targets.len();
     let mut partition = Partition::new(team.leaders);
@@ -185,12 +190,10 @@ pub fn summarize<W: std::io::Write>(plan: &RunPlan, sim: &Simulation<W>, info: R
         }
     }
     let problem = clustering_problem(plan);
-    let converged_tick = observer.agreed_since();
-    let samples = observer.samples();
+    let converged_tick = report.agreed_since;
+    let samples = &report.samples;
     let last = samples.last();
-    let outcomes = follower_outcomes(loc, sim.roles(), answers, plan.scenario.run.hull_margin);
-    let mut events = sim.events().to_vec();
-    events.sort_by(|a, b| a.t.total_cmp(&b.t));
+    let outcomes = follower_outcomes(loc, &report.roles, answers, plan.scenario.run.hull_margin);
     let tolerance = plan.scenario.run.formation_tolerance;
     Summary {
         scenario: plan.name.clone(),
@@ -216,12 +219,12 @@ pub fn summarize<W: std::io::Write>(plan: &RunPlan, sim: &Simulation<W>, info: R
             clusters,
         },
         formation_error: FormationSummary {
-            initial: observer
-                .first_agreed()
+            initial: report
+                .first_agreed
                 .and_then(|k| samples.get(k as usize))
                 .map_or(0.0, |s| s.formation),
             final_: last.map_or(0.0, |s| s.formation),
-            settling_time_s: observer.settling_time(tolerance),
+            settling_time_s: settling_time(samples.iter().map(|s| (s.t, s.formation)), tolerance),
             tolerance,
         },
         containment: ContainmentSummary {
@@ -234,9 +237,10 @@ pub fn summarize<W: std::io::Write>(plan: &RunPlan, sim: &Simulation<W>, info: R
                 .map(|o| o.robot)
                 .collect(),
         },
-        safety: observer.safety(),
-        net: net_summary(sim.last_seen()),
-        events,
+        safety: report.safety,
+        net: net_summary(&report.last_seen),
+        events: report.events.clone(),
+        runtime: info.processes,
     }
 }
 

@@ -1,9 +1,9 @@
 //! What happened during a run, in simulated time: the summary's `events` list.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One event of a run.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Event {
     /// Simulated time (s).
     pub t: f64,

@@ -7,7 +7,7 @@ use crate::config::WorldConfig;
 use crate::events::Event;
 
 /// One body of a run as it starts.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BodySpec {
     /// What the robot does.
     pub role: Role,

@@ -9,13 +9,13 @@ use std::collections::HashSet;
 use broker_free_net::geometry::Obstacle;
 use broker_free_net::localization::{Localization, SpatialGrid};
 use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role, StateMsg};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::events::Event;
 use crate::hull::inside_hull;
 
 /// One sample of the error norms.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ErrorSample {
     /// Simulated time (s).
     pub t: f64,
@@ -26,7 +26,7 @@ pub struct ErrorSample {
 }
 
 /// Safety over a whole run.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Safety {
     /// Smallest centre distance between two robots seen at any tick (m); robots further apart
     /// than the observer's search radius are not compared, so this is at most that radius.

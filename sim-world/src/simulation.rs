@@ -158,11 +158,51 @@ impl<W: Write> Simulation<W> {
         self.events.push(event);
     }
 
-    /// Flushes the trace and returns it.
-    pub fn finish(mut self) -> std::io::Result<(W, Observer, Vec<Event>)> {
-        self.trace.flush()?;
-        Ok((self.trace, self.observer, self.events))
+    /// What the run measured, for the summary.
+    pub fn report(&self) -> WorldReport {
+        let mut events = self.events.clone();
+        events.sort_by(|a, b| a.t.total_cmp(&b.t));
+        WorldReport {
+            roles: self.world.roles().to_vec(),
+            samples: self.observer.samples().to_vec(),
+            safety: self.observer.safety(),
+            first_agreed: self.observer.first_agreed(),
+            agreed_since: self.observer.agreed_since(),
+            events,
+            localization: self.world.localization().clone(),
+            last_answers: self.answers.clone(),
+            last_seen: self.last_seen.clone(),
+        }
     }
+
+    /// Flushes the trace and returns it.
+    pub fn finish(mut self) -> std::io::Result<W> {
+        self.trace.flush()?;
+        Ok(self.trace)
+    }
+}
+
+/// What a run measured, as the world saw it: enough for the launcher to write the summary.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct WorldReport {
+    /// Each body's role, by id.
+    pub roles: Vec<Role>,
+    /// ‖ξ_L‖ and ‖ς_F‖ per tick.
+    pub samples: Vec<crate::observer::ErrorSample>,
+    /// Safety over the run.
+    pub safety: crate::observer::Safety,
+    /// The first tick at which all live leaders agreed on one partition.
+    pub first_agreed: Option<u64>,
+    /// The tick since which they agree, if they do at the end.
+    pub agreed_since: Option<u64>,
+    /// Events in time order.
+    pub events: Vec<Event>,
+    /// The bodies at the end.
+    pub localization: Localization,
+    /// The answers of the last tick.
+    pub last_answers: Vec<Option<ControlMsg>>,
+    /// Each robot's most recent answer.
+    pub last_seen: Vec<Option<ControlMsg>>,
 }
 
 /// Why a tick failed.

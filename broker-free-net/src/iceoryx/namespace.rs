@@ -132,6 +132,54 @@ impl RunNamespace {
         removed
     }
 
+    /// How many nodes of this run are alive (their processes still hold their monitor lock).
+    pub fn alive_nodes(&self) -> usize {
+        let mut alive = 0;
+        // A failed listing counts nobody, so a caller waiting for zero stops waiting.
+        let _ = Node::<ipc::Service>::list(&self.config, |state| {
+            if let NodeState::Alive(_) = state {
+                alive += 1;
+            }
+            CallbackProgression::Continue
+        });
+        alive
+    }
+
+    /// The runs that left files in `/dev/shm`, found by their prefix, whatever their state.
+    pub fn runs_with_files() -> Vec<String> {
+        let mut runs: Vec<String> = std::fs::read_dir(SHM_DIR)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                let rest = name.strip_prefix("corral_")?;
+                rest.split_once('.').map(|(run, _)| run.to_string())
+            })
+            .collect();
+        runs.sort();
+        runs.dedup();
+        runs
+    }
+
+    /// Removes what earlier runs that crashed left behind: for every run with files and no live
+    /// node, its dead nodes' resources and then its remaining files. Returns the runs removed.
+    pub fn remove_stale_runs() -> Vec<String> {
+        Self::runs_with_files()
+            .into_iter()
+            .filter(|run| {
+                let Ok(ns) = RunNamespace::new(run) else {
+                    return false;
+                };
+                if ns.alive_nodes() > 0 {
+                    return false;
+                }
+                ns.cleanup_dead_nodes();
+                ns.remove_leftovers().is_ok()
+            })
+            .collect()
+    }
+
     /// Deletes every file of this run in `/dev/shm` and under iceoryx2's root directory
     /// (`/tmp/iceoryx2/` by default), and the directories that held them once they are empty.
     /// Call it after every process of the run has ended. Returns how many entries it removed.

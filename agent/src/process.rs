@@ -1,0 +1,70 @@
+//! The agent as its own process: one robot over iceoryx2, woken by the world's tick.
+//!
+//! Lifecycle: read the configuration, open the peer links and the tick channel (the controls
+//! publisher last: the world counts it as "connected"), then per tick: wait for the world,
+//! step the runner, reply. A stop from the world ends the loop cleanly; a robot the world shows
+//! as stopped does nothing.
+
+use std::time::Duration;
+
+use broker_free_net::iceoryx::clock::{AgentPorts, TickWait};
+use broker_free_net::iceoryx::peer::{PeerLinks, PeerSizing};
+use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
+use broker_free_net::localization::{Localization, SpatialGrid};
+
+use crate::config::AgentConfig;
+use crate::runner::{AgentRunner, RunnerError};
+
+/// Why an agent process ended with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentProcessError {
+    /// iceoryx2 failed.
+    #[error(transparent)]
+    Iceoryx(#[from] IceoryxError),
+    /// The agent could not start.
+    #[error(transparent)]
+    Runner(#[from] RunnerError),
+    /// Nothing came from the world for too long.
+    #[error("no tick from the world for {0:?}")]
+    WorldSilent(Duration),
+}
+
+/// How long an agent waits for the next tick before it gives up on the world.
+const WORLD_SILENCE: Duration = Duration::from_secs(60);
+
+/// The sizing every robot of a run gives the peer services.
+pub fn peer_sizing(config: &AgentConfig) -> PeerSizing {
+    PeerSizing {
+        partition_len: config.team.leaders,
+        max_subscribers: config.team.robots() + 4,
+        max_publishers: 4,
+    }
+}
+
+/// Runs robot `config.id` in run `run` until the world stops the run.
+pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
+    let ns = RunNamespace::new(run)?;
+    let node = ns.node(&format!("agent-{}", config.id))?;
+    let me = config.id;
+    let robots = config.team.robots();
+    let cell = config.section.avoidance.d_c;
+    let links = PeerLinks::new(&node, &ns, me, &[], peer_sizing(&config))?;
+    let mut runner = AgentRunner::new(config, links)?;
+    let mut ports = AgentPorts::new(&node, &ns, me, robots)?;
+    let mut loc = Localization::default();
+    let mut grid = SpatialGrid::default();
+    loop {
+        match ports.wait_tick(&mut loc, WORLD_SILENCE)? {
+            TickWait::Tick(_) => {
+                if loc.stopped.get(me as usize).copied().unwrap_or(true) {
+                    continue;
+                }
+                grid.rebuild(&loc.positions, cell);
+                let control = runner.step(&loc, &grid)?;
+                ports.reply(&control)?;
+            }
+            TickWait::Stop => return Ok(()),
+            TickWait::TimedOut => return Err(AgentProcessError::WorldSilent(WORLD_SILENCE)),
+        }
+    }
+}

@@ -1,0 +1,408 @@
+//! `corral bench`: how fast the runtime steps robots and how fast GRAPE converges, as a table
+//! and as `bench.json` (a list of [`BenchRow`]s, one kind of measurement per function).
+//!
+//! | kind | what is timed |
+//! | --- | --- |
+//! | `reference` | the tick loop of the in-process reference (world + every agent over the in-memory transport) |
+//! | `grape` | Algorithm 1 in synchronous rounds ([`run_synchronous`]) until agreement |
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use broker_free_net::graph::GraphSpec;
+use broker_free_net::message::Role;
+use broker_free_net::net_config::NetConfig;
+use broker_free_net::seeded::{Purpose, unit};
+use corral_agent::config::AgentSection;
+use corral_agent::formation::FormationShape;
+use corral_agent::grape::{ClusteringProblem, LeaderWeights, UtilityModel, run_synchronous};
+use corral_agent::target_motion::TargetBehaviour;
+use corral_world::config::{Arena, WorldConfig};
+use corral_world::simulation::Simulation;
+use serde::Serialize;
+
+use crate::grape_cmd::default_max_rounds;
+use crate::reference::InProcessTeam;
+use crate::scenario::{RunPlan, RunSection, Scenario, ScenarioError, SpawnEntry, TargetEntry};
+
+/// `corral bench`'s arguments.
+#[derive(clap::Args, Debug, Clone)]
+pub struct BenchArgs {
+    /// Fewer ticks per size and smaller GRAPE instances (a smoke run).
+    #[arg(long)]
+    pub quick: bool,
+    /// Directory to write bench.json into.
+    #[arg(long, default_value = "bench")]
+    pub out: PathBuf,
+}
+
+/// One measurement. Fields that do not apply to a kind are left out of the JSON.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct BenchRow {
+    /// What was measured: `reference`, `grape`, ….
+    pub kind: String,
+    /// Robots in the run (targets, leaders and followers); for `grape`, leaders.
+    pub n: usize,
+    /// World ticks per second of wall time; for `grape`, synchronous rounds per second.
+    pub ticks_per_s: Option<f64>,
+    /// `n` × `ticks_per_s`: robot controller steps (for `grape`, leader rounds) per second.
+    pub robot_steps_per_s: Option<f64>,
+    /// Simulated seconds per wall second: `ticks_per_s` × dt.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub real_time_factor: Option<f64>,
+    /// Wall time of the timed loop (s), set-up excluded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wall_s: Option<f64>,
+    /// Ticks run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ticks: Option<u64>,
+    /// GRAPE rounds until agreement (or the round limit).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rounds: Option<usize>,
+    /// Leaders among the `n` robots.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub leaders: Option<usize>,
+    /// Targets.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub targets: Option<usize>,
+    /// Peak resident set of one agent process (KiB).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub agent_peak_rss_kib: Option<u64>,
+    /// Set-up before the first tick (s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub startup_s: Option<f64>,
+    /// Tear-down after the last tick (s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shutdown_s: Option<f64>,
+}
+
+/// The sizes of the `reference` benchmark: (robots, ticks), each sized to take a few seconds on
+/// a shared two-core machine. `--quick` runs a tenth of the ticks.
+const REFERENCE_SIZES: [(usize, u64); 4] = [(10, 20_000), (100, 4_000), (1_000, 400), (10_000, 20)];
+
+/// Robots per square metre of arena in the `reference` benchmark (one per 4 m²), so every robot
+/// has about the same number of others within its avoidance and sensing ranges at every N.
+const DENSITY: f64 = 0.25;
+
+/// The `reference` benchmark's team for `n` robots: about n/100 targets (at least one) on a
+/// grid, about 20% leaders (at least 3) and the rest followers, placed uniformly at random in a
+/// square arena of n / [`DENSITY`] m², for `ticks` ticks of dt = 0.01 s with avoidance on.
+///
+/// The leaders' graph is the Harary graph H_{2,L} (a ring): connected, as GRAPE needs, with
+/// two neighbours per leader at every N, so a leader's messaging cost does not grow with N. A
+/// 5 m disk graph at this density would give about 4 neighbours on average, too few for the
+/// graph to be connected, and costs every leader a range query per tick. Formations are
+/// polygons of radius 5 m (about 20 leaders per target at every N). The heartbeat timeout is
+/// 30 s, longer than any benchmark run, so no leader is declared gone by the gossip of Remark 7
+/// (on a ring of L leaders it spans L/2 hops).
+pub fn reference_scenario(n: usize, ticks: u64) -> Result<Scenario, ScenarioError> {
+    let targets = (n / 100).max(1);
+    let leaders = (n / 5).max(3);
+    let followers = n
+        .checked_sub(targets + leaders)
+        .ok_or(ScenarioError::Invalid {
+            file: "bench".into(),
+            field: "n".into(),
+            message: format!("{n} robots are fewer than {targets} targets and {leaders} leaders"),
+        })?;
+    let half = 0.5 * (n as f64 / DENSITY).sqrt();
+    let columns = (targets as f64).sqrt().ceil() as usize;
+    let spacing = 2.0 * half / columns as f64;
+    let world = WorldConfig {
+        arena: Arena {
+            min: [-half; 2],
+            max: [half; 2],
+        },
+        ..WorldConfig::default()
+    };
+    let agent = AgentSection {
+        formation: FormationShape::Polygon {
+            radius: 5.0,
+            phase: 0.0,
+            rotation_rate: 0.0,
+            radius_rate: 0.0,
+        },
+        heartbeat_timeout_s: 30.0,
+        ..AgentSection::default()
+    };
+    let cell = |i: usize| -half + spacing * (i as f64 + 0.5);
+    let spawn = |role, count| SpawnEntry {
+        role,
+        count,
+        min: [-half; 2],
+        max: [half; 2],
+    };
+    let scenario = Scenario {
+        run: RunSection {
+            duration_s: ticks as f64 * world.dt,
+            seed: 1,
+            formation_tolerance: 0.05,
+            hull_margin: 0.02,
+            trace_every: 100,
+        },
+        world,
+        net: NetConfig {
+            graph: GraphSpec::Harary { k: 2 },
+            ..NetConfig::default()
+        },
+        agent,
+        targets: (0..targets)
+            .map(|t| TargetEntry {
+                position: [cell(t % columns), cell(t / columns)],
+                importance: 100.0,
+                behaviour: TargetBehaviour::Static,
+                formation: None,
+                physical: false,
+            })
+            .collect(),
+        leaders: Vec::new(),
+        followers: Vec::new(),
+        spawn: vec![
+            spawn(Role::Leader, leaders),
+            spawn(Role::Follower, followers),
+        ],
+        faults: Vec::new(),
+    };
+    scenario.validate("bench")?;
+    Ok(scenario)
+}
+
+/// Runs the in-process reference with `n` robots for `ticks` ticks, the trace going to
+/// [`std::io::sink`], and times the tick loop alone.
+pub fn reference_row(n: usize, ticks: u64) -> anyhow::Result<BenchRow> {
+    let started = Instant::now();
+    let scenario = reference_scenario(n, ticks)?;
+    let plan = RunPlan::new(format!("bench-{n}"), scenario, 1);
+    let world = &plan.scenario.world;
+    let mut sim = Simulation::new(
+        world,
+        world.validate()?,
+        &plan.bodies,
+        std::io::sink(),
+        plan.scenario.run.trace_every,
+    )?;
+    let mut team = InProcessTeam::new(&plan)?;
+    let startup_s = started.elapsed().as_secs_f64();
+    let started = Instant::now();
+    for _ in 0..plan.ticks {
+        sim.step(&mut team)?;
+    }
+    let wall_s = started.elapsed().as_secs_f64();
+    let started = Instant::now();
+    drop(team);
+    sim.finish()?;
+    let shutdown_s = started.elapsed().as_secs_f64();
+    let ticks_per_s = plan.ticks as f64 / wall_s;
+    Ok(BenchRow {
+        kind: "reference".into(),
+        n,
+        ticks_per_s: Some(ticks_per_s),
+        robot_steps_per_s: Some(n as f64 * ticks_per_s),
+        real_time_factor: Some(ticks_per_s * world.dt),
+        wall_s: Some(wall_s),
+        ticks: Some(plan.ticks),
+        leaders: Some(plan.team.leaders),
+        targets: Some(plan.team.targets.len()),
+        startup_s: Some(startup_s),
+        shutdown_s: Some(shutdown_s),
+        ..BenchRow::default()
+    })
+}
+
+/// The `reference` rows: every size of [`REFERENCE_SIZES`], a tenth of the ticks with `quick`.
+pub fn reference_rows(quick: bool) -> anyhow::Result<Vec<BenchRow>> {
+    REFERENCE_SIZES
+        .iter()
+        .map(|&(n, ticks)| {
+            let ticks = if quick { (ticks / 10).max(1) } else { ticks };
+            reference_row(n, ticks).with_context(|| format!("reference benchmark, {n} robots"))
+        })
+        .collect()
+}
+
+/// A GRAPE instance after the recipe of the original demo, scaled to `n` leaders and `m`
+/// targets: leaders uniform in a square of side 600 m · √(n/320), targets uniform in one of side
+/// 1000 m · √(n/320), importances r_k uniform in [r̄, 2r̄] with r̄ = 1000 n/m, eq. (3) with
+/// w_r = w_d = 1. Draws are a pure function of (seed, n, m).
+fn grape_instance(n: usize, m: usize, seed: u64) -> ClusteringProblem {
+    let scale = (n as f64 / 320.0).sqrt();
+    let draw = |what: u64, i: usize, axis: u64| {
+        unit(&[
+            seed,
+            Purpose::Placement.key(),
+            n as u64,
+            m as u64,
+            what,
+            i as u64,
+            axis,
+        ])
+    };
+    let point = |what, i, half: f64| [0, 1].map(|axis| half * (2.0 * draw(what, i, axis) - 1.0));
+    let mean = 1000.0 * n as f64 / m as f64;
+    ClusteringProblem {
+        leaders: (0..n).map(|i| point(0, i, 300.0 * scale)).collect(),
+        targets: (0..m).map(|k| point(1, k, 500.0 * scale)).collect(),
+        importance: (0..m).map(|k| mean * (1.0 + draw(2, k, 0))).collect(),
+        utility: UtilityModel::Eq3 {
+            weights: vec![
+                LeaderWeights {
+                    reward: 1.0,
+                    distance: 1.0,
+                };
+                n
+            ],
+        },
+    }
+}
+
+/// The disk graph of `points` with the smallest radius of the sequence r₀ · 1.1^j that makes
+/// it connected, r₀ giving a mean degree of ln n (the connectivity threshold of a random
+/// geometric graph, ignoring the border). One neighbour list per point.
+fn connected_geometric_graph(points: &[[f64; 2]], area: f64) -> Vec<Vec<usize>> {
+    let n = points.len();
+    let mut radius = (area * (n as f64).ln().max(1.0) / (std::f64::consts::PI * n as f64)).sqrt();
+    loop {
+        let r2 = radius * radius;
+        let graph: Vec<Vec<usize>> = (0..n)
+            .map(|i| {
+                let p = points[i];
+                (0..n)
+                    .filter(|&j| {
+                        let q = points[j];
+                        j != i && (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) <= r2
+                    })
+                    .collect()
+            })
+            .collect();
+        if is_connected(&graph) {
+            return graph;
+        }
+        radius *= 1.1;
+    }
+}
+
+/// Whether every node is reachable from node 0.
+fn is_connected(graph: &[Vec<usize>]) -> bool {
+    let mut reached = vec![false; graph.len()];
+    let mut stack = vec![0];
+    let mut count = 0;
+    while let Some(i) = stack.pop() {
+        if i < graph.len() && !std::mem::replace(&mut reached[i], true) {
+            count += 1;
+            stack.extend(graph[i].iter().copied().filter(|&j| !reached[j]));
+        }
+    }
+    count == graph.len()
+}
+
+/// Runs GRAPE on a generated instance of `n` leaders and `m` targets over a connected random
+/// geometric graph, and times [`run_synchronous`] alone.
+pub fn grape_row(n: usize, m: usize, seed: u64) -> anyhow::Result<BenchRow> {
+    let problem = grape_instance(n, m, seed);
+    let side = 600.0 * (n as f64 / 320.0).sqrt();
+    let graph = connected_geometric_graph(&problem.leaders, side * side);
+    let started = Instant::now();
+    let outcome = run_synchronous(&problem, &graph, seed, default_max_rounds(n))?;
+    let wall_s = started.elapsed().as_secs_f64();
+    anyhow::ensure!(
+        outcome.agreed,
+        "GRAPE on {n} x {m} did not agree in {} rounds",
+        outcome.rounds
+    );
+    let rounds_per_s = outcome.rounds as f64 / wall_s;
+    Ok(BenchRow {
+        kind: "grape".into(),
+        n,
+        ticks_per_s: Some(rounds_per_s),
+        robot_steps_per_s: Some(n as f64 * rounds_per_s),
+        wall_s: Some(wall_s),
+        rounds: Some(outcome.rounds),
+        leaders: Some(n),
+        targets: Some(m),
+        ..BenchRow::default()
+    })
+}
+
+/// The `grape` rows: 320 × 5 (the paper's Fig. 3) and 5,000 × 10, or 1,000 × 10 with `quick`.
+pub fn grape_rows(quick: bool) -> anyhow::Result<Vec<BenchRow>> {
+    let large = if quick { 1_000 } else { 5_000 };
+    [(320, 5), (large, 10)]
+        .iter()
+        .map(|&(n, m)| grape_row(n, m, 1).with_context(|| format!("GRAPE benchmark, {n} x {m}")))
+        .collect()
+}
+
+fn cell(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "-".into(), |v| format!("{v:.digits$}"))
+}
+
+/// The rows as a plain-text table.
+pub fn table(rows: &[BenchRow]) -> String {
+    let mut out = format!(
+        "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9}\n",
+        "kind",
+        "n",
+        "ticks",
+        "rounds",
+        "wall_s",
+        "ticks/s",
+        "robot-steps/s",
+        "x realtime",
+        "setup_s"
+    );
+    for r in rows {
+        out += &format!(
+            "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9}\n",
+            r.kind,
+            r.n,
+            r.ticks.map_or("-".into(), |t| t.to_string()),
+            r.rounds.map_or("-".into(), |t| t.to_string()),
+            cell(r.wall_s, 3),
+            cell(r.ticks_per_s, 1),
+            r.robot_steps_per_s
+                .map_or("-".into(), |v| format!("{v:.3e}")),
+            cell(r.real_time_factor, 1),
+            cell(r.startup_s, 2),
+        );
+    }
+    out
+}
+
+/// Writes `rows` as `bench.json` into `out`.
+fn write_rows(rows: &[BenchRow], out: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let path = out.join("bench.json");
+    let text = serde_json::to_string_pretty(rows)?;
+    std::fs::write(&path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}
+
+/// Runs `corral bench`: every kind's rows, printed as a table and written to `bench.json`.
+pub fn run(args: &BenchArgs) -> anyhow::Result<Vec<BenchRow>> {
+    let mut rows = reference_rows(args.quick)?;
+    rows.extend(grape_rows(args.quick)?);
+    print!("{}", table(&rows));
+    write_rows(&rows, &args.out)?;
+    Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_small_reference_run_gives_positive_finite_rates() {
+        let row = reference_row(10, 5).expect("the benchmark scenario is valid");
+        assert_eq!((row.n, row.ticks, row.targets), (10, Some(5), Some(1)));
+        for v in [
+            row.ticks_per_s,
+            row.robot_steps_per_s,
+            row.real_time_factor,
+            row.wall_s,
+        ] {
+            assert!(v.is_some_and(|v| v.is_finite() && v > 0.0), "{row:?}");
+        }
+        let json = serde_json::to_value(&row).expect("serializable");
+        assert!(json.get("rounds").is_none(), "unset fields are left out");
+    }
+}

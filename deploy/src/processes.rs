@@ -1,0 +1,374 @@
+//! The process runtime: one `corral-world` process and one `corral-agent` process per robot,
+//! talking only through iceoryx2 inside the run's own namespace.
+//!
+//! The launcher spawns every child before it touches iceoryx2 (no descriptor can leak into a
+//! child), puts the world and the agents in process groups of their own, and asks the kernel to
+//! end them when the launcher dies (`PR_SET_PDEATHSIG`: agents are killed, the world is told
+//! to clean up). It carries out the scenario's faults with SIGKILL when the world asks, reaps
+//! every child (their peak RSS comes from `wait4`), and removes the run's shared memory.
+
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicI32, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use broker_free_net::iceoryx::RunNamespace;
+use corral_world::plan::{Clock, WorldPlan};
+use corral_world::process::ProcessReport;
+use serde::Serialize;
+
+use crate::scenario::RunPlan;
+
+/// Process group of the agents and pid of the world, for the signal handler.
+static AGENTS_GROUP: AtomicI32 = AtomicI32::new(0);
+static WORLD_PID: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn on_interrupt(signal: libc::c_int) {
+    let (group, world) = (
+        AGENTS_GROUP.load(Ordering::SeqCst),
+        WORLD_PID.load(Ordering::SeqCst),
+    );
+    // SAFETY: kill and _exit are async-signal-safe.
+    unsafe {
+        if group > 0 {
+            libc::kill(-group, libc::SIGKILL);
+        }
+        if world > 0 {
+            libc::kill(world, libc::SIGTERM);
+        }
+        libc::_exit(128 + signal);
+    }
+}
+
+/// How the processes of a run ended.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ProcessCounts {
+    /// Children started: the world and every agent.
+    pub spawned: usize,
+    /// Children that exited with status 0.
+    pub exited_clean: usize,
+    /// Children ended by SIGKILL (faults, or a child that ignored SIGTERM at shutdown).
+    pub killed: usize,
+}
+
+/// What the launcher measured about the processes of a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct ProcessStats {
+    /// How the children ended.
+    pub processes: ProcessCounts,
+    /// Peak resident set of each robot's process (KiB), by robot id.
+    pub agent_peak_rss_kib: Vec<u64>,
+    /// Peak resident set of the world process (KiB).
+    pub world_peak_rss_kib: u64,
+    /// Wall time from the first spawn until every agent was connected (s).
+    pub startup_s: f64,
+    /// Wall time from the world's end of the run until every child was reaped (s).
+    pub shutdown_s: f64,
+}
+
+/// Options of a process run.
+#[derive(Clone, Copy, Debug)]
+pub struct ProcessOptions {
+    /// The clock.
+    pub clock: Clock,
+    /// Lockstep deadline per tick (ms).
+    pub deadline_ms: u64,
+}
+
+/// Replaces robot `robot`'s process with another program (used to test misbehaving peers).
+#[derive(Clone, Debug)]
+pub struct AgentOverride {
+    /// The robot.
+    pub robot: u32,
+    /// The program run instead of `corral-agent`, with the same arguments and input.
+    pub program: PathBuf,
+}
+
+struct Child {
+    pid: i32,
+    exited: Option<(i32, u64)>,
+}
+
+impl Child {
+    /// Reaps the child if it has exited (`block`: wait for it). Returns whether it has.
+    fn reap(&mut self, block: bool) -> bool {
+        if self.exited.is_some() {
+            return true;
+        }
+        let mut status = 0;
+        // SAFETY: rusage is plain data that wait4 fills.
+        let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+        let flags = if block { 0 } else { libc::WNOHANG };
+        // SAFETY: waiting on our own child with valid pointers.
+        let r = unsafe { libc::wait4(self.pid, &mut status, flags, &mut usage) };
+        if r == self.pid {
+            self.exited = Some((status, usage.ru_maxrss.max(0) as u64));
+        }
+        self.exited.is_some()
+    }
+
+    fn signal(&self, signal: libc::c_int) {
+        if self.exited.is_none() {
+            // SAFETY: signalling our own child.
+            unsafe { libc::kill(self.pid, signal) };
+        }
+    }
+}
+
+/// A directory of the binaries: the one `corral` itself was started from.
+fn sibling(name: &str) -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the corral binary")?;
+    let path = exe
+        .parent()
+        .map(|d| d.join(name))
+        .context("corral has no directory")?;
+    if !path.exists() {
+        bail!(
+            "{} not found next to corral (build the workspace's binaries)",
+            path.display()
+        );
+    }
+    Ok(path)
+}
+
+/// Raises the open-file limit to its hard maximum: every iceoryx2 connection costs descriptors.
+fn raise_open_file_limit() {
+    // SAFETY: getrlimit/setrlimit with a valid struct.
+    unsafe {
+        let mut lim: libc::rlimit = std::mem::zeroed();
+        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 {
+            lim.rlim_cur = lim.rlim_max;
+            libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
+        }
+    }
+}
+
+/// Spawns `cmd` in process group `group` (0: a new one) with `death_signal` sent when the
+/// launcher dies and every inherited descriptor above stderr closed on exec.
+fn spawn(
+    mut cmd: Command,
+    group: i32,
+    death_signal: libc::c_int,
+) -> anyhow::Result<(std::process::Child, i32)> {
+    // SAFETY: only async-signal-safe calls between fork and exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            libc::setpgid(0, group);
+            libc::prctl(libc::PR_SET_PDEATHSIG, death_signal as libc::c_ulong);
+            libc::syscall(
+                libc::SYS_close_range,
+                3u32,
+                u32::MAX,
+                libc::CLOSE_RANGE_CLOEXEC,
+            );
+            Ok(())
+        });
+    }
+    let child = cmd.spawn().context("starting a process of the run")?;
+    let pid = child.id() as i32;
+    Ok((child, pid))
+}
+
+/// A run name that no other run on this machine has.
+fn unique_run_name() -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    format!("r{:x}-{:x}", std::process::id(), nanos)
+}
+
+/// Runs `plan` through processes; writes trace.csv and world_report.json into `out`.
+pub fn run_processes(
+    plan: &RunPlan,
+    out: &Path,
+    options: ProcessOptions,
+    overrides: &[AgentOverride],
+) -> anyhow::Result<(ProcessReport, ProcessStats)> {
+    let world_bin = sibling("corral-world")?;
+    let agent_bin = sibling("corral-agent")?;
+    for stale in RunNamespace::remove_stale_runs() {
+        eprintln!("corral: removed the files left by crashed run {stale}");
+    }
+    raise_open_file_limit();
+    let run = unique_run_name();
+    let ns = RunNamespace::new(&run)?;
+    let world_plan = WorldPlan {
+        run: run.clone(),
+        world: plan.scenario.world.clone(),
+        bodies: plan.bodies.clone(),
+        ticks: plan.ticks,
+        trace_every: plan.scenario.run.trace_every,
+        clock: options.clock,
+        deadline_ms: options.deadline_ms,
+        connect_timeout_s: 30.0 + plan.bodies.len() as f64 * 0.05,
+        faults: plan.faults.clone(),
+        out_dir: out.to_path_buf(),
+    };
+    let plan_path = out.join("world_plan.json");
+    std::fs::write(&plan_path, serde_json::to_string(&world_plan)?)
+        .context("writing world_plan.json")?;
+    let launched = Instant::now();
+    let outcome = supervise(
+        plan,
+        &world_plan,
+        &world_bin,
+        &agent_bin,
+        &plan_path,
+        overrides,
+        launched,
+    );
+    ns.cleanup_dead_nodes();
+    ns.remove_leftovers()
+        .context("removing the run's shared memory")?;
+    outcome
+}
+
+#[allow(clippy::too_many_arguments)]
+fn supervise(
+    plan: &RunPlan,
+    world_plan: &WorldPlan,
+    world_bin: &Path,
+    agent_bin: &Path,
+    plan_path: &Path,
+    overrides: &[AgentOverride],
+    launched: Instant,
+) -> anyhow::Result<(ProcessReport, ProcessStats)> {
+    let mut world_cmd = Command::new(world_bin);
+    world_cmd
+        .arg(plan_path)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped());
+    let (mut world_child, world_pid) = spawn(world_cmd, 0, libc::SIGTERM)?;
+    WORLD_PID.store(world_pid, Ordering::SeqCst);
+    // SAFETY: installing an async-signal-safe handler.
+    unsafe {
+        libc::signal(
+            libc::SIGINT,
+            on_interrupt as *const () as libc::sighandler_t,
+        );
+        libc::signal(
+            libc::SIGTERM,
+            on_interrupt as *const () as libc::sighandler_t,
+        );
+    }
+    let mut world = Child {
+        pid: world_pid,
+        exited: None,
+    };
+    let mut agents: Vec<Child> = Vec::with_capacity(plan.agents.len());
+    let mut group = 0;
+    for config in &plan.agents {
+        let program = overrides
+            .iter()
+            .find(|o| o.robot == config.id)
+            .map_or(agent_bin, |o| o.program.as_path());
+        let mut cmd = Command::new(program);
+        cmd.arg(&world_plan.run)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null());
+        let (mut child, pid) = spawn(cmd, group, libc::SIGKILL)?;
+        if group == 0 {
+            group = pid;
+            AGENTS_GROUP.store(group, Ordering::SeqCst);
+        }
+        let text = serde_json::to_vec(config)?;
+        if let Some(mut stdin) = child.stdin.take() {
+            // A child that exits before reading its configuration shows up when it is reaped.
+            let _ = stdin.write_all(&text);
+        }
+        agents.push(Child { pid, exited: None });
+    }
+    let mut to_world = world_child.stdin.take().context("world stdin")?;
+    let from_world = BufReader::new(world_child.stdout.take().context("world stdout")?);
+    let mut startup_s = None;
+    let mut killed_by_fault = 0;
+    for line in from_world.lines() {
+        let line = line.context("reading the world's requests")?;
+        if line == "connected" {
+            startup_s = Some(launched.elapsed().as_secs_f64());
+        } else if let Some(id) = line
+            .strip_prefix("kill ")
+            .and_then(|s| s.parse::<usize>().ok())
+        {
+            if let Some(a) = agents.get_mut(id) {
+                a.signal(libc::SIGKILL);
+                a.reap(true);
+                killed_by_fault += 1;
+            }
+            writeln!(to_world, "killed {id}").context("confirming a kill to the world")?;
+            to_world.flush()?;
+        }
+    }
+    let ended = Instant::now();
+    world.reap(true);
+    shut_down(&mut agents);
+    let shutdown_s = ended.elapsed().as_secs_f64();
+    AGENTS_GROUP.store(0, Ordering::SeqCst);
+    WORLD_PID.store(0, Ordering::SeqCst);
+    let mut counts = ProcessCounts {
+        spawned: agents.len() + 1,
+        ..Default::default()
+    };
+    for c in agents.iter().chain(std::iter::once(&world)) {
+        match c.exited {
+            Some((status, _)) if libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0 => {
+                counts.exited_clean += 1
+            }
+            Some((status, _))
+                if libc::WIFSIGNALED(status) && libc::WTERMSIG(status) == libc::SIGKILL =>
+            {
+                counts.killed += 1
+            }
+            _ => {}
+        }
+    }
+    debug_assert!(counts.killed >= killed_by_fault);
+    let world_status = world.exited.map_or(-1, |(s, _)| s);
+    if !(libc::WIFEXITED(world_status) && libc::WEXITSTATUS(world_status) == 0) {
+        bail!("the world process failed (see its message above)");
+    }
+    let report_path = world_plan.out_dir.join("world_report.json");
+    let text = std::fs::read_to_string(&report_path)
+        .with_context(|| format!("reading {}", report_path.display()))?;
+    let report: ProcessReport = serde_json::from_str(&text).context("parsing world_report.json")?;
+    let stats = ProcessStats {
+        processes: counts,
+        agent_peak_rss_kib: agents.iter().map(|a| a.exited.map_or(0, |e| e.1)).collect(),
+        world_peak_rss_kib: world.exited.map_or(0, |e| e.1),
+        startup_s: startup_s.unwrap_or(f64::NAN),
+        shutdown_s,
+    };
+    Ok((report, stats))
+}
+
+/// Waits for the agents to exit after the world's stop; SIGTERM after 2 s, SIGKILL after 1 s more.
+fn shut_down(agents: &mut [Child]) {
+    let started = Instant::now();
+    let mut termed = false;
+    loop {
+        let remaining = agents
+            .iter_mut()
+            .map(|a| a.reap(false))
+            .filter(|done| !done)
+            .count();
+        if remaining == 0 {
+            return;
+        }
+        let waited = started.elapsed();
+        if waited > Duration::from_secs(3) {
+            agents.iter().for_each(|a| a.signal(libc::SIGKILL));
+            agents.iter_mut().for_each(|a| {
+                a.reap(true);
+            });
+            return;
+        }
+        if waited > Duration::from_secs(2) && !termed {
+            agents.iter().for_each(|a| a.signal(libc::SIGTERM));
+            termed = true;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}

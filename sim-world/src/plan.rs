@@ -1,0 +1,64 @@
+//! What the launcher hands the world process: its section of the scenario, the bodies, the clock
+//! and the faults to carry out.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::WorldConfig;
+use crate::motion::BodySpec;
+
+/// How the world's clock advances.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Clock {
+    /// Tick k + 1 starts once every live robot answered tick k (or its deadline passed): delays
+    /// count in simulated time and a run is deterministic for its seed.
+    Lockstep,
+    /// The world ticks on the wall clock at 1/dt and uses the newest answer of each robot.
+    Realtime,
+}
+
+impl Clock {
+    /// The clock's name as in `summary.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Clock::Lockstep => "lockstep",
+            Clock::Realtime => "realtime",
+        }
+    }
+}
+
+/// A robot to SIGKILL at a tick.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Fault {
+    /// The robot.
+    pub robot: u32,
+    /// Before this tick is published.
+    pub tick: u64,
+}
+
+/// Everything the world process needs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WorldPlan {
+    /// The run's name (its iceoryx2 namespace).
+    pub run: String,
+    /// `[world]`.
+    pub world: WorldConfig,
+    /// Every body, by id.
+    pub bodies: Vec<BodySpec>,
+    /// Ticks to run.
+    pub ticks: u64,
+    /// Every n-th tick goes to trace.csv.
+    pub trace_every: u64,
+    /// The clock.
+    pub clock: Clock,
+    /// Lockstep: how long to wait for a robot's answer before it counts as stopped for the tick.
+    pub deadline_ms: u64,
+    /// How long to wait for every agent to connect (s).
+    pub connect_timeout_s: f64,
+    /// Kills to carry out, in tick order.
+    pub faults: Vec<Fault>,
+    /// Where trace.csv, run.mcap and world_report.json go.
+    pub out_dir: PathBuf,
+}

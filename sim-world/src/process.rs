@@ -1,0 +1,233 @@
+//! The world as its own process: robots answer over iceoryx2, faults are carried out by the
+//! launcher, and the run's report is written for the launcher to summarize.
+//!
+//! The fault protocol runs over the world's standard streams: before publishing a tick at which
+//! a robot must die, the world writes `kill <id>` to stdout and waits for `killed <id>` on stdin,
+//! so the kill lands between two ticks whatever the machine's timing.
+
+use std::fs::File;
+use std::io::{BufRead, BufWriter, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use broker_free_net::iceoryx::clock::{TickHeader, WorldPorts};
+use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
+use broker_free_net::localization::Localization;
+use broker_free_net::message::ControlMsg;
+
+use crate::events::Event;
+use crate::plan::{Clock, WorldPlan};
+use crate::simulation::{Robots, Simulation, WorldReport};
+
+/// Set by SIGTERM (the launcher died or asks the run to end).
+static TERMINATE: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_terminate(_: libc::c_int) {
+    TERMINATE.store(true, Ordering::SeqCst);
+}
+
+/// Why the world process failed.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldProcessError {
+    /// iceoryx2 failed.
+    #[error(transparent)]
+    Iceoryx(#[from] IceoryxError),
+    /// A file or the launcher's pipe failed.
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    /// The obstacles or settings are invalid.
+    #[error("{0}")]
+    Config(String),
+    /// The launcher did not confirm a kill.
+    #[error("the launcher did not confirm killing robot {0}")]
+    FaultNotConfirmed(u32),
+    /// The run was ended by SIGTERM.
+    #[error("terminated")]
+    Terminated,
+}
+
+/// The robots as the world process sees them: iceoryx2 ports.
+struct RemoteRobots {
+    ports: WorldPorts,
+    clock: Clock,
+    deadline: Duration,
+    period: Duration,
+    next_tick_at: Instant,
+    awaited: Vec<bool>,
+    late_before: Vec<bool>,
+    late_events: Vec<Event>,
+    dt: f64,
+}
+
+impl Robots for RemoteRobots {
+    type Error = WorldProcessError;
+
+    fn answer(
+        &mut self,
+        loc: &Localization,
+        answers: &mut [Option<ControlMsg>],
+    ) -> Result<(), WorldProcessError> {
+        if TERMINATE.load(Ordering::SeqCst) {
+            return Err(WorldProcessError::Terminated);
+        }
+        self.ports.publish_tick(loc, 0)?;
+        match self.clock {
+            Clock::Lockstep => {
+                for (a, stopped) in self.awaited.iter_mut().zip(&loc.stopped) {
+                    *a = !stopped;
+                }
+                let collected = self.ports.collect(
+                    loc.tick,
+                    &self.awaited,
+                    Instant::now() + self.deadline,
+                    answers,
+                )?;
+                for id in collected.late {
+                    let id = id as usize;
+                    if !self.late_before[id] {
+                        self.late_before[id] = true;
+                        let t = loc.tick as f64 * self.dt;
+                        let e = Event::new(t, "deadline_missed", Some(id as u32))
+                            .with_detail("no answer within the tick deadline: held still");
+                        self.late_events.push(e);
+                    }
+                }
+            }
+            Clock::Realtime => {
+                self.next_tick_at += self.period;
+                let now = Instant::now();
+                if self.next_tick_at > now {
+                    std::thread::sleep(self.next_tick_at - now);
+                }
+                self.ports.collect_available(answers)?;
+                for (a, stopped) in answers.iter_mut().zip(&loc.stopped) {
+                    if *stopped {
+                        *a = None;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Asks the launcher to kill `robot` and waits for its confirmation.
+fn carry_out_kill(robot: u32, input: &mut impl BufRead) -> Result<(), WorldProcessError> {
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "kill {robot}")?;
+    out.flush()?;
+    let mut line = String::new();
+    input.read_line(&mut line)?;
+    if line.trim() == format!("killed {robot}") {
+        Ok(())
+    } else {
+        Err(WorldProcessError::FaultNotConfirmed(robot))
+    }
+}
+
+/// Waits (bounded) until no other node of the run is alive, then removes everything the run left.
+fn clean_up(ns: &RunNamespace) {
+    let give_up = Instant::now() + Duration::from_secs(5);
+    while ns.alive_nodes() > 0 && Instant::now() < give_up {
+        ns.cleanup_dead_nodes();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    ns.cleanup_dead_nodes();
+    let _ = ns.remove_leftovers();
+}
+
+/// Runs the world of `plan` to its end and writes `world_report.json`.
+pub fn run(plan: &WorldPlan) -> Result<(), WorldProcessError> {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(
+            libc::SIGTERM,
+            on_terminate as *const () as libc::sighandler_t,
+        );
+    }
+    let ns = RunNamespace::new(&plan.run)?;
+    let outcome = run_in(&ns, plan);
+    if matches!(outcome, Err(WorldProcessError::Terminated)) {
+        clean_up(&ns);
+    }
+    outcome
+}
+
+fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> {
+    let node = ns.node("world")?;
+    let robots = plan.bodies.len();
+    let mut ports = WorldPorts::new(&node, ns, robots)?;
+    let connected =
+        ports.wait_for_agents(robots, Duration::from_secs_f64(plan.connect_timeout_s))?;
+    {
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "connected")?;
+        out.flush()?;
+    }
+    let obstacles = plan
+        .world
+        .validate()
+        .map_err(|e| WorldProcessError::Config(e.to_string()))?;
+    let trace = BufWriter::new(File::create(plan.out_dir.join("trace.csv"))?);
+    let mut sim = Simulation::new(
+        &plan.world,
+        obstacles,
+        &plan.bodies,
+        trace,
+        plan.trace_every,
+    )?;
+    let period = Duration::from_secs_f64(plan.world.dt);
+    let mut remote = RemoteRobots {
+        ports,
+        clock: plan.clock,
+        deadline: Duration::from_millis(plan.deadline_ms),
+        period,
+        next_tick_at: Instant::now(),
+        awaited: vec![true; robots],
+        late_before: vec![false; robots],
+        late_events: Vec::new(),
+        dt: plan.world.dt,
+    };
+    let mut stdin = std::io::stdin().lock();
+    let started = Instant::now();
+    let mut faults = plan.faults.iter().peekable();
+    for tick in 0..plan.ticks {
+        while let Some(f) = faults.next_if(|f| f.tick <= tick) {
+            carry_out_kill(f.robot, &mut stdin)?;
+            sim.stop(f.robot as usize, "kill");
+        }
+        sim.step(&mut remote).map_err(|e| match e {
+            crate::simulation::StepError::Robots(e) => e,
+            crate::simulation::StepError::Trace(e) => WorldProcessError::Io(e),
+        })?;
+    }
+    let wall = started.elapsed().as_secs_f64();
+    remote
+        .ports
+        .publish_tick(sim.localization(), TickHeader::FLAG_STOP)?;
+    for e in remote.late_events.drain(..) {
+        sim.push_event(e);
+    }
+    let report = ProcessReport {
+        world: sim.report(),
+        wall_time_s: wall,
+        connect_s: connected.as_secs_f64(),
+    };
+    sim.finish()?;
+    let path = plan.out_dir.join("world_report.json");
+    let text =
+        serde_json::to_string(&report).map_err(|e| WorldProcessError::Config(e.to_string()))?;
+    std::fs::write(path, text)?;
+    Ok(())
+}
+
+/// What the world process writes for the launcher: the world's report and the process timings.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+pub struct ProcessReport {
+    /// The run's measurements.
+    pub world: WorldReport,
+    /// Wall time of the tick loop (s).
+    pub wall_time_s: f64,
+    /// Wall time until every agent was connected (s).
+    pub connect_s: f64,
+}
