@@ -135,11 +135,21 @@ impl Obstacle {
     pub fn nearest_point(&self, p: [f64; 2]) -> ([f64; 2], bool) {
         let q = v(p);
         let proj = match &self.geometry {
-            Geometry::Ball(b) => b.project_point(&self.pose, q, false),
+            Geometry::Ball(b) => return self.nearest_on_circle(b.radius, p),
             Geometry::Cuboid(c) => c.project_point(&self.pose, q, false),
             Geometry::Polygon(g) => g.project_point(&self.pose, q, false),
         };
         ([proj.point.x, proj.point.y], proj.is_inside)
+    }
+
+    /// The nearest boundary point of a circle, computed directly: at the very centre every
+    /// boundary point is nearest, and the one along +x is taken.
+    fn nearest_on_circle(&self, radius: f64, p: [f64; 2]) -> ([f64; 2], bool) {
+        let c = self.pose.translation;
+        let (dx, dy) = (p[0] - c.x, p[1] - c.y);
+        let d = (dx * dx + dy * dy).sqrt();
+        let (ux, uy) = if d > 0.0 { (dx / d, dy / d) } else { (1.0, 0.0) };
+        ([c.x + radius * ux, c.y + radius * uy], d < radius)
     }
 
     /// Signed distance from `p` to the obstacle's boundary: positive outside, negative inside.
@@ -163,6 +173,7 @@ mod tests {
         .unwrap();
         assert!((c.signed_distance([3.0, 0.0]) - 2.0).abs() < 1e-12);
         assert!((c.signed_distance([0.5, 0.0]) + 0.5).abs() < 1e-12);
+        assert!((c.signed_distance([0.0, 0.0]) + 1.0).abs() < 1e-12, "the centre is inside");
         let b = Obstacle::new(ObstacleShape::Box {
             center: [1.0, 1.0],
             half_extents: [1.0, 0.5],

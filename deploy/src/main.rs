@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
-use corral::processes::{AgentOverride, ProcessOptions};
+use corral::processes::{AgentOverride, Intruders, ProcessOptions};
 use corral::run::{run_reference, run_through_processes};
 use corral::scenario::{BUILT_IN, RunPlan, load};
 use corral::summary::Summary;
@@ -64,6 +64,9 @@ enum Command {
         /// Run PROGRAM instead of corral-agent for robot ID (ID=PROGRAM; for testing peers).
         #[arg(long = "agent-program", hide = true, value_parser = parse_override)]
         overrides: Vec<AgentOverride>,
+        /// Also start PROGRAM inside the run's namespace (for testing misbehaving peers).
+        #[arg(long = "extra-program", hide = true)]
+        extra: Vec<PathBuf>,
     },
     /// Validate a scenario without running it.
     Check {
@@ -125,6 +128,7 @@ fn execute(command: Command) -> anyhow::Result<()> {
             clock,
             deadline_ms,
             overrides,
+            extra,
         } => {
             let (name, scenario) = load(&scenario)?;
             let seed = seed.unwrap_or(scenario.run.seed);
@@ -146,7 +150,7 @@ fn execute(command: Command) -> anyhow::Result<()> {
                     &plan,
                     &out,
                     ProcessOptions { clock, deadline_ms },
-                    &overrides,
+                    &Intruders { overrides, extra },
                 )?,
             };
             print_summary(&summary, &out);

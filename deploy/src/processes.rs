@@ -87,6 +87,16 @@ pub struct AgentOverride {
     pub program: PathBuf,
 }
 
+/// Programs that are not robots but join the run (used to test misbehaving peers).
+#[derive(Clone, Debug, Default)]
+pub struct Intruders {
+    /// Robots whose process is another program.
+    pub overrides: Vec<AgentOverride>,
+    /// Extra programs started with the arguments `RUN ROBOTS LEADER_SLOTS TARGETS`, ended
+    /// with the agents.
+    pub extra: Vec<PathBuf>,
+}
+
 struct Child {
     pid: i32,
     exited: Option<(i32, u64)>,
@@ -185,7 +195,7 @@ pub fn run_processes(
     plan: &RunPlan,
     out: &Path,
     options: ProcessOptions,
-    overrides: &[AgentOverride],
+    intruders: &Intruders,
 ) -> anyhow::Result<(ProcessReport, ProcessStats)> {
     let world_bin = sibling("corral-world")?;
     let agent_bin = sibling("corral-agent")?;
@@ -217,7 +227,7 @@ pub fn run_processes(
         &world_bin,
         &agent_bin,
         &plan_path,
-        overrides,
+        intruders,
         launched,
     );
     ns.cleanup_dead_nodes();
@@ -233,7 +243,7 @@ fn supervise(
     world_bin: &Path,
     agent_bin: &Path,
     plan_path: &Path,
-    overrides: &[AgentOverride],
+    intruders: &Intruders,
     launched: Instant,
 ) -> anyhow::Result<(ProcessReport, ProcessStats)> {
     let mut world_cmd = Command::new(world_bin);
@@ -260,8 +270,10 @@ fn supervise(
     };
     let mut agents: Vec<Child> = Vec::with_capacity(plan.agents.len());
     let mut group = 0;
+    let mut extras: Vec<Child> = Vec::new();
     for config in &plan.agents {
-        let program = overrides
+        let program = intruders
+            .overrides
             .iter()
             .find(|o| o.robot == config.id)
             .map_or(agent_bin, |o| o.program.as_path());
@@ -280,6 +292,14 @@ fn supervise(
             let _ = stdin.write_all(&text);
         }
         agents.push(Child { pid, exited: None });
+    }
+    for program in &intruders.extra {
+        let mut cmd = Command::new(program);
+        let team = &plan.team;
+        let args = [team.robots(), team.leaders, team.targets.len()].map(|n| n.to_string());
+        cmd.arg(&world_plan.run).args(args).stdin(Stdio::null()).stdout(Stdio::null());
+        let (_child, pid) = spawn(cmd, group, libc::SIGKILL)?;
+        extras.push(Child { pid, exited: None });
     }
     let mut to_world = world_child.stdin.take().context("world stdin")?;
     let from_world = BufReader::new(world_child.stdout.take().context("world stdout")?);
@@ -305,14 +325,18 @@ fn supervise(
     let ended = Instant::now();
     world.reap(true);
     shut_down(&mut agents);
+    extras.iter().for_each(|c| c.signal(libc::SIGKILL));
+    extras.iter_mut().for_each(|c| {
+        c.reap(true);
+    });
     let shutdown_s = ended.elapsed().as_secs_f64();
     AGENTS_GROUP.store(0, Ordering::SeqCst);
     WORLD_PID.store(0, Ordering::SeqCst);
     let mut counts = ProcessCounts {
-        spawned: agents.len() + 1,
+        spawned: agents.len() + extras.len() + 1,
         ..Default::default()
     };
-    for c in agents.iter().chain(std::iter::once(&world)) {
+    for c in agents.iter().chain(&extras).chain(std::iter::once(&world)) {
         match c.exited {
             Some((status, _)) if libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0 => {
                 counts.exited_clean += 1

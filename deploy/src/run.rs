@@ -10,7 +10,7 @@ use std::time::Instant;
 use anyhow::Context;
 use corral_world::simulation::Simulation;
 
-use crate::processes::{AgentOverride, ProcessOptions, run_processes};
+use crate::processes::{Intruders, ProcessOptions, run_processes};
 use crate::reference::InProcessTeam;
 use crate::scenario::RunPlan;
 use crate::summary::{RunInfo, Summary, summarize};
@@ -56,10 +56,10 @@ pub fn run_through_processes(
     plan: &RunPlan,
     out: &Path,
     options: ProcessOptions,
-    overrides: &[AgentOverride],
+    intruders: &Intruders,
 ) -> anyhow::Result<Summary> {
     create_out(out)?;
-    let (report, stats) = run_processes(plan, out, options, overrides)?;
+    let (report, stats) = run_processes(plan, out, options, intruders)?;
     let info = RunInfo {
         transport: "iceoryx2",
         clock: options.clock.name(),

@@ -272,11 +272,12 @@ impl WorldPorts {
         let start = Instant::now();
         let deadline = start + timeout;
         loop {
-            let connected = self
-                .controls_service
-                .dynamic_config()
-                .number_of_publishers();
-            if connected >= count {
+            // Only publishers named after a robot of this run count: a stray process that opens
+            // the service cannot make the world start early.
+            let mut ids = self.connected_agents();
+            ids.retain(|&id| (id as usize) < self.robots);
+            ids.dedup();
+            if ids.len() >= count {
                 return Ok(start.elapsed());
             }
             let now = Instant::now();
