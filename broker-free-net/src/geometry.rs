@@ -148,7 +148,11 @@ impl Obstacle {
         let c = self.pose.translation;
         let (dx, dy) = (p[0] - c.x, p[1] - c.y);
         let d = (dx * dx + dy * dy).sqrt();
-        let (ux, uy) = if d > 0.0 { (dx / d, dy / d) } else { (1.0, 0.0) };
+        let (ux, uy) = if d > 0.0 {
+            (dx / d, dy / d)
+        } else {
+            (1.0, 0.0)
+        };
         ([c.x + radius * ux, c.y + radius * uy], d < radius)
     }
 
@@ -173,7 +177,10 @@ mod tests {
         .unwrap();
         assert!((c.signed_distance([3.0, 0.0]) - 2.0).abs() < 1e-12);
         assert!((c.signed_distance([0.5, 0.0]) + 0.5).abs() < 1e-12);
-        assert!((c.signed_distance([0.0, 0.0]) + 1.0).abs() < 1e-12, "the centre is inside");
+        assert!(
+            (c.signed_distance([0.0, 0.0]) + 1.0).abs() < 1e-12,
+            "the centre is inside"
+        );
         let b = Obstacle::new(ObstacleShape::Box {
             center: [1.0, 1.0],
             half_extents: [1.0, 0.5],

@@ -77,9 +77,15 @@ pub struct BenchRow {
     pub shutdown_s: Option<f64>,
 }
 
-/// The sizes of the `reference` benchmark: (robots, ticks), each sized to take a few seconds on
-/// a shared two-core machine. `--quick` runs a tenth of the ticks.
-const REFERENCE_SIZES: [(usize, u64); 4] = [(10, 20_000), (100, 4_000), (1_000, 400), (10_000, 20)];
+/// The sizes of the `reference` benchmark: (robots, ticks, ticks with `--quick`), the ticks
+/// sized to take one to three seconds on a shared two-core machine. `--quick` skips 10,000
+/// robots, whose set-up alone takes tens of seconds and several GiB.
+const REFERENCE_SIZES: [(usize, u64, Option<u64>); 4] = [
+    (10, 150_000, Some(15_000)),
+    (100, 5_000, Some(500)),
+    (1_000, 200, Some(20)),
+    (10_000, 4, None),
+];
 
 /// Robots per square metre of arena in the `reference` benchmark (one per 4 m²), so every robot
 /// has about the same number of others within its avoidance and sensing ranges at every N.
@@ -210,13 +216,15 @@ pub fn reference_row(n: usize, ticks: u64) -> anyhow::Result<BenchRow> {
     })
 }
 
-/// The `reference` rows: every size of [`REFERENCE_SIZES`], a tenth of the ticks with `quick`.
+/// The `reference` rows: every size of [`REFERENCE_SIZES`], with its quick tick count if `quick`.
 pub fn reference_rows(quick: bool) -> anyhow::Result<Vec<BenchRow>> {
     REFERENCE_SIZES
         .iter()
-        .map(|&(n, ticks)| {
-            let ticks = if quick { (ticks / 10).max(1) } else { ticks };
-            reference_row(n, ticks).with_context(|| format!("reference benchmark, {n} robots"))
+        .filter_map(|&(n, ticks, quick_ticks)| {
+            let ticks = if quick { quick_ticks? } else { ticks };
+            Some(
+                reference_row(n, ticks).with_context(|| format!("reference benchmark, {n} robots")),
+            )
         })
         .collect()
 }

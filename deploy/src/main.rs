@@ -92,6 +92,7 @@ fn parse_override(s: &str) -> Result<AgentOverride, String> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    broker_free_net::iceoryx::quiet_logs();
     match execute(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

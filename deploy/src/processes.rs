@@ -297,7 +297,10 @@ fn supervise(
         let mut cmd = Command::new(program);
         let team = &plan.team;
         let args = [team.robots(), team.leaders, team.targets.len()].map(|n| n.to_string());
-        cmd.arg(&world_plan.run).args(args).stdin(Stdio::null()).stdout(Stdio::null());
+        cmd.arg(&world_plan.run)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null());
         let (_child, pid) = spawn(cmd, group, libc::SIGKILL)?;
         extras.push(Child { pid, exited: None });
     }

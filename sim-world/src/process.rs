@@ -147,8 +147,11 @@ pub fn run(plan: &WorldPlan) -> Result<(), WorldProcessError> {
     }
     let ns = RunNamespace::new(&plan.run)?;
     let outcome = run_in(&ns, plan);
-    if matches!(outcome, Err(WorldProcessError::Terminated)) {
+    // A SIGTERM also interrupts iceoryx2's waits, which then fail: either way the run is over
+    // and its launcher gone, so the world removes what the run left.
+    if TERMINATE.load(Ordering::SeqCst) {
         clean_up(&ns);
+        return Err(WorldProcessError::Terminated);
     }
     outcome
 }
@@ -176,6 +179,8 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         trace,
         plan.trace_every,
     )?;
+    sim.record_to(&plan.out_dir.join("run.mcap"), &plan.world)
+        .map_err(|e| WorldProcessError::Config(e.to_string()))?;
     let period = Duration::from_secs_f64(plan.world.dt);
     let mut remote = RemoteRobots {
         ports,
@@ -199,6 +204,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         sim.step(&mut remote).map_err(|e| match e {
             crate::simulation::StepError::Robots(e) => e,
             crate::simulation::StepError::Trace(e) => WorldProcessError::Io(e),
+            crate::simulation::StepError::Record(e) => WorldProcessError::Config(e.to_string()),
         })?;
     }
     let wall = started.elapsed().as_secs_f64();
@@ -213,7 +219,8 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         wall_time_s: wall,
         connect_s: connected.as_secs_f64(),
     };
-    sim.finish()?;
+    sim.finish()
+        .map_err(|e| WorldProcessError::Config(e.to_string()))?;
     let path = plan.out_dir.join("world_report.json");
     let text =
         serde_json::to_string(&report).map_err(|e| WorldProcessError::Config(e.to_string()))?;

@@ -253,6 +253,7 @@ struct Sink<W: Write + Seek> {
 
 impl<W: Write + Seek> Sink<W> {
     fn open(writer: W) -> Result<Self, RecorderError> {
+        // Compress on the calling thread: the cores belong to the robots' processes.
         let mut mcap = WriteOptions::new()
             .compression(Some(Compression::Zstd))
             .compression_threads(0)

@@ -5,7 +5,8 @@
 //! | --- | --- | --- |
 //! | lockstep | [`Robots::answer`] returns once every live robot answered (or its deadline passed) | in-process reference, processes |
 
-use std::io::Write;
+use std::fs::File;
+use std::io::{BufWriter, Write};
 
 use broker_free_net::geometry::Obstacle;
 use broker_free_net::localization::Localization;
@@ -15,6 +16,7 @@ use crate::config::WorldConfig;
 use crate::events::Event;
 use crate::motion::{BodySpec, World};
 use crate::observer::Observer;
+use crate::recorder::{Recorder, RecorderError, SceneInfo};
 
 /// Whatever produces the robots' controls for one tick.
 pub trait Robots {
@@ -38,6 +40,8 @@ pub struct Simulation<W: Write> {
     last_seen: Vec<Option<ControlMsg>>,
     trace: W,
     trace_every: u64,
+    recorder: Option<Recorder<BufWriter<File>>>,
+    recorded_events: usize,
 }
 
 /// Writes `trace.csv`'s header.
@@ -66,7 +70,30 @@ impl<W: Write> Simulation<W> {
             last_seen: vec![None; bodies.len()],
             trace,
             trace_every: trace_every.max(1),
+            recorder: None,
+            recorded_events: 0,
         })
+    }
+
+    /// Also records the run into the MCAP file at `path`, at 10 Hz of simulated time.
+    pub fn record_to(
+        &mut self,
+        path: &std::path::Path,
+        config: &WorldConfig,
+    ) -> Result<(), RecorderError> {
+        let file = File::create(path).map_err(RecorderError::Flush)?;
+        let every = ((0.1 / config.dt).round() as u64).max(1);
+        let scene = SceneInfo {
+            roles: self.world.roles().to_vec(),
+            obstacles: config.obstacles.clone(),
+            robot_radius: config.robot_radius,
+            arena: config.arena.clone(),
+            dt: config.dt,
+            every,
+            scene_every: every,
+        };
+        self.recorder = Some(Recorder::create(BufWriter::new(file), scene)?);
+        Ok(())
     }
 
     /// Runs one tick. Errors from `robots` end the run.
@@ -83,8 +110,19 @@ impl<W: Write> Simulation<W> {
         let loc = self.world.localization();
         self.observer
             .record(loc, self.world.roles(), &self.answers, &mut self.events);
-        if loc.tick.is_multiple_of(self.trace_every) {
+        let tick = loc.tick;
+        if tick.is_multiple_of(self.trace_every) {
             self.write_trace().map_err(StepError::Trace)?;
+        }
+        if let Some(recorder) = &mut self.recorder {
+            let loc = self.world.localization();
+            recorder
+                .record_tick(loc, &self.answers)
+                .map_err(StepError::Record)?;
+            for e in &self.events[self.recorded_events..] {
+                recorder.record_event(e).map_err(StepError::Record)?;
+            }
+            self.recorded_events = self.events.len();
         }
         let controls: Vec<Option<[f64; 2]>> = self
             .answers
@@ -105,7 +143,7 @@ impl<W: Write> Simulation<W> {
             };
             writeln!(
                 self.trace,
-                "{t:.2},{id},{},{:.6},{:.6},{:.6},{:.6},{cluster}",
+                "{t:.2},{id},{},{},{},{},{},{cluster}",
                 self.world.roles()[id].name(),
                 p[0],
                 p[1],
@@ -175,9 +213,15 @@ impl<W: Write> Simulation<W> {
         }
     }
 
-    /// Flushes the trace and returns it.
-    pub fn finish(mut self) -> std::io::Result<W> {
-        self.trace.flush()?;
+    /// Flushes the trace and the recording; returns the trace.
+    pub fn finish(mut self) -> Result<W, StepError<std::convert::Infallible>> {
+        self.trace.flush().map_err(StepError::Trace)?;
+        if let Some(mut recorder) = self.recorder.take() {
+            for e in &self.events[self.recorded_events..] {
+                recorder.record_event(e).map_err(StepError::Record)?;
+            }
+            recorder.finish().map_err(StepError::Record)?;
+        }
         Ok(self.trace)
     }
 }
@@ -214,4 +258,7 @@ pub enum StepError<E> {
     /// The trace could not be written.
     #[error("trace: {0}")]
     Trace(std::io::Error),
+    /// The MCAP recording failed.
+    #[error("recording: {0}")]
+    Record(RecorderError),
 }

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use corral_agent::config::AgentConfig;
 
 fn main() -> ExitCode {
+    broker_free_net::iceoryx::quiet_logs();
     let Some(run) = std::env::args().nth(1) else {
         eprintln!("usage: corral-agent RUN < CONFIG.json");
         return ExitCode::from(2);

@@ -148,3 +148,9 @@ impl IceoryxError {
         }
     }
 }
+
+/// Lets iceoryx2 log only errors, unless its log-level environment variable says otherwise: its
+/// warnings (e.g. that no config file was loaded, which is intended) would drown a run's output.
+pub fn quiet_logs() {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+}

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use corral_world::plan::WorldPlan;
 
 fn main() -> ExitCode {
+    broker_free_net::iceoryx::quiet_logs();
     let Some(path) = std::env::args().nth(1) else {
         eprintln!("usage: corral-world PLAN.json");
         return ExitCode::from(2);

@@ -1,0 +1,48 @@
+//! `rogue-hang RUN < CONFIG.json`: a robot that connects to run RUN like a real agent and then
+//! never answers a tick. It blocks until a signal ends it (SIGTERM's default action does).
+
+use std::convert::Infallible;
+use std::process::ExitCode;
+
+use broker_free_net::iceoryx::RunNamespace;
+use broker_free_net::iceoryx::clock::AgentPorts;
+use broker_free_net::iceoryx::peer::PeerLinks;
+use corral_agent::config::AgentConfig;
+use corral_agent::process::peer_sizing;
+
+/// Connects as robot `config.id` (its peer service and its tick ports, so the world counts it as
+/// connected) and blocks for good; returns only an error.
+fn connect_and_hang(run: &str, config: &AgentConfig) -> Result<Infallible, String> {
+    let ns = RunNamespace::new(run).map_err(|e| e.to_string())?;
+    let node = ns
+        .node(&format!("agent-{}", config.id))
+        .map_err(|e| e.to_string())?;
+    let _links = PeerLinks::new(&node, &ns, config.id, &[], peer_sizing(config))
+        .map_err(|e| e.to_string())?;
+    let _ports =
+        AgentPorts::new(&node, &ns, config.id, config.team.robots()).map_err(|e| e.to_string())?;
+    loop {
+        std::thread::park();
+    }
+}
+
+fn main() -> ExitCode {
+    let Some(run) = std::env::args().nth(1) else {
+        eprintln!("usage: rogue-hang RUN < CONFIG.json");
+        return ExitCode::from(2);
+    };
+    let config: AgentConfig = match serde_json::from_reader(std::io::stdin().lock()) {
+        Ok(config) => config,
+        Err(e) => {
+            eprintln!("rogue-hang: configuration on stdin: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    match connect_and_hang(&run, &config) {
+        Err(e) => {
+            eprintln!("rogue-hang {}: {e}", config.id);
+            ExitCode::FAILURE
+        }
+        Ok(never) => match never {},
+    }
+}

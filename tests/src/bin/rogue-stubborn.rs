@@ -1,0 +1,23 @@
+//! `rogue-stubborn RUN < CONFIG.json`: `rogue-hang` with SIGTERM ignored, so only SIGKILL ends
+//! it. The ignored disposition survives `exec`, so this program sets it and becomes `rogue-hang`
+//! (found next to itself) with the same argument and input.
+
+use std::os::unix::process::CommandExt;
+use std::process::{Command, ExitCode};
+
+fn main() -> ExitCode {
+    let Some(hang) = std::env::current_exe()
+        .ok()
+        .and_then(|exe| Some(exe.parent()?.join("rogue-hang")))
+    else {
+        eprintln!("rogue-stubborn: cannot locate rogue-hang");
+        return ExitCode::FAILURE;
+    };
+    // SAFETY: setting a signal's disposition to "ignore" installs no handler.
+    unsafe {
+        libc::signal(libc::SIGTERM, libc::SIG_IGN);
+    }
+    let error = Command::new(&hang).args(std::env::args_os().skip(1)).exec();
+    eprintln!("rogue-stubborn: starting {}: {error}", hang.display());
+    ExitCode::FAILURE
+}

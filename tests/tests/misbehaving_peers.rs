@@ -1,0 +1,254 @@
+//! Runs through processes with a peer that misbehaves: a stranger flooding every robot with
+//! malformed packets, a robot that never answers, and one that also ignores SIGTERM. The team's
+//! behaviour must not change where the bad peer cannot reach it, the run must always complete,
+//! and nothing of the run — no process, no shared-memory file — may outlive it.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use broker_free_net::iceoryx::RunNamespace;
+use corral_tests::{Scratch, binary, corral, summary};
+use serde_json::Value;
+
+/// The built-in `formation` scenario: 1 target (id 0), 6 leaders (ids 1..=6), 2 followers (7, 8).
+const FORMATION: &str = include_str!("../../deploy/scenarios/formation.toml");
+/// A follower of `formation`, the robot the hanging programs stand in for.
+const FOLLOWER: u32 = 8;
+
+/// Writes `formation` shortened to `duration_s` into `dir` and returns its path.
+fn short_formation(dir: &Scratch, duration_s: f64) -> String {
+    let text = FORMATION.replace(
+        "duration_s = 40.0",
+        &format!("duration_s = {duration_s:.1}"),
+    );
+    assert_ne!(
+        text, FORMATION,
+        "formation.toml no longer sets duration_s = 40.0"
+    );
+    let path = dir.join("formation.toml");
+    std::fs::write(&path, text).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+/// Runs `scenario` through processes into `out` with seed 1 and `extra` options; panics with
+/// corral's message if it fails.
+fn run(scenario: &str, out: &Path, extra: &[&str]) -> Value {
+    let mut args = vec![
+        "run",
+        scenario,
+        "--out",
+        out.to_str().unwrap(),
+        "--seed",
+        "1",
+    ];
+    args.extend_from_slice(extra);
+    let o = corral(&args);
+    assert!(
+        o.status.success(),
+        "corral {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    summary(out)
+}
+
+fn count(v: &Value, path: &[&str]) -> u64 {
+    path.iter()
+        .fold(v, |v, k| &v[*k])
+        .as_u64()
+        .unwrap_or_else(|| panic!("{path:?} is a count in {v}"))
+}
+
+/// Asserts that no process and no shared-memory file of the run in `out` is left: no process
+/// whose arguments name the run (agents, intruders) or a path in `out` (the launcher, the world),
+/// and no file with the run's prefix in `/dev/shm` or under iceoryx2's root.
+fn assert_nothing_left(out: &Path) {
+    let plan: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("world_plan.json")).unwrap())
+            .unwrap();
+    let run = plan["run"].as_str().expect("world_plan.json names the run");
+    let dir = out.to_str().unwrap();
+    let inside = format!("{dir}/");
+    let mut alive = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let is_pid = entry.file_name().to_string_lossy().parse::<u32>().is_ok();
+        // A process that ended meanwhile has no command line to read.
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmdline
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        if is_pid
+            && args
+                .iter()
+                .any(|a| a == run || a == dir || a.starts_with(&inside))
+        {
+            alive.push(args.join(" "));
+        }
+    }
+    assert!(
+        alive.is_empty(),
+        "processes of run {run} outlived it: {alive:?}"
+    );
+    let prefix = format!("corral_{run}.");
+    let shm: Vec<String> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|name| name.starts_with(&prefix))
+        .collect();
+    assert!(shm.is_empty(), "run {run} left files in /dev/shm: {shm:?}");
+    let leftovers = RunNamespace::new(run).unwrap().leftover_files();
+    assert!(leftovers.is_empty(), "run {run} left files: {leftovers:?}");
+}
+
+#[test]
+fn malformed_packets_are_rejected_and_change_nothing() {
+    let dir = Scratch::new("flood");
+    // 1000 ticks: long enough for the flood to be under way for most of the run.
+    let scenario = short_formation(&dir, 10.0);
+    let (clean_out, flooded_out) = (dir.join("clean"), dir.join("flooded"));
+    let flood = binary("rogue-flood");
+    let clean = run(&scenario, &clean_out, &[]);
+    let flooded = run(
+        &scenario,
+        &flooded_out,
+        &["--extra-program", flood.to_str().unwrap()],
+    );
+    let trace = |out: &Path| std::fs::read(out.join("trace.csv")).unwrap();
+    assert!(
+        trace(&clean_out) == trace(&flooded_out),
+        "the flood changed trace.csv"
+    );
+    for key in [
+        "grape",
+        "formation_error",
+        "containment",
+        "safety",
+        "events",
+    ] {
+        assert_eq!(clean[key], flooded[key], "the flood changed {key}");
+    }
+    for key in ["sent", "delivered", "dropped"] {
+        assert_eq!(clean["net"][key], flooded["net"][key], "net.{key} changed");
+    }
+    let rejected = |s: &Value, key| count(s, &["net", "rejected", key]);
+    assert_eq!(rejected(&clean, "no_link"), rejected(&flooded, "no_link"));
+    assert_eq!(rejected(&clean, "malformed"), 0);
+    assert_eq!(rejected(&clean, "from_the_future"), 0);
+    // Every flood packet but one kind is malformed; that one is well formed but from the future.
+    assert!(rejected(&flooded, "malformed") > 0, "{}", flooded["net"]);
+    assert!(
+        rejected(&flooded, "from_the_future") > 0,
+        "{}",
+        flooded["net"]
+    );
+    // The world and 9 agents exit cleanly; the flood is the one process the launcher kills.
+    assert_eq!(clean["processes"]["spawned"], 10);
+    assert_eq!(clean["processes"]["exited_clean"], 10);
+    assert_eq!(clean["processes"]["killed"], 0);
+    assert_eq!(flooded["processes"]["spawned"], 11);
+    assert_eq!(flooded["processes"]["exited_clean"], 10);
+    assert_eq!(flooded["processes"]["killed"], 1);
+    assert_nothing_left(&clean_out);
+    assert_nothing_left(&flooded_out);
+}
+
+/// Runs 2 s of `formation` (200 ticks) with robot [`FOLLOWER`] replaced by `program` and a 20 ms
+/// deadline. Returns the summary, the wall time of the whole `corral` command and the trace.
+fn run_with_hanging_follower(dir: &Scratch, program: &str) -> (Value, Duration, String) {
+    let scenario = short_formation(dir, 2.0);
+    let out = dir.join("out");
+    let program = format!("{FOLLOWER}={}", binary(program).display());
+    let started = Instant::now();
+    let s = run(
+        &scenario,
+        &out,
+        &["--agent-program", &program, "--deadline-ms", "20"],
+    );
+    let wall = started.elapsed();
+    let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    (s, wall, trace)
+}
+
+/// Asserts that the run went its full length, that [`FOLLOWER`] was reported late and never
+/// moved, and that the rest of the team did.
+fn assert_follower_held_still(s: &Value, trace: &str) {
+    assert_eq!(count(s, &["ticks"]), 200, "the run ended early");
+    let missed: Vec<&Value> = s["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == "deadline_missed" && e["robot"] == FOLLOWER)
+        .collect();
+    assert_eq!(
+        missed.len(),
+        1,
+        "one deadline_missed for robot {FOLLOWER}: {}",
+        s["events"]
+    );
+    // t, robot, role, x, y, u_x, u_y, cluster
+    let rows: Vec<(&str, u32, &str, [f64; 5])> = trace
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let num = |i: usize| f[i].parse::<f64>().unwrap();
+            (f[0], f[1].parse().unwrap(), f[2], [3, 4, 5, 6, 7].map(num))
+        })
+        .collect();
+    let of =
+        |id: u32| -> Vec<[f64; 5]> { rows.iter().filter(|r| r.1 == id).map(|r| r.3).collect() };
+    let times: std::collections::BTreeSet<&str> = rows.iter().map(|r| r.0).collect();
+    let follower = of(FOLLOWER);
+    assert_eq!(
+        follower.len(),
+        times.len(),
+        "robot {FOLLOWER} missing from some rows"
+    );
+    assert!(
+        rows.iter()
+            .filter(|r| r.1 == FOLLOWER)
+            .all(|r| r.2 == "follower")
+    );
+    let start = &follower[0][..2];
+    assert!(
+        follower.iter().all(|r| &r[..2] == start),
+        "robot {FOLLOWER} moved from {start:?}"
+    );
+    // Its trace shows no control and no cluster: the world never got an answer.
+    assert!(follower.iter().all(|r| r[2..] == [0.0, 0.0, -1.0]));
+    // The team went on without it: leader 1 (1 m/s, ~5 m from the target) moved.
+    let leader = of(1);
+    assert!(
+        leader.iter().any(|r| r[..2] != leader[0][..2]),
+        "leader 1 never moved while robot {FOLLOWER} hung"
+    );
+}
+
+#[test]
+fn a_hung_agent_is_held_still_and_the_run_completes() {
+    let dir = Scratch::new("hang");
+    let (s, _, trace) = run_with_hanging_follower(&dir, "rogue-hang");
+    assert_follower_held_still(&s, &trace);
+    // SIGTERM ends the hung robot: nobody needs SIGKILL, and it alone did not exit cleanly.
+    assert_eq!(s["processes"]["spawned"], 10);
+    assert_eq!(s["processes"]["exited_clean"], 9);
+    assert_eq!(s["processes"]["killed"], 0);
+    assert_nothing_left(&dir.join("out"));
+}
+
+#[test]
+fn an_agent_ignoring_sigterm_is_killed_at_shutdown() {
+    let dir = Scratch::new("stubborn");
+    let (s, wall, trace) = run_with_hanging_follower(&dir, "rogue-stubborn");
+    assert_follower_held_still(&s, &trace);
+    // 200 ticks of at most 20 ms each plus the launcher's 3 s SIGTERM/SIGKILL escalation, with
+    // a wide margin for a loaded machine; a launcher that waited for the robot would never end.
+    assert!(wall < Duration::from_secs(60), "the run took {wall:?}");
+    assert_eq!(s["processes"]["spawned"], 10);
+    assert_eq!(s["processes"]["exited_clean"], 9);
+    assert_eq!(s["processes"]["killed"], 1);
+    assert_nothing_left(&dir.join("out"));
+}

@@ -1,0 +1,344 @@
+//! Whole runs through real processes: one `corral-world` and one `corral-agent` per robot over
+//! iceoryx2, checked against the in-process reference and for what they leave behind.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use corral_tests::{Scratch, binary, corral, summary};
+use serde_json::Value;
+
+/// Process tests run one at a time: each starts dozens of processes on a 2-core machine.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn exclusive() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A lockstep deadline long enough that no live robot misses it on a loaded machine: the
+/// determinism claims are about the clock, not about how fast the machine is.
+const PATIENT_DEADLINE_MS: &str = "5000";
+
+fn run(scenario: &str, seed: &str, transport: &str, dir: &Scratch) -> Value {
+    let out = dir.path().to_str().unwrap();
+    let mut args = vec![
+        "run",
+        scenario,
+        "--out",
+        out,
+        "--seed",
+        seed,
+        "--transport",
+        transport,
+    ];
+    if transport == "iceoryx2" {
+        args.extend(["--deadline-ms", PATIENT_DEADLINE_MS]);
+    }
+    let o = corral(&args);
+    assert!(
+        o.status.success(),
+        "corral run {scenario} ({transport}) failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    summary(dir.path())
+}
+
+fn trace(dir: &Scratch) -> Vec<u8> {
+    std::fs::read(dir.join("trace.csv")).expect("trace.csv exists")
+}
+
+/// The run name the launcher gave a run, from the world's plan in its output directory.
+fn run_name(out: &Path) -> String {
+    let text = std::fs::read_to_string(out.join("world_plan.json")).expect("world_plan.json");
+    let plan: Value = serde_json::from_str(&text).unwrap();
+    plan["run"].as_str().unwrap().to_string()
+}
+
+/// Files of run `run` left in /dev/shm or under /tmp/iceoryx2.
+fn leftovers(run: &str) -> Vec<String> {
+    let prefix = format!("corral_{run}.");
+    let mut found = Vec::new();
+    let mut dirs = vec![
+        std::path::PathBuf::from("/dev/shm"),
+        std::path::PathBuf::from("/tmp/iceoryx2"),
+    ];
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let path = e.path();
+            if path.is_dir() {
+                dirs.push(path);
+            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(path.display().to_string());
+            }
+        }
+    }
+    found
+}
+
+/// Processes whose parent is `pid`.
+fn children_of(pid: u32) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|&p| {
+            let stat = std::fs::read_to_string(format!("/proc/{p}/stat")).unwrap_or_default();
+            // Field 4 (after the command in parentheses) is the parent pid.
+            let after = stat.rsplit_once(')').map_or("", |(_, rest)| rest);
+            after
+                .split_whitespace()
+                .nth(1)
+                .and_then(|s| s.parse::<u32>().ok())
+                == Some(pid)
+        })
+        .collect()
+}
+
+/// Processes whose command line mentions `needle`.
+fn processes_mentioning(needle: &str) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|p| {
+            let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
+            String::from_utf8_lossy(&cmd).contains(needle)
+        })
+        .collect()
+}
+
+/// Polls `done` every 20 ms for at most `limit`; returns whether it became true.
+fn eventually(limit: Duration, mut done: impl FnMut() -> bool) -> bool {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if done() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    done()
+}
+
+#[test]
+fn processes_reproduce_the_reference_trace_exactly() {
+    let _one = exclusive();
+    for (scenario, seed) in [("formation", "1"), ("clusters", "2"), ("impaired", "3")] {
+        let (p, m) = (Scratch::new("det-proc"), Scratch::new("det-mem"));
+        let sp = run(scenario, seed, "iceoryx2", &p);
+        let sm = run(scenario, seed, "memory", &m);
+        assert_eq!(sp["transport"], "iceoryx2");
+        assert!(
+            trace(&p) == trace(&m),
+            "{scenario}: trace.csv through processes differs from the reference"
+        );
+        assert_eq!(sp["net"], sm["net"], "{scenario}: link counters differ");
+        let n = sp["robots"]["targets"].as_u64().unwrap()
+            + sp["robots"]["leaders"].as_u64().unwrap()
+            + sp["robots"]["followers"].as_u64().unwrap();
+        assert_eq!(sp["processes"]["spawned"].as_u64(), Some(n + 1));
+        assert_eq!(sp["processes"]["exited_clean"].as_u64(), Some(n + 1));
+        assert!(leftovers(&run_name(p.path())).is_empty());
+    }
+}
+
+#[test]
+fn a_run_has_one_process_per_robot_plus_the_world_and_leaves_nothing() {
+    let _one = exclusive();
+    let dir = Scratch::new("count");
+    let mut child = Command::new(binary("corral"))
+        .args(["run", "clusters", "--out", dir.path().to_str().unwrap()])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    // clusters: 3 targets + 15 leaders + 5 followers = 23 robots.
+    let mut most = 0;
+    let saw_all = eventually(Duration::from_secs(60), || {
+        most = most.max(children_of(child.id()).len());
+        most == 24 || child.try_wait().unwrap().is_some()
+    });
+    let status = child.wait().unwrap();
+    assert!(status.success());
+    assert!(
+        saw_all && most == 24,
+        "expected 24 processes (23 robots + world), saw at most {most}"
+    );
+    assert!(
+        leftovers(&run_name(dir.path())).is_empty(),
+        "{:?}",
+        leftovers(&run_name(dir.path()))
+    );
+}
+
+#[test]
+fn killing_corral_mid_run_leaves_no_process_and_no_shared_memory() {
+    let _one = exclusive();
+    let dir = Scratch::new("sigkill");
+    let mut child = Command::new(binary("corral"))
+        .args(["run", "clusters", "--out", dir.path().to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    assert!(
+        eventually(Duration::from_secs(60), || children_of(pid).len() == 24),
+        "the run never had all its processes up"
+    );
+    let run = run_name(dir.path());
+    assert!(!leftovers(&run).is_empty(), "a live run has shared memory");
+    let orphans = children_of(pid);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let gone = eventually(Duration::from_secs(20), || {
+        orphans
+            .iter()
+            .all(|p| !Path::new(&format!("/proc/{p}")).exists())
+            && leftovers(&run).is_empty()
+    });
+    assert!(
+        gone,
+        "left behind: processes {:?}, files {:?}",
+        orphans
+            .iter()
+            .filter(|p| Path::new(&format!("/proc/{p}")).exists())
+            .collect::<Vec<_>>(),
+        leftovers(&run)
+    );
+    assert!(processes_mentioning(&run).is_empty());
+}
+
+#[test]
+fn two_runs_at_once_give_the_same_results_as_alone() {
+    let _one = exclusive();
+    let (a, b) = (Scratch::new("pair-a"), Scratch::new("pair-b"));
+    let start = |dir: &Scratch, seed: &str| {
+        Command::new(binary("corral"))
+            .args([
+                "run",
+                "impaired",
+                "--seed",
+                seed,
+                "--deadline-ms",
+                PATIENT_DEADLINE_MS,
+            ])
+            .args(["--out", dir.path().to_str().unwrap()])
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let (mut ca, mut cb) = (start(&a, "11"), start(&b, "12"));
+    assert!(ca.wait().unwrap().success() && cb.wait().unwrap().success());
+    let (ra, rb) = (Scratch::new("alone-a"), Scratch::new("alone-b"));
+    run("impaired", "11", "memory", &ra);
+    run("impaired", "12", "memory", &rb);
+    assert!(
+        trace(&a) == trace(&ra),
+        "seed 11 run beside another differs from alone"
+    );
+    assert!(
+        trace(&b) == trace(&rb),
+        "seed 12 run beside another differs from alone"
+    );
+    assert!(trace(&a) != trace(&b), "different seeds must differ");
+}
+
+#[test]
+fn a_killed_leaders_cluster_reclusters_and_reforms_as_a_smaller_polygon() {
+    let _one = exclusive();
+    let dir = Scratch::new("fault");
+    let scenario = format!(
+        "{}\n[[faults]]\nrobot = 3\nt = 15.0\n",
+        include_str!("../../deploy/scenarios/formation.toml")
+    );
+    let path = dir.join("formation_fault.toml");
+    std::fs::write(&path, scenario).unwrap();
+    let out = dir.join("out");
+    let o = corral(&[
+        "run",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--deadline-ms",
+        PATIENT_DEADLINE_MS,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    let events = s["events"].as_array().unwrap();
+    let kill = events
+        .iter()
+        .find(|e| e["kind"] == "kill")
+        .expect("the kill is recorded");
+    assert_eq!(kill["robot"], 3);
+    assert!((kill["t"].as_f64().unwrap() - 15.0).abs() < 0.011);
+    // The survivors agree on a partition without the dead leader: 5 leaders in cluster 0.
+    let members = s["grape"]["clusters"]["0"].as_array().unwrap();
+    assert_eq!(members.len(), 5, "{}", s["grape"]);
+    assert!(!members.contains(&Value::from(3)));
+    let reclustered = events
+        .iter()
+        .filter(|e| e["kind"] == "clustered")
+        .any(|e| e["t"].as_f64().unwrap() > 15.0);
+    assert!(reclustered, "no re-clustering after the kill: {events:?}");
+    // ... and reach the pentagon: ‖ξ_L‖ settles below the scenario's tolerance after the kill.
+    let settled = s["formation_error"]["settling_time_s"]
+        .as_f64()
+        .expect("formation settles again");
+    assert!(
+        settled > 15.0,
+        "settling must come after the kill, got {settled}"
+    );
+    assert_eq!(s["processes"]["killed"], 1);
+    assert_eq!(s["containment"]["followers_inside_hull"], 2);
+    // The reference reproduces the run, kill included.
+    let m = Scratch::new("fault-mem");
+    let om = corral(&[
+        "run",
+        path.to_str().unwrap(),
+        "--out",
+        m.path().to_str().unwrap(),
+        "--transport",
+        "memory",
+    ]);
+    assert!(om.status.success());
+    assert!(
+        std::fs::read(out.join("trace.csv")).unwrap() == trace(&m),
+        "the fault run differs from the reference"
+    );
+}
+
+#[test]
+fn the_recording_has_every_channel_with_monotone_timestamps() {
+    let _one = exclusive();
+    let dir = Scratch::new("mcap");
+    let s = run("formation", "1", "iceoryx2", &dir);
+    let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap exists");
+    let mut counts = std::collections::BTreeMap::<String, usize>::new();
+    let mut last = 0u64;
+    for message in mcap::MessageStream::new(&bytes).expect("an MCAP file") {
+        let message = message.expect("a readable message");
+        assert!(message.log_time >= last, "log times must not decrease");
+        last = message.log_time;
+        *counts.entry(message.channel.topic.clone()).or_default() += 1;
+        if message.channel.topic == "/scene" {
+            assert_eq!(
+                message.channel.schema.as_ref().unwrap().name,
+                "foxglove.SceneUpdate"
+            );
+        }
+    }
+    // 40 s at 10 Hz: 400 samples of each periodic channel; one message per event.
+    let ticks = s["ticks"].as_u64().unwrap();
+    for topic in ["/localization", "/controls", "/link", "/scene"] {
+        assert_eq!(
+            counts.get(topic).copied(),
+            Some((ticks / 10) as usize),
+            "{topic}: {counts:?}"
+        );
+    }
+    assert_eq!(
+        counts.get("/events").copied().unwrap_or(0),
+        s["events"].as_array().unwrap().len()
+    );
+}
