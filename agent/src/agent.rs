@@ -5,6 +5,8 @@
 //! reads top to bottom like the paper: hear, cluster (a leader's GRAPE round), choose the law
 //! (formation tracking, containment or the target's path), avoid, saturate, send.
 
+use std::collections::BTreeMap;
+use std::collections::btree_map::Entry;
 use std::sync::Arc;
 
 use broker_free_net::geometry::{Obstacle, ShapeError};
@@ -62,6 +64,10 @@ pub enum AgentError {
     },
 }
 
+/// The newest state heard from each peer heard within the heartbeat timeout, by id (ascending,
+/// so every sum over them runs in peer-id order).
+type HeardStates = BTreeMap<RobotId, Heard>;
+
 /// The newest state heard from one peer.
 #[derive(Clone, Copy)]
 struct Heard {
@@ -102,7 +108,7 @@ pub struct Agent {
     config: AgentConfig,
     role: Role,
     obstacles: Vec<Obstacle>,
-    heard: Vec<Option<Heard>>,
+    heard: HeardStates,
     state: RoleState,
 }
 
@@ -173,7 +179,7 @@ impl Agent {
             }),
         };
         Ok(Agent {
-            heard: vec![None; team.robots()],
+            heard: HeardStates::new(),
             config,
             role,
             obstacles,
@@ -253,13 +259,24 @@ impl Agent {
     /// Hear: keep the newest state of every peer, and run GRAPE's consensus (Algorithm 1,
     /// lines 14–20) over the received messages in sender order.
     fn hear(&mut self, input: &TickInput<'_>) {
+        let timeout = timeout_ticks(&self.config);
+        self.heard
+            .retain(|_, h| input.tick.saturating_sub(h.at_tick) <= timeout);
         for d in input.heard {
-            let slot = &mut self.heard[d.sender as usize];
-            if slot.is_none_or(|h| h.state.tick <= d.payload.state.tick) {
-                *slot = Some(Heard {
-                    state: d.payload.state,
-                    at_tick: input.tick,
-                });
+            let slot = self.heard.entry(d.sender);
+            let newer = |h: &Heard| h.state.tick <= d.payload.state.tick;
+            let heard = Heard {
+                state: d.payload.state,
+                at_tick: input.tick,
+            };
+            match slot {
+                Entry::Vacant(v) => {
+                    v.insert(heard);
+                }
+                Entry::Occupied(mut o) if newer(o.get()) => {
+                    o.insert(heard);
+                }
+                Entry::Occupied(_) => {}
             }
             if let (RoleState::Leader(leader), Some(g)) = (&mut self.state, &d.payload.grape) {
                 leader.note_alive(&self.config, d.sender, g);
@@ -397,7 +414,7 @@ impl LeaderState {
         config: &AgentConfig,
         t: f64,
         x: Vector2<f64>,
-        heard: &[Option<Heard>],
+        heard: &HeardStates,
         tick: u64,
     ) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>, Option<usize>) {
         let team = &config.team;
@@ -424,7 +441,8 @@ impl LeaderState {
         };
         let timeout = timeout_ticks(config);
         let fresh = |id: RobotId| {
-            heard[id as usize]
+            heard
+                .get(&id)
                 .filter(|h| tick.saturating_sub(h.at_tick) <= timeout)
                 .map(|h| h.state)
         };
@@ -452,15 +470,14 @@ impl FollowerState {
         &mut self,
         config: &AgentConfig,
         x: Vector2<f64>,
-        heard: &[Option<Heard>],
+        heard: &HeardStates,
         tick: u64,
     ) -> (Vector2<f64>, Vector2<f64>) {
         let section = &config.section;
         let timeout = timeout_ticks(config);
         let range2 = section.sensing_range * section.sensing_range;
         let sensed: Vec<StateMsg> = heard
-            .iter()
-            .flatten()
+            .values()
             .filter(|h| tick.saturating_sub(h.at_tick) <= timeout)
             .map(|h| h.state)
             .filter(|s| s.cluster != NO_CLUSTER && (vec2(s.position) - x).norm_squared() <= range2)

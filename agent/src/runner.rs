@@ -259,8 +259,12 @@ impl<T: Transport> AgentRunner<T> {
         Ok(control)
     }
 
-    fn admit(&mut self, packet: Packet, tick: u64) {
+    fn admit(&mut self, mut packet: Packet, tick: u64) {
         let team = &self.team;
+        if team.role_of(self.id) != Some(Role::Leader) {
+            // Only leaders take part in GRAPE: the others need the sender's state alone.
+            packet.grape = None;
+        }
         let (robots, targets) = (team.robots(), team.targets.len());
         let s = &packet.state;
         let valid = s.check(robots, targets).is_ok()

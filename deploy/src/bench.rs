@@ -5,12 +5,20 @@
 //! | --- | --- |
 //! | `reference` | the tick loop of the in-process reference (world + every agent over the in-memory transport) |
 //! | `grape` | Algorithm 1 in synchronous rounds ([`run_synchronous`]) until agreement |
+//! | `processes` | the lockstep run through one process per robot ([`run_through_processes`]) |
+//! | `barrier` | the bare iceoryx2 lockstep barrier ([`barrier_world`]) with one process per peer |
+//!
+//! The `processes` sizes also get a `reference` row of the same scenario and tick count, and the
+//! `processes` rows carry their per-tick cost relative to the barrier and to the reference.
 
 use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
 use std::time::Instant;
 
 use anyhow::Context;
 use broker_free_net::graph::GraphSpec;
+use broker_free_net::iceoryx::RunNamespace;
+use broker_free_net::iceoryx::barrier::barrier_world;
 use broker_free_net::message::Role;
 use broker_free_net::net_config::NetConfig;
 use broker_free_net::seeded::{Purpose, unit};
@@ -19,11 +27,14 @@ use corral_agent::formation::FormationShape;
 use corral_agent::grape::{ClusteringProblem, LeaderWeights, UtilityModel, run_synchronous};
 use corral_agent::target_motion::TargetBehaviour;
 use corral_world::config::{Arena, WorldConfig};
+use corral_world::plan::Clock;
 use corral_world::simulation::Simulation;
 use serde::Serialize;
 
 use crate::grape_cmd::default_max_rounds;
+use crate::processes::{Intruders, ProcessOptions, spawn, unique_run_name};
 use crate::reference::InProcessTeam;
+use crate::run::run_through_processes;
 use crate::scenario::{RunPlan, RunSection, Scenario, ScenarioError, SpawnEntry, TargetEntry};
 
 /// `corral bench`'s arguments.
@@ -66,15 +77,24 @@ pub struct BenchRow {
     /// Targets.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub targets: Option<usize>,
-    /// Peak resident set of one agent process (KiB).
+    /// Peak resident set of the largest agent process (KiB).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub agent_peak_rss_kib: Option<u64>,
+    /// Peak resident set of the world process (KiB).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub world_peak_rss_kib: Option<u64>,
     /// Set-up before the first tick (s).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub startup_s: Option<f64>,
     /// Tear-down after the last tick (s).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shutdown_s: Option<f64>,
+    /// Wall time per tick of this row over that of the `barrier` row of the same `n`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vs_barrier: Option<f64>,
+    /// Wall time per tick of this row over that of the `reference` row of the same `n` and ticks.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vs_reference: Option<f64>,
 }
 
 /// The sizes of the `reference` benchmark: (robots, ticks, ticks with `--quick`), the ticks
@@ -229,6 +249,173 @@ pub fn reference_rows(quick: bool) -> anyhow::Result<Vec<BenchRow>> {
         .collect()
 }
 
+/// The sizes of the `processes` and `barrier` benchmarks (the first two with `--quick`).
+const PROCESS_SIZES: [usize; 5] = [10, 50, 100, 200, 500];
+
+/// Ticks of a `processes` or `barrier` run of `n` robots: a lockstep tick through processes
+/// costs about 10 µs of wall time per robot on two shared cores, so 200,000 robot-ticks take
+/// about two seconds (a tenth of that with `quick`).
+fn process_ticks(n: usize, quick: bool) -> u64 {
+    let (floor, robot_ticks) = if quick { (100, 20_000) } else { (200, 200_000) };
+    (robot_ticks / n.max(1) as u64).max(floor)
+}
+
+/// Runs [`reference_scenario`] of `n` robots for `ticks` ticks through processes (lockstep,
+/// 5 s deadline), its outputs in `out`, of which only summary.json is kept.
+pub fn processes_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
+    let plan = RunPlan::new(format!("bench-{n}"), reference_scenario(n, ticks)?, 1);
+    let options = ProcessOptions {
+        clock: Clock::Lockstep,
+        deadline_ms: 5000,
+    };
+    let summary = run_through_processes(&plan, out, options, &Intruders::default())?;
+    for bulky in ["trace.csv", "run.mcap"] {
+        match std::fs::remove_file(out.join(bulky)) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(e).with_context(|| format!("removing {bulky} in {}", out.display()));
+            }
+            _ => {}
+        }
+    }
+    let ticks_per_s = summary.ticks as f64 / summary.wall_time_s;
+    let runtime = summary.runtime.as_ref();
+    Ok(BenchRow {
+        kind: "processes".into(),
+        n,
+        ticks_per_s: Some(ticks_per_s),
+        robot_steps_per_s: Some(n as f64 * ticks_per_s),
+        real_time_factor: Some(ticks_per_s * summary.dt),
+        wall_s: Some(summary.wall_time_s),
+        ticks: Some(summary.ticks),
+        leaders: Some(plan.team.leaders),
+        targets: Some(plan.team.targets.len()),
+        agent_peak_rss_kib: runtime.and_then(|r| r.agent_peak_rss_kib.iter().copied().max()),
+        world_peak_rss_kib: runtime.map(|r| r.world_peak_rss_kib),
+        startup_s: runtime.map(|r| r.startup_s),
+        shutdown_s: runtime.map(|r| r.shutdown_s),
+        ..BenchRow::default()
+    })
+}
+
+/// The peer processes of a barrier run, in one process group; killed if still running when
+/// dropped.
+struct BarrierPeers {
+    children: Vec<std::process::Child>,
+    group: i32,
+}
+
+impl BarrierPeers {
+    /// Starts `n` peers of barrier run `run` (`corral barrier-peer`), before this process
+    /// touches the run's iceoryx2 files.
+    fn start(run: &str, n: usize) -> anyhow::Result<Self> {
+        let exe = std::env::current_exe().context("locating the corral binary")?;
+        let mut peers = BarrierPeers {
+            children: Vec::with_capacity(n),
+            group: 0,
+        };
+        for id in 0..n {
+            let mut cmd = Command::new(&exe);
+            cmd.args(["barrier-peer", run, &id.to_string(), &n.to_string()])
+                .stdin(Stdio::null())
+                .stdout(Stdio::null());
+            let (child, pid) = spawn(cmd, peers.group, libc::SIGKILL)?;
+            if peers.group == 0 {
+                peers.group = pid;
+            }
+            peers.children.push(child);
+        }
+        Ok(peers)
+    }
+
+    /// Waits for every peer to exit (they do on the world's stop beat); fails if one failed.
+    fn join(mut self) -> anyhow::Result<()> {
+        let mut failed = 0;
+        for mut child in std::mem::take(&mut self.children) {
+            if !child
+                .wait()
+                .context("waiting for a barrier peer")?
+                .success()
+            {
+                failed += 1;
+            }
+        }
+        anyhow::ensure!(failed == 0, "{failed} barrier peers failed");
+        Ok(())
+    }
+}
+
+impl Drop for BarrierPeers {
+    fn drop(&mut self) {
+        if self.group > 0 && !self.children.is_empty() {
+            // SAFETY: signalling our own children's process group.
+            unsafe { libc::kill(-self.group, libc::SIGKILL) };
+        }
+        for child in &mut self.children {
+            let _ = child.wait();
+        }
+    }
+}
+
+/// Runs the bare iceoryx2 barrier with `n` peer processes for `ticks` ticks, then removes the
+/// run's shared memory.
+pub fn barrier_row(n: usize, ticks: u64) -> anyhow::Result<BenchRow> {
+    let run = unique_run_name();
+    let peers = BarrierPeers::start(&run, n)?;
+    let ns = RunNamespace::new(&run)?;
+    let stats = barrier_world(&ns, n, ticks);
+    let joined = match stats {
+        Ok(_) => peers.join(),
+        Err(_) => {
+            drop(peers);
+            Ok(())
+        }
+    };
+    ns.cleanup_dead_nodes();
+    ns.remove_leftovers()
+        .context("removing the barrier's shared memory")?;
+    let stats = stats?;
+    joined?;
+    Ok(BenchRow {
+        kind: "barrier".into(),
+        n,
+        ticks_per_s: Some(stats.ticks_per_s),
+        robot_steps_per_s: Some(n as f64 * stats.ticks_per_s),
+        ticks: Some(ticks),
+        startup_s: Some(stats.startup_s),
+        ..BenchRow::default()
+    })
+}
+
+/// Wall time per tick of `row` over that of `base`: `base`'s ticks/s over `row`'s.
+fn per_tick_ratio(row: &BenchRow, base: &BenchRow) -> Option<f64> {
+    Some(base.ticks_per_s? / row.ticks_per_s?)
+}
+
+/// For every size of [`PROCESS_SIZES`] (the first two with `quick`): a `reference`, a
+/// `processes` and a `barrier` row of the same tick count, the `processes` row with its
+/// ratios to the other two. Process runs write into `out`/processes-`n`.
+pub fn process_rows(quick: bool, out: &Path) -> anyhow::Result<Vec<BenchRow>> {
+    let sizes = if quick {
+        &PROCESS_SIZES[..2]
+    } else {
+        &PROCESS_SIZES[..]
+    };
+    let mut rows = Vec::with_capacity(3 * sizes.len());
+    for &n in sizes {
+        let ticks = process_ticks(n, quick);
+        let reference =
+            reference_row(n, ticks).with_context(|| format!("reference benchmark, {n} robots"))?;
+        let mut processes = processes_row(n, ticks, &out.join(format!("processes-{n}")))
+            .with_context(|| format!("process benchmark, {n} robots"))?;
+        let barrier =
+            barrier_row(n, ticks).with_context(|| format!("barrier benchmark, {n} robots"))?;
+        processes.vs_barrier = per_tick_ratio(&processes, &barrier);
+        processes.vs_reference = per_tick_ratio(&processes, &reference);
+        rows.extend([reference, processes, barrier]);
+    }
+    Ok(rows)
+}
+
 /// A GRAPE instance after the recipe of the original demo, scaled to `n` leaders and `m`
 /// targets: leaders uniform in a square of side 600 m · √(n/320), targets uniform in one of side
 /// 1000 m · √(n/320), importances r_k uniform in [r̄, 2r̄] with r̄ = 1000 n/m, eq. (3) with
@@ -333,6 +520,8 @@ pub fn grape_row(n: usize, m: usize, seed: u64) -> anyhow::Result<BenchRow> {
 }
 
 /// The `grape` rows: 320 × 5 (the paper's Fig. 3) and 5,000 × 10, or 1,000 × 10 with `quick`.
+/// Rounds grow about linearly with the leaders and each round costs O(n), so 5,000 × 10 takes
+/// about two minutes on two shared cores.
 pub fn grape_rows(quick: bool) -> anyhow::Result<Vec<BenchRow>> {
     let large = if quick { 1_000 } else { 5_000 };
     [(320, 5), (large, 10)]
@@ -341,14 +530,20 @@ pub fn grape_rows(quick: bool) -> anyhow::Result<Vec<BenchRow>> {
         .collect()
 }
 
-fn cell(v: Option<f64>, digits: usize) -> String {
-    v.map_or_else(|| "-".into(), |v| format!("{v:.digits$}"))
+/// A table cell: the value, or `-` where it does not apply.
+fn shown(v: Option<impl std::fmt::Display>) -> String {
+    v.map_or_else(|| "-".into(), |v| v.to_string())
+}
+
+/// A table cell for a float with `digits` decimals.
+fn fixed(v: Option<f64>, digits: usize) -> String {
+    shown(v.map(|v| format!("{v:.digits$}")))
 }
 
 /// The rows as a plain-text table.
 pub fn table(rows: &[BenchRow]) -> String {
     let mut out = format!(
-        "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9}\n",
+        "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
         "kind",
         "n",
         "ticks",
@@ -357,21 +552,28 @@ pub fn table(rows: &[BenchRow]) -> String {
         "ticks/s",
         "robot-steps/s",
         "x realtime",
-        "setup_s"
+        "setup_s",
+        "agent_kib",
+        "world_kib",
+        "x barrier",
+        "x ref"
     );
     for r in rows {
         out += &format!(
-            "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9}\n",
+            "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
             r.kind,
             r.n,
-            r.ticks.map_or("-".into(), |t| t.to_string()),
-            r.rounds.map_or("-".into(), |t| t.to_string()),
-            cell(r.wall_s, 3),
-            cell(r.ticks_per_s, 1),
-            r.robot_steps_per_s
-                .map_or("-".into(), |v| format!("{v:.3e}")),
-            cell(r.real_time_factor, 1),
-            cell(r.startup_s, 2),
+            shown(r.ticks),
+            shown(r.rounds),
+            fixed(r.wall_s, 3),
+            fixed(r.ticks_per_s, 1),
+            shown(r.robot_steps_per_s.map(|v| format!("{v:.3e}"))),
+            fixed(r.real_time_factor, 1),
+            fixed(r.startup_s, 2),
+            shown(r.agent_peak_rss_kib),
+            shown(r.world_peak_rss_kib),
+            fixed(r.vs_barrier, 2),
+            fixed(r.vs_reference, 2),
         );
     }
     out
@@ -389,6 +591,7 @@ fn write_rows(rows: &[BenchRow], out: &Path) -> anyhow::Result<()> {
 pub fn run(args: &BenchArgs) -> anyhow::Result<Vec<BenchRow>> {
     let mut rows = reference_rows(args.quick)?;
     rows.extend(grape_rows(args.quick)?);
+    rows.extend(process_rows(args.quick, &args.out)?);
     print!("{}", table(&rows));
     write_rows(&rows, &args.out)?;
     Ok(rows)
@@ -412,5 +615,24 @@ mod tests {
         }
         let json = serde_json::to_value(&row).expect("serializable");
         assert!(json.get("rounds").is_none(), "unset fields are left out");
+    }
+
+    #[test]
+    fn the_per_tick_ratio_is_the_base_rate_over_the_row_rate() {
+        let rate = |ticks_per_s| BenchRow {
+            ticks_per_s: Some(ticks_per_s),
+            ..BenchRow::default()
+        };
+        // A row at 100 ticks/s spends 4x the wall time per tick of a base at 400 ticks/s.
+        assert_eq!(per_tick_ratio(&rate(100.0), &rate(400.0)), Some(4.0));
+        assert_eq!(per_tick_ratio(&BenchRow::default(), &rate(400.0)), None);
+    }
+
+    #[test]
+    fn process_runs_are_sized_to_a_fixed_number_of_robot_ticks() {
+        assert_eq!(process_ticks(10, false), 20_000);
+        assert_eq!(process_ticks(500, false), 400);
+        assert_eq!(process_ticks(10_000, false), 200, "at least the floor");
+        assert!(process_ticks(50, true) < process_ticks(50, false));
     }
 }

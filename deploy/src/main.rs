@@ -79,6 +79,16 @@ enum Command {
     Grape(corral::grape_cmd::GrapeArgs),
     /// Benchmark the runtime; prints a table and writes bench.json.
     Bench(corral::bench::BenchArgs),
+    /// One peer of the bare iceoryx2 barrier that `corral bench` measures ticks against.
+    #[command(hide = true)]
+    BarrierPeer {
+        /// The barrier run's name.
+        run: String,
+        /// This peer's id, 0 to ROBOTS - 1.
+        id: u32,
+        /// Peers in the barrier.
+        robots: usize,
+    },
 }
 
 fn parse_override(s: &str) -> Result<AgentOverride, String> {
@@ -185,5 +195,11 @@ fn execute(command: Command) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Bench(args) => corral::bench::run(&args).map(|_| ()),
+        Command::BarrierPeer { run, id, robots } => {
+            let ns = broker_free_net::iceoryx::RunNamespace::new(&run)?;
+            Ok(broker_free_net::iceoryx::barrier::barrier_peer(
+                &ns, id, robots,
+            )?)
+        }
     }
 }

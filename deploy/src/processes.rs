@@ -158,7 +158,7 @@ fn raise_open_file_limit() {
 
 /// Spawns `cmd` in process group `group` (0: a new one) with `death_signal` sent when the
 /// launcher dies and every inherited descriptor above stderr closed on exec.
-fn spawn(
+pub(crate) fn spawn(
     mut cmd: Command,
     group: i32,
     death_signal: libc::c_int,
@@ -183,7 +183,7 @@ fn spawn(
 }
 
 /// A run name that no other run on this machine has.
-fn unique_run_name() -> String {
+pub(crate) fn unique_run_name() -> String {
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.subsec_nanos());

@@ -133,7 +133,16 @@ fn processes_reproduce_the_reference_trace_exactly() {
             trace(&p) == trace(&m),
             "{scenario}: trace.csv through processes differs from the reference"
         );
-        assert_eq!(sp["net"], sm["net"], "{scenario}: link counters differ");
+        // What reached the link model is the same. Packets refused for want of a link at send
+        // time are not: whether one arrives at all depends on when a receiver that just came
+        // into range finished subscribing, and none of them ever reaches an agent.
+        for key in ["sent", "delivered", "dropped"] {
+            assert_eq!(
+                sp["net"][key], sm["net"][key],
+                "{scenario}: net.{key} differs"
+            );
+        }
+        assert_eq!(sp["net"]["rejected"]["malformed"], 0);
         let n = sp["robots"]["targets"].as_u64().unwrap()
             + sp["robots"]["leaders"].as_u64().unwrap()
             + sp["robots"]["followers"].as_u64().unwrap();

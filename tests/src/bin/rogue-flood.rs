@@ -226,6 +226,7 @@ fn flood(shape: &RunShape) -> Result<Infallible, String> {
 }
 
 fn main() -> ExitCode {
+    broker_free_net::iceoryx::quiet_logs();
     match parse_args().and_then(|shape| flood(&shape)) {
         Err(e) => {
             eprintln!("rogue-flood: {e}");

@@ -27,6 +27,7 @@ fn connect_and_hang(run: &str, config: &AgentConfig) -> Result<Infallible, Strin
 }
 
 fn main() -> ExitCode {
+    broker_free_net::iceoryx::quiet_logs();
     let Some(run) = std::env::args().nth(1) else {
         eprintln!("usage: rogue-hang RUN < CONFIG.json");
         return ExitCode::from(2);
