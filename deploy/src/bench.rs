@@ -32,10 +32,11 @@ use corral_world::simulation::Simulation;
 use serde::Serialize;
 
 use crate::grape_cmd::default_max_rounds;
+use crate::input_error::InputError;
 use crate::processes::{Intruders, ProcessOptions, spawn, unique_run_name};
 use crate::reference::InProcessTeam;
 use crate::run::run_through_processes;
-use crate::scenario::{RunPlan, RunSection, Scenario, ScenarioError, SpawnEntry, TargetEntry};
+use crate::scenario::{RunPlan, RunSection, Scenario, SpawnEntry, TargetEntry};
 
 /// `corral bench`'s arguments.
 #[derive(clap::Args, Debug, Clone)]
@@ -122,12 +123,12 @@ const DENSITY: f64 = 0.25;
 /// polygons of radius 5 m (about 20 leaders per target at every N). The heartbeat timeout is
 /// 30 s, longer than any benchmark run, so no leader is declared gone by the gossip of Remark 7
 /// (on a ring of L leaders it spans L/2 hops).
-pub fn reference_scenario(n: usize, ticks: u64) -> Result<Scenario, ScenarioError> {
+pub fn reference_scenario(n: usize, ticks: u64) -> Result<Scenario, InputError> {
     let targets = (n / 100).max(1);
     let leaders = (n / 5).max(3);
     let followers = n
         .checked_sub(targets + leaders)
-        .ok_or(ScenarioError::Invalid {
+        .ok_or(InputError::Invalid {
             file: "bench".into(),
             field: "n".into(),
             message: format!("{n} robots are fewer than {targets} targets and {leaders} leaders"),
@@ -306,15 +307,16 @@ struct BarrierPeers {
 
 impl BarrierPeers {
     /// Starts `n` peers of barrier run `run` (`corral barrier-peer`), before this process
-    /// touches the run's iceoryx2 files.
+    /// touches the run's iceoryx2 files. The peers run this very binary (`/proc/self/exe`),
+    /// even if its file was replaced by a rebuild since it started.
     fn start(run: &str, n: usize) -> anyhow::Result<Self> {
-        let exe = std::env::current_exe().context("locating the corral binary")?;
+        let exe = Path::new("/proc/self/exe");
         let mut peers = BarrierPeers {
             children: Vec::with_capacity(n),
             group: 0,
         };
         for id in 0..n {
-            let mut cmd = Command::new(&exe);
+            let mut cmd = Command::new(exe);
             cmd.args(["barrier-peer", run, &id.to_string(), &n.to_string()])
                 .stdin(Stdio::null())
                 .stdout(Stdio::null());
@@ -380,6 +382,7 @@ pub fn barrier_row(n: usize, ticks: u64) -> anyhow::Result<BenchRow> {
         n,
         ticks_per_s: Some(stats.ticks_per_s),
         robot_steps_per_s: Some(n as f64 * stats.ticks_per_s),
+        wall_s: Some(ticks as f64 / stats.ticks_per_s),
         ticks: Some(ticks),
         startup_s: Some(stats.startup_s),
         ..BenchRow::default()

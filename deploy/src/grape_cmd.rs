@@ -12,6 +12,8 @@ use corral_agent::grape::{
     suboptimality_bound,
 };
 use serde::Deserialize;
+
+use crate::input_error::InputError;
 use serde_json::json;
 
 /// Which utility the leaders maximise.
@@ -66,37 +68,6 @@ pub struct GrapeArgs {
     pub max_rounds: Option<usize>,
 }
 
-/// An instance file that cannot be used; the message names the file and the field.
-#[derive(Debug, thiserror::Error)]
-pub enum InstanceError {
-    /// The file cannot be read.
-    #[error("{file}: cannot read: {source}")]
-    Read {
-        /// The file.
-        file: String,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// The JSON does not parse into an instance (syntax, missing field, wrong type).
-    #[error("{file}: {message}")]
-    Parse {
-        /// The file.
-        file: String,
-        /// The parser's message, which names the field and the line.
-        message: String,
-    },
-    /// A field has an impossible value.
-    #[error("{file}: {field}: {message}")]
-    Invalid {
-        /// The file.
-        file: String,
-        /// The field's path.
-        field: String,
-        /// What was expected and what was found.
-        message: String,
-    },
-}
-
 /// One task of the demo's format: position x_k and demand r_k.
 #[derive(Deserialize)]
 struct TaskEntry {
@@ -132,8 +103,8 @@ struct Instance {
 
 impl InstanceFile {
     /// Checks counts, positions, demands and edges, and builds the neighbour lists.
-    fn check(self, file: &str) -> Result<Instance, InstanceError> {
-        let invalid = |field: String, message: String| InstanceError::Invalid {
+    fn check(self, file: &str) -> Result<Instance, InputError> {
+        let invalid = |field: String, message: String| InputError::Invalid {
             file: file.into(),
             field,
             message,
@@ -212,13 +183,13 @@ impl InstanceFile {
 }
 
 /// Reads and checks an instance file.
-fn load(path: &Path) -> Result<Instance, InstanceError> {
+fn load(path: &Path) -> Result<Instance, InputError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| InstanceError::Read {
+    let text = std::fs::read_to_string(path).map_err(|source| InputError::Read {
         file: file.clone(),
         source,
     })?;
-    let parsed: InstanceFile = serde_json::from_str(&text).map_err(|e| InstanceError::Parse {
+    let parsed: InstanceFile = serde_json::from_str(&text).map_err(|e| InputError::Parse {
         file: file.clone(),
         message: e.to_string(),
     })?;

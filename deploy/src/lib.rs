@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod grape_cmd;
+pub mod input_error;
 pub mod processes;
 pub mod reference;
 pub mod run;

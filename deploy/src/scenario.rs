@@ -21,6 +21,8 @@ use corral_world::motion::BodySpec;
 use corral_world::plan::Fault;
 use serde::Deserialize;
 
+use crate::input_error::InputError;
+
 /// `[run]`: how long, which seed, and the observer's tolerances.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -157,37 +159,6 @@ pub struct Scenario {
     pub faults: Vec<FaultEntry>,
 }
 
-/// A scenario that cannot be used; the message names the file and the field.
-#[derive(Debug, thiserror::Error)]
-pub enum ScenarioError {
-    /// The file cannot be read.
-    #[error("{file}: cannot read: {source}")]
-    Read {
-        /// The file.
-        file: String,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// The TOML does not parse into a scenario (syntax, unknown field, wrong type).
-    #[error("{file}: {message}")]
-    Parse {
-        /// The file.
-        file: String,
-        /// The parser's message, which names the field and the line.
-        message: String,
-    },
-    /// A field has an impossible value.
-    #[error("{file}: {field}: {message}")]
-    Invalid {
-        /// The file.
-        file: String,
-        /// The field's path.
-        field: String,
-        /// What was expected and what was found.
-        message: String,
-    },
-}
-
 /// The built-in scenarios: (name, one-line description, TOML).
 pub const BUILT_IN: &[(&str, &str, &str)] = &[
     (
@@ -213,13 +184,13 @@ pub const BUILT_IN: &[(&str, &str, &str)] = &[
 ];
 
 /// Reads a scenario from a path or a built-in name. Returns (name, scenario).
-pub fn load(spec: &str) -> Result<(String, Scenario), ScenarioError> {
+pub fn load(spec: &str) -> Result<(String, Scenario), InputError> {
     if let Some((name, _, text)) = BUILT_IN.iter().find(|(n, _, _)| *n == spec) {
         return parse(text, &format!("built-in scenario '{name}'")).map(|s| (name.to_string(), s));
     }
     let path = Path::new(spec);
     let file = spec.to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+    let text = std::fs::read_to_string(path).map_err(|source| InputError::Read {
         file: file.clone(),
         source,
     })?;
@@ -230,8 +201,8 @@ pub fn load(spec: &str) -> Result<(String, Scenario), ScenarioError> {
 }
 
 /// Parses and validates scenario text; `file` names it in errors.
-pub fn parse(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
-    let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+pub fn parse(text: &str, file: &str) -> Result<Scenario, InputError> {
+    let scenario: Scenario = toml::from_str(text).map_err(|e| InputError::Parse {
         file: file.into(),
         message: e.to_string(),
     })?;
@@ -239,15 +210,15 @@ pub fn parse(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
     Ok(scenario)
 }
 
-fn invalid(file: &str, field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
-    ScenarioError::Invalid {
+fn invalid(file: &str, field: impl Into<String>, message: impl Into<String>) -> InputError {
+    InputError::Invalid {
         file: file.into(),
         field: field.into(),
         message: message.into(),
     }
 }
 
-fn finite_point(file: &str, field: String, p: [f64; 2]) -> Result<(), ScenarioError> {
+fn finite_point(file: &str, field: String, p: [f64; 2]) -> Result<(), InputError> {
     if p.iter().all(|v| v.is_finite()) {
         Ok(())
     } else {
@@ -261,7 +232,7 @@ fn finite_point(file: &str, field: String, p: [f64; 2]) -> Result<(), ScenarioEr
 
 impl Scenario {
     /// Checks every section and the team as a whole.
-    pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
+    pub fn validate(&self, file: &str) -> Result<(), InputError> {
         let r = &self.run;
         if !(r.duration_s.is_finite() && r.duration_s > 0.0) {
             return Err(invalid(
@@ -438,7 +409,7 @@ impl Scenario {
     }
 }
 
-fn check_weights(file: &str, field: &str, w: &GrapeWeights) -> Result<(), ScenarioError> {
+fn check_weights(file: &str, field: &str, w: &GrapeWeights) -> Result<(), InputError> {
     for (name, v) in [("w_r", w.w_r), ("w_d", w.w_d)] {
         if !(v.is_finite() && v > 0.0) {
             return Err(invalid(
@@ -458,7 +429,7 @@ fn check_reachable(
     p: [f64; 2],
     obstacles: &[Obstacle],
     world: &WorldConfig,
-) -> Result<(), ScenarioError> {
+) -> Result<(), InputError> {
     let a = &world.arena;
     if p[0] < a.min[0] || p[0] > a.max[0] || p[1] < a.min[1] || p[1] > a.max[1] {
         return Err(invalid(

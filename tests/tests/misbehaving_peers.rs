@@ -110,11 +110,14 @@ fn malformed_packets_are_rejected_and_change_nothing() {
     let scenario = short_formation(&dir, 10.0);
     let (clean_out, flooded_out) = (dir.join("clean"), dir.join("flooded"));
     let flood = binary("rogue-flood");
-    let clean = run(&scenario, &clean_out, &[]);
+    // A deadline no live robot misses on a loaded machine: the comparison is about the packets,
+    // not about how fast the machine is.
+    let patient = ["--deadline-ms", "5000"];
+    let clean = run(&scenario, &clean_out, &patient);
     let flooded = run(
         &scenario,
         &flooded_out,
-        &["--extra-program", flood.to_str().unwrap()],
+        &[&patient[..], &["--extra-program", flood.to_str().unwrap()]].concat(),
     );
     let trace = |out: &Path| std::fs::read(out.join("trace.csv")).unwrap();
     assert!(
