@@ -351,3 +351,41 @@ fn the_recording_has_every_channel_with_monotone_timestamps() {
         s["events"].as_array().unwrap().len()
     );
 }
+
+#[test]
+fn the_realtime_clock_runs_on_the_wall_clock_and_still_forms() {
+    let _one = exclusive();
+    let dir = Scratch::new("realtime");
+    let scenario = include_str!("../../deploy/scenarios/formation.toml")
+        .replace("duration_s = 40.0", "duration_s = 15.0");
+    let path = dir.join("formation15.toml");
+    std::fs::write(&path, scenario).unwrap();
+    let out = dir.join("out");
+    let started = Instant::now();
+    let o = corral(&[
+        "run",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--clock",
+        "realtime",
+    ]);
+    let wall = started.elapsed().as_secs_f64();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    assert_eq!(s["clock"], "realtime");
+    // 1,500 ticks of 10 ms paced by the wall clock: the loop cannot be faster than 15 s.
+    assert!(
+        s["wall_time_s"].as_f64().unwrap() >= 15.0 - 0.05,
+        "{}",
+        s["wall_time_s"]
+    );
+    assert!(wall < 60.0, "the run took {wall} s");
+    // Agents act on the newest data they have; the hexagon still forms within tolerance.
+    assert!(
+        s["formation_error"]["settling_time_s"].is_number(),
+        "{}",
+        s["formation_error"]
+    );
+    assert!(leftovers(&run_name(&out)).is_empty());
+}
