@@ -235,7 +235,16 @@ impl<T: Transport> AgentRunner<T> {
         self.hearing
             .update(self.id, loc, grid, &mut self.transport)?;
         let arrived = &mut self.arrived;
-        self.transport.receive(&mut |p| arrived.push(p))?;
+        let mut impostors = 0;
+        self.transport.receive(&mut |from, p| {
+            // A packet that claims another sender than the channel it came through is forged.
+            if p.state.sender == from {
+                arrived.push(p);
+            } else {
+                impostors += 1;
+            }
+        })?;
+        self.rejects.malformed += impostors;
         let mut pending = std::mem::take(&mut self.held);
         pending.append(&mut self.arrived);
         for packet in pending.drain(..) {

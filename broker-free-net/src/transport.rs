@@ -21,8 +21,9 @@ pub trait Transport {
     /// Sends `packet` to every robot subscribed to this one.
     fn publish(&mut self, packet: &Packet) -> Result<(), Self::Error>;
 
-    /// Hands every packet that arrived since the last call to `sink`, in arrival order.
-    fn receive(&mut self, sink: &mut dyn FnMut(Packet)) -> Result<(), Self::Error>;
+    /// Hands every packet that arrived since the last call to `sink` with the peer whose
+    /// channel it came through (which a receiver compares with the sender the packet claims).
+    fn receive(&mut self, sink: &mut dyn FnMut(RobotId, Packet)) -> Result<(), Self::Error>;
 
     /// Starts hearing `peer` (no effect if already subscribed).
     fn subscribe(&mut self, peer: RobotId) -> Result<(), Self::Error>;
@@ -41,8 +42,8 @@ pub struct MemoryNetwork {
 struct MemoryQueues {
     /// `subscribers[p]`: who hears publisher `p`.
     subscribers: Vec<Vec<RobotId>>,
-    /// `queues[s]`: packets waiting for subscriber `s`.
-    queues: Vec<Vec<Packet>>,
+    /// `queues[s]`: (publisher, packet) waiting for subscriber `s`.
+    queues: Vec<Vec<(RobotId, Packet)>>,
 }
 
 impl MemoryNetwork {
@@ -88,13 +89,13 @@ impl Transport for MemoryEndpoint {
         } = &mut *q;
         if let Some(list) = subscribers.get(self.id as usize) {
             for &s in list {
-                queues[s as usize].push(packet.clone());
+                queues[s as usize].push((self.id, packet.clone()));
             }
         }
         Ok(())
     }
 
-    fn receive(&mut self, sink: &mut dyn FnMut(Packet)) -> Result<(), MemoryError> {
+    fn receive(&mut self, sink: &mut dyn FnMut(RobotId, Packet)) -> Result<(), MemoryError> {
         let taken = {
             let mut q = self.network.inner.borrow_mut();
             q.queues
@@ -102,7 +103,7 @@ impl Transport for MemoryEndpoint {
                 .map(std::mem::take)
                 .unwrap_or_default()
         };
-        taken.into_iter().for_each(sink);
+        taken.into_iter().for_each(|(from, p)| sink(from, p));
         Ok(())
     }
 
@@ -154,15 +155,15 @@ mod tests {
         c.subscribe(1).unwrap();
         a.publish(&packet(0)).unwrap();
         let mut got_b = Vec::new();
-        b.receive(&mut |p| got_b.push(p.state.sender)).unwrap();
+        b.receive(&mut |_, p| got_b.push(p.state.sender)).unwrap();
         let mut got_c = Vec::new();
-        c.receive(&mut |p| got_c.push(p.state.sender)).unwrap();
+        c.receive(&mut |_, p| got_c.push(p.state.sender)).unwrap();
         assert_eq!(got_b, vec![0]);
         assert!(got_c.is_empty());
         b.unsubscribe(0).unwrap();
         a.publish(&packet(0)).unwrap();
         got_b.clear();
-        b.receive(&mut |p| got_b.push(p.state.sender)).unwrap();
+        b.receive(&mut |_, p| got_b.push(p.state.sender)).unwrap();
         assert!(got_b.is_empty());
     }
 }

@@ -32,7 +32,7 @@ fn packet(tick: u64) -> Packet {
 
 fn ticks(links: &mut PeerLinks) -> Vec<u64> {
     let mut got = Vec::new();
-    links.receive(&mut |p| got.push(p.state.tick)).unwrap();
+    links.receive(&mut |_, p| got.push(p.state.tick)).unwrap();
     got
 }
 

@@ -182,7 +182,17 @@ pub(crate) fn spawn(
     Ok((child, pid))
 }
 
-/// A run name that no other run on this machine has.
+/// Whether the launcher that named `run` (see [`unique_run_name`]) is still running: a run
+/// being started or cleaned up by a live launcher is not stale.
+fn launcher_alive(run: &str) -> bool {
+    let pid = run
+        .strip_prefix('r')
+        .and_then(|r| r.split('-').next())
+        .and_then(|h| u32::from_str_radix(h, 16).ok());
+    pid.is_some_and(|pid| Path::new(&format!("/proc/{pid}")).exists())
+}
+
+/// A run name that no other run on this machine has: `r<launcher pid, hex>-<ns, hex>`.
 pub(crate) fn unique_run_name() -> String {
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -199,7 +209,7 @@ pub fn run_processes(
 ) -> anyhow::Result<(ProcessReport, ProcessStats)> {
     let world_bin = sibling("corral-world")?;
     let agent_bin = sibling("corral-agent")?;
-    for stale in RunNamespace::remove_stale_runs() {
+    for stale in RunNamespace::remove_stale_runs(launcher_alive) {
         eprintln!("corral: removed the files left by crashed run {stale}");
     }
     raise_open_file_limit();

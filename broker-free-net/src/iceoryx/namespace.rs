@@ -162,11 +162,13 @@ impl RunNamespace {
         runs
     }
 
-    /// Removes what earlier runs that crashed left behind: for every run with files and no live
-    /// node, its dead nodes' resources and then its remaining files. Returns the runs removed.
-    pub fn remove_stale_runs() -> Vec<String> {
+    /// Removes what earlier runs that crashed left behind: for every run with files, no live
+    /// node and for which `owner_alive` says no (e.g. its launcher has exited), its dead nodes'
+    /// resources and then its remaining files. Returns the runs removed.
+    pub fn remove_stale_runs(owner_alive: impl Fn(&str) -> bool) -> Vec<String> {
         Self::runs_with_files()
             .into_iter()
+            .filter(|run| !owner_alive(run))
             .filter(|run| {
                 let Ok(ns) = RunNamespace::new(run) else {
                     return false;

@@ -243,13 +243,13 @@ impl Transport for PeerLinks<'_> {
     }
 
     /// Drains every subscriber, peers in ascending id order, each peer's packets in send order.
-    fn receive(&mut self, sink: &mut dyn FnMut(Packet)) -> Result<(), IceoryxError> {
-        for (name, subscriber) in self.subscribers.values() {
+    fn receive(&mut self, sink: &mut dyn FnMut(RobotId, Packet)) -> Result<(), IceoryxError> {
+        for (&peer, (name, subscriber)) in &self.subscribers {
             while let Some(sample) = subscriber
                 .receive()
                 .map_err(|e| IceoryxError::receive(name, e))?
             {
-                sink(sample.user_header().packet(sample.payload()));
+                sink(peer, sample.user_header().packet(sample.payload()));
             }
         }
         Ok(())
