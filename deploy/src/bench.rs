@@ -592,9 +592,11 @@ fn write_rows(rows: &[BenchRow], out: &Path) -> anyhow::Result<()> {
 
 /// Runs `corral bench`: every kind's rows, printed as a table and written to `bench.json`.
 pub fn run(args: &BenchArgs) -> anyhow::Result<Vec<BenchRow>> {
-    let mut rows = reference_rows(args.quick)?;
+    // Process rows first: a child's peak RSS from `wait4` counts the pages it was forked with,
+    // so they run while this process is still small.
+    let mut rows = process_rows(args.quick, &args.out)?;
+    rows.extend(reference_rows(args.quick)?);
     rows.extend(grape_rows(args.quick)?);
-    rows.extend(process_rows(args.quick, &args.out)?);
     print!("{}", table(&rows));
     write_rows(&rows, &args.out)?;
     Ok(rows)
