@@ -187,11 +187,6 @@ impl Agent {
         })
     }
 
-    /// This robot's role.
-    pub fn role(&self) -> Role {
-        self.role
-    }
-
     /// One tick of Algorithm 2 for this robot.
     pub fn tick(&mut self, input: &TickInput<'_>) -> TickOutput {
         let id = self.config.id as usize;

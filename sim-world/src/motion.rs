@@ -70,15 +70,6 @@ impl World {
         }
     }
 
-    /// Whether `robot` has stopped.
-    pub fn is_stopped(&self, robot: usize) -> bool {
-        self.localization
-            .stopped
-            .get(robot)
-            .copied()
-            .unwrap_or(true)
-    }
-
     /// Applies one control per robot (`None`: no answer this tick), saturated to σ_max, and
     /// advances the clock by dt. Rejected controls are reported in `events`.
     pub fn step(&mut self, controls: &[Option<[f64; 2]>], events: &mut Vec<Event>) {

@@ -208,11 +208,6 @@ impl Observer {
     pub fn first_agreed(&self) -> Option<u64> {
         self.first_agreed
     }
-
-    /// The first time after which ‖ξ_L‖ stays below `tolerance` to the end, if it does.
-    pub fn settling_time(&self, tolerance: f64) -> Option<f64> {
-        settling_time(self.samples.iter().map(|s| (s.t, s.formation)), tolerance)
-    }
 }
 
 /// The first time after which `series` stays below `tolerance` to its end (None if its last

@@ -166,31 +166,6 @@ impl<W: Write> Simulation<W> {
         self.world.localization()
     }
 
-    /// The robots' roles.
-    pub fn roles(&self) -> &[Role] {
-        self.world.roles()
-    }
-
-    /// The answers of the last tick.
-    pub fn last_answers(&self) -> &[Option<ControlMsg>] {
-        &self.answers
-    }
-
-    /// Each robot's most recent answer, from whatever tick it last answered.
-    pub fn last_seen(&self) -> &[Option<ControlMsg>] {
-        &self.last_seen
-    }
-
-    /// The observer.
-    pub fn observer(&self) -> &Observer {
-        &self.observer
-    }
-
-    /// Events so far.
-    pub fn events(&self) -> &[Event] {
-        &self.events
-    }
-
     /// Adds an event found outside the world (e.g. by the launcher).
     pub fn push_event(&mut self, event: Event) {
         self.events.push(event);
