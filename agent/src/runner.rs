@@ -143,7 +143,10 @@ impl Hearing {
                 transport.subscribe(peer)?;
             }
         }
-        let far = r.radius + 3.0 * r.margin;
+        // Opening a subscription costs files and milliseconds, keeping one costs nothing: a
+        // peer is dropped only once it is half a range beyond reach, so robots that hover at
+        // the edge of the range do not churn subscriptions.
+        let far = 1.5 * r.radius + 3.0 * r.margin;
         let gone: Vec<RobotId> = self
             .current
             .iter()
