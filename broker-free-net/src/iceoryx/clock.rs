@@ -20,7 +20,7 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -208,10 +208,12 @@ fn wait(
     listener: &Listener<ipc::Service>,
     timeout: Duration,
 ) -> Result<(), IceoryxError> {
-    listener
-        .timed_wait(|_| {}, timeout)
-        .map(drop)
-        .map_err(|e| IceoryxError::wait(name, e))
+    match listener.timed_wait(|_| {}, timeout) {
+        // A signal (a debugger attaching, SIGTERM handled elsewhere) cut the wait short: the
+        // callers loop and look again, like after a timeout.
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(IceoryxError::wait(name, e)),
+    }
 }
 
 /// An agent's controls publisher is named this followed by its id, so the world can tell who is
