@@ -16,6 +16,7 @@ use std::io;
 use std::path::{Path, PathBuf};
 
 use iceoryx2::config::Config;
+use iceoryx2::prelude::Path as IceoryxPath;
 use iceoryx2::prelude::{
     CallbackProgression, FileName, Node, NodeBuilder, NodeName, NodeState, SemanticString,
     ServiceName, SignalHandlingMode, ipc,
@@ -25,6 +26,9 @@ use super::IceoryxError;
 
 /// Where POSIX shared memory objects appear as files on Linux.
 const SHM_DIR: &str = "/dev/shm";
+
+/// Where iceoryx2 keeps its other files for corral's runs: a directory on tmpfs.
+const ROOT_DIR: &str = "/dev/shm/iceoryx2/";
 
 /// The longest accepted run name.
 pub const MAX_RUN_NAME_LEN: usize = 24;
@@ -62,6 +66,11 @@ impl RunNamespace {
         let mut config = Config::default();
         config.global.prefix = FileName::new(prefix.as_bytes())
             .map_err(|_| invalid("not a valid iceoryx2 file name prefix"))?;
+        // iceoryx2's own files (node monitors, service descriptions, event sockets) go to tmpfs
+        // too: on a disk file system creating and syncing them dominates a run's start-up and
+        // every subscription made while robots move.
+        let root = IceoryxPath::new(ROOT_DIR.as_bytes()).map_err(|_| invalid("not a valid root path"))?;
+        config.global.set_root_path(&root);
         config.global.node.cleanup_dead_nodes_on_creation = false;
         config.global.node.cleanup_dead_nodes_on_destruction = false;
         config.global.service.cleanup_dead_nodes_on_open = false;
