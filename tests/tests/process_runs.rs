@@ -54,7 +54,8 @@ fn run_name(out: &Path) -> String {
     plan["run"].as_str().unwrap().to_string()
 }
 
-/// Files of run `run` left in /dev/shm or under /tmp/iceoryx2.
+/// Files of run `run` left in /dev/shm (iceoryx2's root is /dev/shm/iceoryx2 for corral) or, from an
+/// older layout, under /tmp/iceoryx2.
 fn leftovers(run: &str) -> Vec<String> {
     let prefix = format!("corral_{run}.");
     let mut found = Vec::new();

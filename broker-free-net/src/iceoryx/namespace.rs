@@ -192,7 +192,7 @@ impl RunNamespace {
     }
 
     /// Deletes every file of this run in `/dev/shm` and under iceoryx2's root directory
-    /// (`/tmp/iceoryx2/` by default), and the directories that held them once they are empty.
+    /// (`/dev/shm/iceoryx2/` for corral), and the directories that held them once they are empty.
     /// Call it after every process of the run has ended. Returns how many entries it removed.
     pub fn remove_leftovers(&self) -> io::Result<usize> {
         let mut removed = 0;
