@@ -69,7 +69,8 @@ impl RunNamespace {
         // iceoryx2's own files (node monitors, service descriptions, event sockets) go to tmpfs
         // too: on a disk file system creating and syncing them dominates a run's start-up and
         // every subscription made while robots move.
-        let root = IceoryxPath::new(ROOT_DIR.as_bytes()).map_err(|_| invalid("not a valid root path"))?;
+        let root =
+            IceoryxPath::new(ROOT_DIR.as_bytes()).map_err(|_| invalid("not a valid root path"))?;
         config.global.set_root_path(&root);
         config.global.node.cleanup_dead_nodes_on_creation = false;
         config.global.node.cleanup_dead_nodes_on_destruction = false;
