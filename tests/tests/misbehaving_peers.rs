@@ -136,8 +136,10 @@ fn malformed_packets_are_rejected_and_change_nothing() {
     for key in ["sent", "delivered", "dropped"] {
         assert_eq!(clean["net"][key], flooded["net"][key], "net.{key} changed");
     }
+    // `net.rejected.no_link` is not compared: whether a packet from a peer that just came into
+    // range arrives at all depends on when the receiver's subscription was made, and none of
+    // them reaches an agent (process_runs.rs compares traces and the link model's counts).
     let rejected = |s: &Value, key| count(s, &["net", "rejected", key]);
-    assert_eq!(rejected(&clean, "no_link"), rejected(&flooded, "no_link"));
     assert_eq!(rejected(&clean, "malformed"), 0);
     assert_eq!(rejected(&clean, "from_the_future"), 0);
     // Every flood packet but one kind is malformed; that one is well formed but from the future.
