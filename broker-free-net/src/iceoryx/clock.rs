@@ -209,9 +209,10 @@ fn wait(
     timeout: Duration,
 ) -> Result<(), IceoryxError> {
     match listener.timed_wait(|_| {}, timeout) {
-        // A signal (a debugger attaching, SIGTERM handled elsewhere) cut the wait short: the
-        // callers loop and look again, like after a timeout.
-        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+        Ok(_) => Ok(()),
+        Err(ListenerWaitError::InterruptSignal) => Err(IceoryxError::Interrupted {
+            service: name.to_string(),
+        }),
         Err(e) => Err(IceoryxError::wait(name, e)),
     }
 }
@@ -494,7 +495,11 @@ impl AgentPorts {
             if now >= deadline {
                 return Ok(TickWait::TimedOut);
             }
-            wait(&self.names.tick, &self.tick, deadline - now)?;
+            match wait(&self.names.tick, &self.tick, deadline - now) {
+                // A signal the agent does not act on (a debugger attaching, say): wait again.
+                Ok(()) | Err(IceoryxError::Interrupted { .. }) => {}
+                Err(e) => return Err(e),
+            }
         }
     }
 

@@ -93,6 +93,13 @@ pub enum IceoryxError {
         /// iceoryx2's reason.
         reason: String,
     },
+    /// A signal cut a wait short. The world takes it as the end of the run (its launcher is
+    /// gone); an agent just waits again.
+    #[error("waiting on event {service:?} was interrupted by a signal")]
+    Interrupted {
+        /// The event service's name.
+        service: String,
+    },
     /// Something awaited did not happen in time.
     #[error("timed out after {waited:?} waiting for {what}")]
     Timeout {
