@@ -372,7 +372,6 @@ pub fn barrier_row(n: usize, ticks: u64) -> anyhow::Result<BenchRow> {
             Ok(())
         }
     };
-    ns.cleanup_dead_nodes();
     ns.remove_leftovers()
         .context("removing the barrier's shared memory")?;
     let stats = stats?;

@@ -240,7 +240,8 @@ pub fn run_processes(
         intruders,
         launched,
     );
-    ns.cleanup_dead_nodes();
+    // Every child has been reaped: what is left is garbage, deleted as plain files (iceoryx2's
+    // dead-node cleanup could wait forever on a file a killed child was still creating).
     ns.remove_leftovers()
         .context("removing the run's shared memory")?;
     outcome

@@ -125,14 +125,14 @@ fn carry_out_kill(robot: u32, input: &mut impl BufRead) -> Result<(), WorldProce
     }
 }
 
-/// Waits (bounded) until no other node of the run is alive, then removes everything the run left.
+/// Waits (bounded) until no other node of the run is alive, then deletes every file the run
+/// left. Plain deletion, not iceoryx2's dead-node cleanup: an agent killed while it was creating
+/// a connection leaves a half-made file that the cleanup would wait for forever.
 fn clean_up(ns: &RunNamespace) {
     let give_up = Instant::now() + Duration::from_secs(5);
     while ns.alive_nodes() > 0 && Instant::now() < give_up {
-        ns.cleanup_dead_nodes();
         std::thread::sleep(Duration::from_millis(10));
     }
-    ns.cleanup_dead_nodes();
     let _ = ns.remove_leftovers();
 }
 

@@ -173,8 +173,9 @@ impl RunNamespace {
     }
 
     /// Removes what earlier runs that crashed left behind: for every run with files, no live
-    /// node and for which `owner_alive` says no (e.g. its launcher has exited), its dead nodes'
-    /// resources and then its remaining files. Returns the runs removed.
+    /// node and for which `owner_alive` says no (e.g. its launcher has exited), all its files.
+    /// They are deleted as plain files: iceoryx2's dead-node cleanup waits forever on a file
+    /// that a process killed mid-creation left half made. Returns the runs removed.
     pub fn remove_stale_runs(owner_alive: impl Fn(&str) -> bool) -> Vec<String> {
         Self::runs_with_files()
             .into_iter()
@@ -183,11 +184,7 @@ impl RunNamespace {
                 let Ok(ns) = RunNamespace::new(run) else {
                     return false;
                 };
-                if ns.alive_nodes() > 0 {
-                    return false;
-                }
-                ns.cleanup_dead_nodes();
-                ns.remove_leftovers().is_ok()
+                ns.alive_nodes() == 0 && ns.remove_leftovers().is_ok()
             })
             .collect()
     }
