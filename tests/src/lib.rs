@@ -47,6 +47,36 @@ pub fn corral(args: &[&str]) -> Output {
         .expect("corral can be started")
 }
 
+/// Runs `corral run SCENARIO --out OUT --seed SEED --transport TRANSPORT EXTRA…`, asserts that
+/// it succeeded and returns its `summary.json`.
+pub fn run_scenario(
+    scenario: &str,
+    seed: &str,
+    transport: &str,
+    extra: &[&str],
+    out: &Path,
+) -> serde_json::Value {
+    let out_arg = out.to_str().expect("a UTF-8 path");
+    let mut args = vec![
+        "run",
+        scenario,
+        "--out",
+        out_arg,
+        "--seed",
+        seed,
+        "--transport",
+        transport,
+    ];
+    args.extend_from_slice(extra);
+    let o = corral(&args);
+    assert!(
+        o.status.success(),
+        "corral run {scenario} ({transport}) failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    summary(out)
+}
+
 /// A scratch directory, removed when dropped.
 pub struct Scratch(PathBuf);
 

@@ -1,27 +1,11 @@
 //! Whole runs of the built-in scenarios through the in-process reference (`--transport memory`),
 //! checked against what the paper promises.
 
-use corral_tests::{Scratch, corral, summary};
+use corral_tests::{Scratch, run_scenario};
 use serde_json::Value;
 
 fn run(scenario: &str, seed: &str, dir: &Scratch) -> Value {
-    let out = dir.path().to_str().unwrap();
-    let o = corral(&[
-        "run",
-        scenario,
-        "--out",
-        out,
-        "--seed",
-        seed,
-        "--transport",
-        "memory",
-    ]);
-    assert!(
-        o.status.success(),
-        "corral run {scenario} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    summary(dir.path())
+    run_scenario(scenario, seed, "memory", &[], dir.path())
 }
 
 fn f(v: &Value, path: &[&str]) -> f64 {

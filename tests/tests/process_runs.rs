@@ -5,7 +5,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use corral_tests::{Scratch, binary, corral, summary};
+use corral_tests::{Scratch, binary, corral, run_scenario, summary};
 use serde_json::Value;
 
 /// Process tests run one at a time: each starts dozens of processes on a 2-core machine.
@@ -20,27 +20,12 @@ fn exclusive() -> std::sync::MutexGuard<'static, ()> {
 const PATIENT_DEADLINE_MS: &str = "5000";
 
 fn run(scenario: &str, seed: &str, transport: &str, dir: &Scratch) -> Value {
-    let out = dir.path().to_str().unwrap();
-    let mut args = vec![
-        "run",
-        scenario,
-        "--out",
-        out,
-        "--seed",
-        seed,
-        "--transport",
-        transport,
-    ];
-    if transport == "iceoryx2" {
-        args.extend(["--deadline-ms", PATIENT_DEADLINE_MS]);
-    }
-    let o = corral(&args);
-    assert!(
-        o.status.success(),
-        "corral run {scenario} ({transport}) failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    summary(dir.path())
+    let extra: &[&str] = if transport == "iceoryx2" {
+        &["--deadline-ms", PATIENT_DEADLINE_MS]
+    } else {
+        &[]
+    };
+    run_scenario(scenario, seed, transport, extra, dir.path())
 }
 
 fn trace(dir: &Scratch) -> Vec<u8> {
