@@ -12,7 +12,7 @@ use broker_free_net::iceoryx::peer::{PeerLinks, PeerSizing};
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::{Localization, SpatialGrid};
 
-use crate::config::AgentConfig;
+use crate::config::{AgentConfig, Team};
 use crate::runner::{AgentRunner, RunnerError};
 
 /// Why an agent process ended with an error.
@@ -33,10 +33,10 @@ pub enum AgentProcessError {
 const WORLD_SILENCE: Duration = Duration::from_secs(60);
 
 /// The sizing every robot of a run gives the peer services.
-pub fn peer_sizing(config: &AgentConfig) -> PeerSizing {
+pub fn peer_sizing(team: &Team) -> PeerSizing {
     PeerSizing {
-        partition_len: config.team.leaders,
-        max_subscribers: config.team.robots() + 4,
+        partition_len: team.leaders,
+        max_subscribers: team.robots() + 4,
         max_publishers: 4,
     }
 }
@@ -48,7 +48,7 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
     let me = config.id;
     let robots = config.team.robots();
     let cell = config.section.avoidance.d_c;
-    let links = PeerLinks::new(&node, &ns, me, &[], peer_sizing(&config))?;
+    let links = PeerLinks::new(&node, &ns, me, &[], peer_sizing(&config.team))?;
     let mut runner = AgentRunner::new(config, links)?;
     let mut ports = AgentPorts::new(&node, &ns, me, robots)?;
     let mut loc = Localization::default();

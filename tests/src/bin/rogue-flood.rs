@@ -14,6 +14,7 @@ use broker_free_net::iceoryx::RunNamespace;
 use broker_free_net::iceoryx::peer::{PacketHeader, PeerSizing};
 use broker_free_net::message::{NO_CLUSTER, RobotId};
 use corral_agent::config::{TargetInfo, Team};
+use corral_agent::process::peer_sizing;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::{Node, ipc};
 
@@ -193,11 +194,7 @@ fn flood(shape: &RunShape) -> Result<Infallible, String> {
     let ns = RunNamespace::new(&shape.run).map_err(|e| e.to_string())?;
     let node = ns.node("rogue-flood").map_err(|e| e.to_string())?;
     let team = &shape.team;
-    let sizing = PeerSizing {
-        partition_len: team.leaders,
-        max_subscribers: team.robots() + 4,
-        max_publishers: 4,
-    };
+    let sizing = peer_sizing(team);
     let deadline = Instant::now() + OPEN_PATIENCE;
     let mut targets = Vec::with_capacity(team.robots());
     for id in 0..team.robots() as RobotId {

@@ -17,7 +17,7 @@ fn connect_and_hang(run: &str, config: &AgentConfig) -> Result<Infallible, Strin
     let node = ns
         .node(&format!("agent-{}", config.id))
         .map_err(|e| e.to_string())?;
-    let _links = PeerLinks::new(&node, &ns, config.id, &[], peer_sizing(config))
+    let _links = PeerLinks::new(&node, &ns, config.id, &[], peer_sizing(&config.team))
         .map_err(|e| e.to_string())?;
     let _ports =
         AgentPorts::new(&node, &ns, config.id, config.team.robots()).map_err(|e| e.to_string())?;
