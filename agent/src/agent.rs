@@ -26,6 +26,7 @@ use crate::laws::{
     AdaptiveCoupling, containment_control, containment_error, formation_error,
     formation_tracking_control, saturate,
 };
+use crate::mission::TargetGroups;
 use crate::target_motion::TargetMotion;
 
 /// What a robot gets each tick.
@@ -75,6 +76,14 @@ struct Heard {
     at_tick: u64,
 }
 
+/// The state of `id` if it was heard within `timeout` ticks of `tick`.
+fn fresh(heard: &HeardStates, id: RobotId, tick: u64, timeout: u64) -> Option<StateMsg> {
+    heard
+        .get(&id)
+        .filter(|h| tick.saturating_sub(h.at_tick) <= timeout)
+        .map(|h| h.state)
+}
+
 /// Leader state: GRAPE (Algorithm 1) and the CFT protocol (eq. 18).
 struct LeaderState {
     slot: usize,
@@ -89,12 +98,18 @@ struct LeaderState {
     gone: Vec<bool>,
     /// The partition as broadcast, rebuilt only when it changes.
     wire: Arc<[u16]>,
+    /// Which targets this leader has seen merge (Remark 5).
+    groups: TargetGroups,
 }
 
-/// Follower state: the containment protocol (eq. 24).
+/// Follower state: the containment protocol (eq. 24), and for a lost robot (Section IV) the
+/// explorer that found it.
 struct FollowerState {
     cluster: Option<usize>,
     coupling: AdaptiveCoupling,
+    /// Lost: holds still until an explorer finds it.
+    lost: bool,
+    found_by: Option<usize>,
 }
 
 enum RoleState {
@@ -110,6 +125,14 @@ pub struct Agent {
     obstacles: Vec<Obstacle>,
     heard: HeardStates,
     state: RoleState,
+}
+
+/// Every target's position as last heard within the heartbeat timeout, by target index.
+fn heard_targets(config: &AgentConfig, heard: &HeardStates, tick: u64) -> Vec<Option<[f64; 2]>> {
+    let timeout = timeout_ticks(config);
+    (0..config.team.targets.len())
+        .map(|k| fresh(heard, k as RobotId, tick, timeout).map(|s| s.position))
+        .collect()
 }
 
 /// The heartbeat timeout in ticks.
@@ -171,11 +194,14 @@ impl Agent {
                     alive_at: vec![None; team.leaders],
                     gone: vec![false; team.leaders],
                     wire,
+                    groups: TargetGroups::new(team.targets.len()),
                 }))
             }
             Role::Follower => RoleState::Follower(FollowerState {
                 cluster: None,
                 coupling: AdaptiveCoupling::new(c0),
+                lost: config.mission.detection_radius.is_some(),
+                found_by: None,
             }),
         };
         Ok(Agent {
@@ -197,17 +223,21 @@ impl Agent {
         let mut grape = None;
         let mut offset = Vector2::zeros();
         let protocol = match &mut self.state {
+            RoleState::Target(_) if t < self.config.depart_s => Vector2::zeros(),
             RoleState::Target(motion) => motion.velocity(x, self.config.dt),
             RoleState::Leader(leader) => {
                 let config = &self.config;
-                leader.cluster(config, input.tick, x);
-                let (u, xi, h, cluster) = leader.track(config, t, x, &self.heard, input.tick);
+                let targets = heard_targets(config, &self.heard, input.tick);
+                leader.cluster(config, input.tick, x, &targets);
+                let (u, xi, h, cluster) =
+                    leader.track(config, t, x, &self.heard, &targets, input.tick);
                 offset = h;
                 control.error = [xi.x, xi.y];
                 control.coupling = leader.coupling.value();
                 control.cluster = cluster.map_or(NO_CLUSTER, |k| k as i32);
                 control.evolution = leader.grape.evolution();
                 control.stamp = leader.grape.stamp();
+                control.merges = leader.groups.merges().min(u8::MAX as usize) as u8;
                 grape = Some(GrapeMsg {
                     header: GrapeHeader {
                         sender: config.id,
@@ -227,6 +257,9 @@ impl Agent {
                 control.cluster = follower.cluster.map_or(NO_CLUSTER, |k| k as i32);
                 if follower.cluster.is_some() {
                     control.flags |= StateMsg::FLAG_ACTIVE;
+                }
+                if follower.found_by.is_some() {
+                    control.flags |= ControlMsg::FLAG_DETECTED;
                 }
                 u
             }
@@ -364,25 +397,46 @@ impl LeaderState {
         }
     }
 
-    /// Cluster: notice leaders that fell silent (Remark 7), then make a GRAPE decision if
-    /// needed (Algorithm 1, lines 4–12), using the leader's position as its distance d_ik.
-    fn cluster(&mut self, config: &AgentConfig, tick: u64, x: Vector2<f64>) {
+    /// Cluster: notice leaders that fell silent (Remark 7) and targets that came closer than
+    /// the merge distance (Remark 5), edit the partition if it still disagrees with either, then
+    /// make a GRAPE decision if needed (Algorithm 1, lines 4–12), using the leader's position
+    /// as its distance d_ik.
+    fn cluster(
+        &mut self,
+        config: &AgentConfig,
+        tick: u64,
+        x: Vector2<f64>,
+        targets: &[Option<[f64; 2]>],
+    ) {
         let timeout = timeout_ticks(config);
         for (slot, at) in self.alive_at.iter().enumerate() {
             let silent = at.is_some_and(|t| tick.saturating_sub(t) > timeout);
             self.gone[slot] = slot != self.slot && silent;
         }
+        if let Some(distance) = config.mission.merge_distance
+            && self.groups.observe(targets, distance)
+        {
+            let team = &config.team;
+            let base: Vec<[f64; 2]> = team.targets.iter().map(|t| t.position).collect();
+            let importance: Vec<f64> = team.targets.iter().map(|t| t.importance).collect();
+            (self.problem.targets, self.problem.importance) =
+                self.groups.clustering_targets(&base, &importance);
+        }
+        let placement = |s: usize, p: &Partition, gone: &[bool], groups: &TargetGroups| {
+            let k = p.cluster_of(s)?;
+            if gone[s] { None } else { Some(groups.root(k)) }
+        };
+        let partition = self.grape.partition();
         let lingering = (0..self.gone.len())
-            .any(|s| self.gone[s] && self.grape.partition().cluster_of(s).is_some());
+            .any(|s| placement(s, partition, &self.gone, &self.groups) != partition.cluster_of(s));
         if lingering {
-            let gone = self.gone.clone();
+            let (gone, groups) = (self.gone.clone(), self.groups.clone());
             let draw = self.draw(config);
             self.grape.edit(
                 |p: &mut Partition| {
-                    for (s, g) in gone.iter().enumerate() {
-                        if *g {
-                            p.move_to(s, None);
-                        }
+                    for s in 0..gone.len() {
+                        let place = placement(s, p, &gone, &groups);
+                        p.move_to(s, place);
                     }
                 },
                 &mut || draw,
@@ -403,13 +457,14 @@ impl LeaderState {
 
     /// Choose the law: formation tracking of eq. (18) with the error of eq. (15), over the
     /// leaders of this leader's cluster (by its own partition) whose states it has heard and the
-    /// cluster's target if heard. Returns (u, ξ_i, h_i, cluster).
+    /// cluster's target, or the centroid of its merged targets (Remark 5), if heard. Returns (u, ξ_i, h_i, cluster).
     fn track(
         &mut self,
         config: &AgentConfig,
         t: f64,
         x: Vector2<f64>,
         heard: &HeardStates,
+        targets: &[Option<[f64; 2]>],
         tick: u64,
     ) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>, Option<usize>) {
         let team = &config.team;
@@ -435,18 +490,12 @@ impl LeaderState {
             );
         };
         let timeout = timeout_ticks(config);
-        let fresh = |id: RobotId| {
-            heard
-                .get(&id)
-                .filter(|h| tick.saturating_sub(h.at_tick) <= timeout)
-                .map(|h| h.state)
-        };
         let neighbours = members
             .iter()
             .filter(|&&j| j != me)
-            .filter_map(|&j| fresh(j))
+            .filter_map(|&j| fresh(heard, j, tick, timeout))
             .map(|s| vec2(s.position) - vec2(s.offset));
-        let target = fresh(k as RobotId).map(|s| vec2(s.position));
+        let target = self.groups.centroid(k, targets).map(vec2);
         let xi = formation_error(x - slot.h, neighbours, target);
         if section.clustering_only {
             return (Vector2::zeros(), xi, slot.h, Some(k));
@@ -459,8 +508,11 @@ impl LeaderState {
 
 impl FollowerState {
     /// Choose the law: containment of eq. (24) with the error of eq. (23), over the heard leaders
-    /// of one cluster (the nearest heard leader's) and the heard followers of the same cluster,
-    /// all within the sensing range (Assumption 4). Returns (u, ς_i).
+    /// of one cluster and the heard followers of the same cluster, all within the sensing range
+    /// (Assumption 4). The cluster is kept while any of its leaders is heard; otherwise it is the
+    /// cluster of the explorer that found this robot if one of its leaders is heard, else the
+    /// nearest heard leader's. A lost robot holds still until an explorer has found it (heard
+    /// within the detection radius). Returns (u, ς_i).
     fn contain(
         &mut self,
         config: &AgentConfig,
@@ -477,17 +529,24 @@ impl FollowerState {
             .map(|h| h.state)
             .filter(|s| s.cluster != NO_CLUSTER && (vec2(s.position) - x).norm_squared() <= range2)
             .collect();
+        if self.lost && self.found_by.is_none() {
+            self.found_by = self.explorer_in_reach(config, x, heard, tick);
+            if self.found_by.is_none() {
+                return (Vector2::zeros(), Vector2::zeros());
+            }
+        }
         let leaders = || sensed.iter().filter(|s| s.role == Role::Leader as u8);
-        let current_still_heard = self
-            .cluster
-            .is_some_and(|k| leaders().any(|s| s.cluster as usize == k));
-        if !current_still_heard {
-            self.cluster = leaders()
-                .min_by(|a, b| {
-                    let (da, db) = ((vec2(a.position) - x).norm(), (vec2(b.position) - x).norm());
-                    da.total_cmp(&db).then(a.sender.cmp(&b.sender))
-                })
-                .map(|s| s.cluster as usize);
+        let heard_in = |k: usize| leaders().any(|s| s.cluster as usize == k);
+        if !self.cluster.is_some_and(heard_in) {
+            self.cluster = self.found_by.filter(|&k| heard_in(k)).or_else(|| {
+                leaders()
+                    .min_by(|a, b| {
+                        let da = (vec2(a.position) - x).norm();
+                        let db = (vec2(b.position) - x).norm();
+                        da.total_cmp(&db).then(a.sender.cmp(&b.sender))
+                    })
+                    .map(|s| s.cluster as usize)
+            });
         }
         let Some(k) = self.cluster else {
             return (Vector2::zeros(), Vector2::zeros());
@@ -501,5 +560,23 @@ impl FollowerState {
         let u = containment_control(varsigma, self.coupling.value(), &section.gains);
         self.coupling.advance(varsigma, section.gains.q, config.dt);
         (u, varsigma)
+    }
+
+    /// The nearest explorer heard within the detection radius, if any (lowest id on a tie).
+    fn explorer_in_reach(
+        &self,
+        config: &AgentConfig,
+        x: Vector2<f64>,
+        heard: &HeardStates,
+        tick: u64,
+    ) -> Option<usize> {
+        let reach = config.mission.detection_radius?;
+        let timeout = timeout_ticks(config);
+        (0..config.team.targets.len())
+            .filter_map(|k| fresh(heard, k as RobotId, tick, timeout).map(|s| (k, s.position)))
+            .map(|(k, p)| (k, (vec2(p) - x).norm()))
+            .filter(|&(_, d)| d <= reach)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(k, _)| k)
     }
 }

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::avoidance::AvoidanceParams;
 use crate::formation::FormationShape;
 use crate::gains::Gains;
+use crate::mission::MissionRules;
 use crate::target_motion::TargetBehaviour;
 
 /// GRAPE's weights of eq. (3) for one leader: w_r^i scales the shared reward, w_d^i the distance.
@@ -179,6 +180,10 @@ pub struct AgentConfig {
     pub weights: GrapeWeights,
     /// A target's motion.
     pub behaviour: Option<TargetBehaviour>,
+    /// A target holds still until this time (s), then follows its behaviour.
+    pub depart_s: f64,
+    /// The search-and-rescue rules: lost followers, merging clusters.
+    pub mission: MissionRules,
     /// Every body's position at t = 0, by id: what the camera shows before the first tick, so
     /// a robot subscribes to the peers near it before anyone publishes.
     pub start_positions: Arc<Vec<[f64; 2]>>,

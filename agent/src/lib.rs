@@ -12,6 +12,7 @@ pub mod formation;
 pub mod gains;
 pub mod grape;
 pub mod laws;
+pub mod mission;
 pub mod process;
 pub mod runner;
 pub mod target_motion;

@@ -98,12 +98,21 @@ impl Hearing {
                 (fixed.into_iter().collect(), ranged)
             }
             Some(Role::Follower) => {
-                let candidates = leaders.start..team.robots() as RobotId;
+                // A lost robot also hears the explorers that come within the detection radius.
+                let detection = config.mission.detection_radius;
+                let first = if detection.is_some() {
+                    0
+                } else {
+                    leaders.start
+                };
+                let radius = detection.map_or(config.section.sensing_range, |d| {
+                    d.max(config.section.sensing_range)
+                });
                 (
                     Vec::new(),
                     Some(Ranged {
-                        candidates,
-                        radius: config.section.sensing_range,
+                        candidates: first..team.robots() as RobotId,
+                        radius,
                         margin,
                     }),
                 )
@@ -175,6 +184,8 @@ pub struct AgentRunner<T: Transport> {
     team: std::sync::Arc<Team>,
     id: RobotId,
     sensing_range: f64,
+    /// How far an explorer's broadcast reaches a lost follower, if followers are lost.
+    detection_radius: Option<f64>,
     /// Packets stamped with the current tick, offered at the next one.
     held: Vec<Packet>,
     arrived: Vec<Packet>,
@@ -220,6 +231,7 @@ impl<T: Transport> AgentRunner<T> {
             team: config.team.clone(),
             id: config.id,
             sensing_range: config.section.sensing_range,
+            detection_radius: config.mission.detection_radius,
             agent: Agent::new(config)?,
             transport,
             inbox: Inbox::new(model),
@@ -321,10 +333,17 @@ impl<T: Transport> AgentRunner<T> {
                     .connects(a, b, s.position, self.previous_position)
             }
             (Some(Role::Leader | Role::Follower), Some(Role::Follower)) => {
-                let (p, q) = (s.position, self.previous_position);
-                (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) <= self.sensing_range.powi(2)
+                within(s.position, self.previous_position, self.sensing_range)
             }
+            (Some(Role::Target), Some(Role::Follower)) => self
+                .detection_radius
+                .is_some_and(|r| within(s.position, self.previous_position, r)),
             _ => false,
         }
     }
+}
+
+/// Whether `p` and `q` are at most `range` apart.
+fn within(p: [f64; 2], q: [f64; 2], range: f64) -> bool {
+    (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) <= range * range
 }

@@ -187,10 +187,12 @@ pub struct ControlMsg {
     pub sender: RobotId,
     /// The sender's [`Role`] code.
     pub role: u8,
-    /// [`StateMsg::FLAG_ACTIVE`] and [`ControlMsg::FLAG_DETECTING`].
+    /// [`StateMsg::FLAG_ACTIVE`] and [`ControlMsg::FLAG_DETECTED`].
     pub flags: u8,
+    /// A leader's count of target merges it knows of (Remark 5), saturating at 255.
+    pub merges: u8,
     /// Padding, always zero.
-    pub reserved: [u8; 2],
+    pub reserved: u8,
     /// The tick this control answers.
     pub tick: u64,
     /// The control input u_i, already saturated by the agent (m/s).
@@ -214,8 +216,8 @@ pub struct ControlMsg {
 }
 
 impl ControlMsg {
-    /// Set by a target that senses a follower within its sensing radius.
-    pub const FLAG_DETECTING: u8 = 2;
+    /// Set by a lost follower once an explorer has found it (heard within the detection radius).
+    pub const FLAG_DETECTED: u8 = 2;
 
     /// A zero control from `sender` for `tick`: what a robot that has nothing to do answers.
     pub fn idle(sender: RobotId, role: Role, tick: u64) -> ControlMsg {
@@ -223,7 +225,8 @@ impl ControlMsg {
             sender,
             role: role as u8,
             flags: 0,
-            reserved: [0; 2],
+            merges: 0,
+            reserved: 0,
             tick,
             control: [0.0; 2],
             error: [0.0; 2],

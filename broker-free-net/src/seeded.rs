@@ -31,6 +31,8 @@ pub enum Purpose {
     GrapeStamp = 4,
     /// Random initial placement of robots and targets.
     Placement = 5,
+    /// The random displacement of the leaders' starts between trials (`run.start_jitter`).
+    StartJitter = 6,
 }
 
 impl Purpose {

@@ -36,7 +36,7 @@ use crate::input_error::InputError;
 use crate::processes::{Intruders, ProcessOptions, spawn, unique_run_name};
 use crate::reference::InProcessTeam;
 use crate::run::run_through_processes;
-use crate::scenario::{RunPlan, RunSection, Scenario, SpawnEntry, TargetEntry};
+use crate::scenario::{MissionSection, RunPlan, RunSection, Scenario, SpawnEntry, TargetEntry};
 
 /// `corral bench`'s arguments.
 #[derive(clap::Args, Debug, Clone)]
@@ -167,6 +167,7 @@ pub fn reference_scenario(n: usize, ticks: u64) -> Result<Scenario, InputError> 
             formation_tolerance: 0.05,
             hull_margin: 0.02,
             trace_every: 100,
+            start_jitter: 0.0,
         },
         world,
         net: NetConfig {
@@ -181,6 +182,7 @@ pub fn reference_scenario(n: usize, ticks: u64) -> Result<Scenario, InputError> 
                 behaviour: TargetBehaviour::Static,
                 formation: None,
                 physical: false,
+                depart_s: 0.0,
             })
             .collect(),
         leaders: Vec::new(),
@@ -190,6 +192,7 @@ pub fn reference_scenario(n: usize, ticks: u64) -> Result<Scenario, InputError> 
             spawn(Role::Follower, followers),
         ],
         faults: Vec::new(),
+        mission: MissionSection::default(),
     };
     scenario.validate("bench")?;
     Ok(scenario)

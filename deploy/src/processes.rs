@@ -225,6 +225,7 @@ pub fn run_processes(
         deadline_ms: options.deadline_ms,
         connect_timeout_s: 30.0 + plan.bodies.len() as f64 * 0.05,
         faults: plan.faults.clone(),
+        phases: Some(plan.phases.clone()),
         out_dir: out.to_path_buf(),
     };
     let plan_path = out.join("world_plan.json");

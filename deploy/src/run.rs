@@ -3,12 +3,12 @@
 //! through one process per robot.
 
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Write};
 use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Context;
-use corral_world::simulation::Simulation;
+use corral_world::simulation::{Simulation, WorldReport};
 
 use crate::processes::{Intruders, ProcessOptions, run_processes};
 use crate::reference::InProcessTeam;
@@ -30,6 +30,7 @@ pub fn run_reference(plan: &RunPlan, out: &Path) -> anyhow::Result<Summary> {
         trace,
         plan.scenario.run.trace_every,
     )?;
+    sim.watch_phases(plan.phases.clone());
     let mut team = InProcessTeam::new(plan)?;
     let started = Instant::now();
     let mut faults = plan.faults.iter().peekable();
@@ -45,9 +46,11 @@ pub fn run_reference(plan: &RunPlan, out: &Path) -> anyhow::Result<Summary> {
         wall_time_s: started.elapsed().as_secs_f64(),
         processes: None,
     };
-    let summary = summarize(plan, &sim.report(), info);
+    let report = sim.report();
+    let summary = summarize(plan, &report, info);
     sim.finish()?;
     write_summary(&summary, out)?;
+    write_plot_inputs(plan, &report, out)?;
     Ok(summary)
 }
 
@@ -68,6 +71,7 @@ pub fn run_through_processes(
     };
     let summary = summarize(plan, &report.world, info);
     write_summary(&summary, out)?;
+    write_plot_inputs(plan, &report.world, out)?;
     Ok(summary)
 }
 
@@ -80,4 +84,30 @@ pub fn write_summary(summary: &Summary, out: &Path) -> anyhow::Result<()> {
     let path = out.join("summary.json");
     let text = serde_json::to_string_pretty(summary)?;
     std::fs::write(&path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}
+
+/// What `corral plot` draws from besides trace.csv and summary.json: `errors.csv` (‖ξ_L(t)‖ and
+/// ‖ς_F(t)‖ per tick) and `scene.json` (arena, obstacles, base, snapshot times).
+pub fn write_plot_inputs(plan: &RunPlan, report: &WorldReport, out: &Path) -> anyhow::Result<()> {
+    let path = out.join("errors.csv");
+    let mut errors = BufWriter::new(
+        File::create(&path).with_context(|| format!("creating {}", path.display()))?,
+    );
+    writeln!(errors, "t,formation,containment")?;
+    for s in &report.samples {
+        writeln!(errors, "{},{},{}", s.t, s.formation, s.containment)?;
+    }
+    errors.flush()?;
+    let world = &plan.scenario.world;
+    let mission = &plan.scenario.mission;
+    let scene = serde_json::json!({
+        "arena": { "min": world.arena.min, "max": world.arena.max },
+        "robot_radius": world.robot_radius,
+        "obstacles": world.obstacles,
+        "snapshots": mission.snapshots,
+        "home": mission.home,
+    });
+    let path = out.join("scene.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&scene)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))
 }

@@ -15,9 +15,11 @@ use broker_free_net::net_config::NetConfig;
 use broker_free_net::seeded::{Purpose, unit};
 use corral_agent::config::{AgentConfig, AgentSection, GrapeWeights, TargetInfo, Team};
 use corral_agent::formation::FormationShape;
+use corral_agent::mission::MissionRules;
 use corral_agent::target_motion::TargetBehaviour;
 use corral_world::config::WorldConfig;
 use corral_world::motion::BodySpec;
+use corral_world::phases::{HomeRegion, PhaseSettings};
 use corral_world::plan::Fault;
 use serde::Deserialize;
 
@@ -42,6 +44,10 @@ pub struct RunSection {
     /// Write every n-th tick to trace.csv. Default 1.
     #[serde(default = "default_trace_every")]
     pub trace_every: u64,
+    /// Moves every leader's start by up to this fraction of the arena's extent on each axis,
+    /// drawn from the seed (the trials of Section IV vary the rescuers' starts). Default 0.
+    #[serde(default)]
+    pub start_jitter: f64,
 }
 
 fn default_tolerance() -> f64 {
@@ -73,6 +79,25 @@ pub struct TargetEntry {
     /// the safety metrics; a virtual one (the default) is a point robots may pass through.
     #[serde(default)]
     pub physical: bool,
+    /// It holds still until this time (s), then follows its behaviour. Default 0.
+    #[serde(default)]
+    pub depart_s: f64,
+}
+
+/// `[mission]`: the search-and-rescue case study of Section IV.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MissionSection {
+    /// Followers are lost robots that hold still until an explorer (a target) comes within
+    /// this distance (m). Unset: followers move from the start.
+    pub detection_radius: Option<f64>,
+    /// Remark 5: targets closer than this (m) merge, and so do their clusters. Unset: never.
+    pub merge_distance: Option<f64>,
+    /// The base the rescue returns to: `{ position = [x, y], radius = r }`.
+    pub home: Option<HomeRegion>,
+    /// Times (s) of the trajectory snapshots drawn in snapshots.png. Default: six, evenly spread.
+    #[serde(default)]
+    pub snapshots: Vec<f64>,
 }
 
 fn one() -> f64 {
@@ -157,10 +182,23 @@ pub struct Scenario {
     /// `[[faults]]`.
     #[serde(default)]
     pub faults: Vec<FaultEntry>,
+    /// `[mission]`.
+    #[serde(default)]
+    pub mission: MissionSection,
 }
 
 /// The built-in scenarios: (name, one-line description, TOML).
 pub const BUILT_IN: &[(&str, &str, &str)] = &[
+    (
+        "rescue",
+        "Fig. 13: 2 explorers, 7 rescuers in two clusters, 3 lost robots, merge and return to base",
+        include_str!("../scenarios/rescue.toml"),
+    ),
+    (
+        "rescue5",
+        "Fig. 7: 5 rescuers, 1 explorer, 1 lost robot, 2 rescuers killed at 40 s",
+        include_str!("../scenarios/rescue5.toml"),
+    ),
     (
         "formation",
         "Fig. 5: 1 target, 6 leaders in a hexagon, 2 followers contained",
@@ -258,6 +296,14 @@ impl Scenario {
         if r.trace_every == 0 {
             return Err(invalid(file, "run.trace_every", "expected >= 1, got 0"));
         }
+        if !(r.start_jitter.is_finite() && (0.0..=0.5).contains(&r.start_jitter)) {
+            return Err(invalid(
+                file,
+                "run.start_jitter",
+                format!("expected a fraction in [0, 0.5], got {}", r.start_jitter),
+            ));
+        }
+        self.mission.validate(file, r.duration_s)?;
         let obstacles = self.world.validate().map_err(|e| {
             invalid(
                 file,
@@ -309,6 +355,13 @@ impl Scenario {
                     file,
                     format!("targets[{i}].importance"),
                     format!("expected > 0, got {}", t.importance),
+                ));
+            }
+            if !(t.depart_s.is_finite() && t.depart_s >= 0.0) {
+                return Err(invalid(
+                    file,
+                    format!("targets[{i}].depart_s"),
+                    format!("expected a finite time >= 0, got {}", t.depart_s),
                 ));
             }
             t.behaviour
@@ -402,10 +455,81 @@ impl Scenario {
     }
 
     /// Every follower's initial position: the `[[followers]]` entries, then the spawned ones.
+    /// `starts` moved by up to `run.start_jitter` of the arena's extent on each axis, drawn from
+    /// `seed`; a draw that leaves the arena or lands within a robot diameter of an obstacle is
+    /// drawn again (up to 64 times, then the start is kept).
+    pub fn jittered(&self, starts: Vec<[f64; 2]>, seed: u64) -> Vec<[f64; 2]> {
+        let j = self.run.start_jitter;
+        if j == 0.0 {
+            return starts;
+        }
+        let obstacles = self.world.validate().unwrap_or_default();
+        let a = &self.world.arena;
+        let extent = [a.max[0] - a.min[0], a.max[1] - a.min[1]];
+        let clear = |p: [f64; 2]| {
+            (0..2).all(|i| (a.min[i]..=a.max[i]).contains(&p[i]))
+                && obstacles
+                    .iter()
+                    .all(|o| o.signed_distance(p) > 2.0 * self.world.robot_radius)
+        };
+        let purpose = Purpose::StartJitter as u64;
+        let moved = |(i, p): (usize, [f64; 2])| {
+            (0..64u64)
+                .map(|attempt| {
+                    let d = |axis: u64| {
+                        (2.0 * unit(&[seed, purpose, i as u64, attempt, axis]) - 1.0) * j
+                    };
+                    [p[0] + d(0) * extent[0], p[1] + d(1) * extent[1]]
+                })
+                .find(|&q| clear(q))
+                .unwrap_or(p)
+        };
+        starts.into_iter().enumerate().map(moved).collect()
+    }
+
     pub fn follower_positions(&self, seed: u64) -> Vec<[f64; 2]> {
         let mut v: Vec<[f64; 2]> = self.followers.iter().map(|f| f.position).collect();
         v.extend(self.spawned(Role::Follower, seed));
         v
+    }
+}
+
+impl MissionSection {
+    fn validate(&self, file: &str, duration_s: f64) -> Result<(), InputError> {
+        let positive = |field: &str, v: Option<f64>| match v {
+            Some(v) if !(v.is_finite() && v > 0.0) => Err(invalid(
+                file,
+                format!("mission.{field}"),
+                format!("expected a finite distance > 0, got {v}"),
+            )),
+            _ => Ok(()),
+        };
+        positive("detection_radius", self.detection_radius)?;
+        positive("merge_distance", self.merge_distance)?;
+        if let Some(h) = &self.home {
+            finite_point(file, "mission.home.position".into(), h.position)?;
+            positive("home.radius", Some(h.radius))?;
+        }
+        if let Some(t) = self
+            .snapshots
+            .iter()
+            .find(|t| !(t.is_finite() && (0.0..=duration_s).contains(*t)))
+        {
+            return Err(invalid(
+                file,
+                "mission.snapshots",
+                format!("expected times in [0, {duration_s}] s, got {t}"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// What the robots are told of the mission.
+    pub fn rules(&self) -> MissionRules {
+        MissionRules {
+            detection_radius: self.detection_radius,
+            merge_distance: self.merge_distance,
+        }
     }
 }
 
@@ -474,12 +598,14 @@ pub struct RunPlan {
     pub agents: Vec<AgentConfig>,
     /// The kills to carry out, in tick order.
     pub faults: Vec<Fault>,
+    /// What the world watches for as the mission's phases.
+    pub phases: PhaseSettings,
 }
 
 impl RunPlan {
     /// Lays out `scenario` for a run with `seed`.
     pub fn new(name: String, scenario: Scenario, seed: u64) -> RunPlan {
-        let leaders = scenario.leader_positions(seed);
+        let leaders = scenario.jittered(scenario.leader_positions(seed), seed);
         let followers = scenario.follower_positions(seed);
         let team = Arc::new(Team {
             targets: scenario
@@ -529,6 +655,8 @@ impl RunPlan {
                     obstacles: obstacles.clone(),
                     weights,
                     behaviour: scenario.targets.get(id).map(|t| t.behaviour.clone()),
+                    depart_s: scenario.targets.get(id).map_or(0.0, |t| t.depart_s),
+                    mission: scenario.mission.rules(),
                     start_positions: start_positions.clone(),
                 }
             })
@@ -543,6 +671,12 @@ impl RunPlan {
             })
             .collect();
         faults.sort_by_key(|f| (f.tick, f.robot));
+        let phases = PhaseSettings {
+            formation_tolerance: scenario.run.formation_tolerance,
+            hull_margin: scenario.run.hull_margin,
+            home: scenario.mission.home.clone(),
+            lost_followers: scenario.mission.detection_radius.is_some(),
+        };
         RunPlan {
             name,
             scenario,
@@ -552,6 +686,7 @@ impl RunPlan {
             team,
             agents,
             faults,
+            phases,
         }
     }
 }

@@ -2,18 +2,20 @@
 
 use std::collections::BTreeMap;
 
-use broker_free_net::message::{ControlMsg, NO_CLUSTER};
+use broker_free_net::localization::Localization;
+use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role};
 use corral_agent::grape::{
     ClusteringProblem, LeaderWeights, Partition, UtilityModel, aggregate_utility, is_nash_stable,
     suboptimality_bound,
 };
+use corral_agent::mission::TargetGroups;
 use corral_world::events::Event;
-use corral_world::observer::{follower_outcomes, settling_time};
+use corral_world::observer::{FollowerOutcome, follower_outcomes, settling_time};
 use corral_world::simulation::WorldReport;
 use serde::Serialize;
 
 use crate::processes::ProcessStats;
-use crate::scenario::RunPlan;
+use crate::scenario::{MissionSection, RunPlan};
 
 /// Robots by role.
 #[derive(Serialize)]
@@ -73,6 +75,21 @@ pub struct ContainmentSummary {
     pub outside: Vec<u32>,
 }
 
+/// The search-and-rescue mission's outcome (scenarios with a `[mission]`).
+#[derive(Serialize)]
+pub struct MissionSummary {
+    /// Lost robots found by an explorer (`detect`), by id.
+    pub found: Vec<u32>,
+    /// Lost robots inside their cluster's hull at the end.
+    pub contained_at_end: Vec<u32>,
+    /// Lost robots whose cluster has no live rescuer at the end: nobody is left to guide them.
+    pub stranded: Vec<u32>,
+    /// Target merges all live leaders know of at the end (Remark 5).
+    pub merges: u8,
+    /// When everyone rescued reached the base (`home`), if they did.
+    pub home_s: Option<f64>,
+}
+
 /// Packets on the network, over all receivers.
 #[derive(Serialize)]
 pub struct NetSummary {
@@ -128,6 +145,9 @@ pub struct Summary {
     pub safety: corral_world::observer::Safety,
     /// Network counters.
     pub net: NetSummary,
+    /// The mission's outcome, if the scenario has a `[mission]`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mission: Option<MissionSummary>,
     /// Events in time order.
     pub events: Vec<Event>,
     /// Processes, their peak memory and start-up/shut-down times (runs through processes).
@@ -189,7 +209,12 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
                 .push(id as u32);
         }
     }
-    let problem = clustering_problem(plan);
+    let merges = (p..p + team.leaders)
+        .filter(|&id| !loc.stopped[id])
+        .filter_map(|id| answers[id].as_ref().map(|c| c.merges))
+        .min()
+        .unwrap_or(0);
+    let problem = merged_problem(plan, merges, loc);
     let converged_tick = report.agreed_since;
     let samples = &report.samples;
     let last = samples.last();
@@ -239,8 +264,63 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
         },
         safety: report.safety,
         net: net_summary(&report.last_seen),
+        mission: (plan.scenario.mission != MissionSection::default())
+            .then(|| mission_summary(report, &outcomes, merges)),
         events: report.events.clone(),
         runtime: info.processes,
+    }
+}
+
+/// The GRAPE problem the leaders solved last: with `merges` > 0, the targets merged as their
+/// final positions say (Remark 5), so that Nash stability and J are judged on the merged targets.
+fn merged_problem(plan: &RunPlan, merges: u8, loc: &Localization) -> ClusteringProblem {
+    let mut problem = clustering_problem(plan);
+    if let (true, Some(distance)) = (merges > 0, plan.scenario.mission.merge_distance) {
+        let mut groups = TargetGroups::new(problem.targets.len());
+        let at_end: Vec<Option<[f64; 2]>> = (0..problem.targets.len())
+            .map(|k| Some(loc.positions[k]))
+            .collect();
+        groups.observe(&at_end, distance);
+        (problem.targets, problem.importance) =
+            groups.clustering_targets(&problem.targets, &problem.importance);
+    }
+    problem
+}
+
+fn mission_summary(
+    report: &WorldReport,
+    outcomes: &[FollowerOutcome],
+    merges: u8,
+) -> MissionSummary {
+    let loc = &report.localization;
+    let answers = &report.last_answers;
+    let live_leader_in = |k: u32| {
+        (0..report.roles.len()).any(|i| {
+            report.roles[i] == Role::Leader
+                && !loc.stopped[i]
+                && answers[i].as_ref().is_some_and(|c| c.cluster == k as i32)
+        })
+    };
+    let found = report
+        .events
+        .iter()
+        .filter(|e| e.kind == "detect")
+        .filter_map(|e| e.robot)
+        .collect();
+    MissionSummary {
+        found,
+        contained_at_end: outcomes
+            .iter()
+            .filter(|o| o.inside_hull)
+            .map(|o| o.robot)
+            .collect(),
+        stranded: outcomes
+            .iter()
+            .filter(|o| !o.inside_hull && !o.cluster.is_some_and(live_leader_in))
+            .map(|o| o.robot)
+            .collect(),
+        merges,
+        home_s: report.events.iter().find(|e| e.kind == "home").map(|e| e.t),
     }
 }
 

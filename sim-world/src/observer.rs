@@ -204,6 +204,11 @@ impl Observer {
         self.agreed_since
     }
 
+    /// The key (σ, τ bits) of the partition all live leaders agree on now, if they do.
+    pub fn agreement(&self) -> Option<(u32, u64)> {
+        self.agreement
+    }
+
     /// The first tick at which all live leaders agreed on one partition.
     pub fn first_agreed(&self) -> Option<u64> {
         self.first_agreed

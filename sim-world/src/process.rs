@@ -181,6 +181,9 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
     )?;
     sim.record_to(&plan.out_dir.join("run.mcap"), &plan.world)
         .map_err(|e| WorldProcessError::Config(e.to_string()))?;
+    if let Some(settings) = &plan.phases {
+        sim.watch_phases(settings.clone());
+    }
     let period = Duration::from_secs_f64(plan.world.dt);
     let mut remote = RemoteRobots {
         ports,

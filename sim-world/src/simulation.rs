@@ -16,6 +16,7 @@ use crate::config::WorldConfig;
 use crate::events::Event;
 use crate::motion::{BodySpec, World};
 use crate::observer::Observer;
+use crate::phases::{PhaseSettings, Phases};
 use crate::recorder::{Recorder, RecorderError, SceneInfo};
 
 /// Whatever produces the robots' controls for one tick.
@@ -42,6 +43,7 @@ pub struct Simulation<W: Write> {
     trace_every: u64,
     recorder: Option<Recorder<BufWriter<File>>>,
     recorded_events: usize,
+    phases: Option<Phases>,
 }
 
 /// Writes `trace.csv`'s header.
@@ -72,6 +74,7 @@ impl<W: Write> Simulation<W> {
             trace_every: trace_every.max(1),
             recorder: None,
             recorded_events: 0,
+            phases: None,
         })
     }
 
@@ -96,6 +99,11 @@ impl<W: Write> Simulation<W> {
         Ok(())
     }
 
+    /// Also tracks the mission's phases (`formed`, `detect`, `contained`, `merge`, `home`, …).
+    pub fn watch_phases(&mut self, settings: PhaseSettings) {
+        self.phases = Some(Phases::new(settings, self.answers.len()));
+    }
+
     /// Runs one tick. Errors from `robots` end the run.
     pub fn step<R: Robots>(&mut self, robots: &mut R) -> Result<(), StepError<R::Error>> {
         self.answers.iter_mut().for_each(|a| *a = None);
@@ -110,6 +118,10 @@ impl<W: Write> Simulation<W> {
         let loc = self.world.localization();
         self.observer
             .record(loc, self.world.roles(), &self.answers, &mut self.events);
+        if let Some(phases) = &mut self.phases {
+            let roles = self.world.roles();
+            phases.record(loc, roles, &self.answers, &self.observer, &mut self.events);
+        }
         let tick = loc.tick;
         if tick.is_multiple_of(self.trace_every) {
             self.write_trace().map_err(StepError::Trace)?;

@@ -1,0 +1,256 @@
+//! The mission's phases as the observer sees them from outside the team (Section IV): the
+//! events `formed`/`reformed`, `detect`, `contained`, `merge` and `home` of the summary, each
+//! once per occasion, in simulated time.
+//!
+//! - `formed`: all live leaders agree on one partition, each is in a cluster, and ‖ξ_L‖ is below
+//!   the formation tolerance. Armed at the start and again by a merge; after a leader's `kill`
+//!   the next one is called `reformed` and waits for a partition agreed after the kill (until
+//!   the survivors notice, the old partition is still agreed and ‖ξ_L‖ still small).
+//! - `detect`: a lost follower reports that an explorer found it.
+//! - `contained`: a follower (once found, if lost) lies in its cluster's hull for the first time.
+//! - `merge`: every live leader reports one more merge of targets (Remark 5) than before.
+//! - `home`: every follower is found and either inside its cluster's hull or stranded (no live
+//!   leader of its cluster), and the leaders of every cluster holding a follower (every cluster,
+//!   if there are none) have their centroid inside the home region.
+
+use broker_free_net::localization::Localization;
+use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role, StateMsg};
+use serde::{Deserialize, Serialize};
+
+use crate::events::Event;
+use crate::observer::{FollowerOutcome, Observer, follower_outcomes};
+
+/// The base the rescue returns to.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HomeRegion {
+    /// Centre (m).
+    pub position: [f64; 2],
+    /// Radius (m).
+    pub radius: f64,
+}
+
+/// What the phases are judged by.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PhaseSettings {
+    /// ‖ξ_L‖ below this counts as formed (m).
+    pub formation_tolerance: f64,
+    /// A follower within this distance of its leaders' hull counts as inside it (m).
+    pub hull_margin: f64,
+    /// The base, if the mission returns to one.
+    pub home: Option<HomeRegion>,
+    /// Followers are lost robots that count only once found (`detect`).
+    pub lost_followers: bool,
+}
+
+/// The next `formed` or `reformed` event waiting to happen.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Armed {
+    kind: &'static str,
+    /// The agreement at a kill: the next formation must be on another partition.
+    not_on: Option<(u32, u64)>,
+}
+
+/// The phase tracker.
+pub struct Phases {
+    settings: PhaseSettings,
+    armed: Option<Armed>,
+    seen_events: usize,
+    detected: Vec<bool>,
+    contained: Vec<bool>,
+    merges: u8,
+    home: bool,
+}
+
+impl Phases {
+    /// A tracker for `n` bodies.
+    pub fn new(settings: PhaseSettings, n: usize) -> Phases {
+        Phases {
+            settings,
+            armed: Some(Armed {
+                kind: "formed",
+                not_on: None,
+            }),
+            seen_events: 0,
+            detected: vec![false; n],
+            contained: vec![false; n],
+            merges: 0,
+            home: false,
+        }
+    }
+
+    /// Looks at one tick, after `observer` recorded it: the bodies, every robot's answer, the
+    /// observer's agreement and ‖ξ_L‖. Appends what happened to `events`.
+    pub fn record(
+        &mut self,
+        loc: &Localization,
+        roles: &[Role],
+        answers: &[Option<ControlMsg>],
+        observer: &Observer,
+        events: &mut Vec<Event>,
+    ) {
+        let t = loc.tick as f64 * observer.dt();
+        let agreement = observer.agreement();
+        let formation_norm = observer
+            .samples()
+            .last()
+            .map_or(f64::INFINITY, |s| s.formation);
+        self.note_kills(roles, agreement, events);
+        let live_leaders = |f: &dyn Fn(&ControlMsg) -> bool| {
+            (0..roles.len())
+                .filter(|&i| roles[i] == Role::Leader && !loc.stopped[i])
+                .all(|i| answers[i].as_ref().is_some_and(f))
+        };
+        let any_leader = (0..roles.len()).any(|i| roles[i] == Role::Leader && !loc.stopped[i]);
+        let merges = (0..roles.len())
+            .filter(|&i| roles[i] == Role::Leader && !loc.stopped[i])
+            .filter_map(|i| answers[i].as_ref().map(|c| c.merges))
+            .min();
+        if let Some(m) = merges.filter(|&m| m > self.merges && any_leader)
+            && live_leaders(&|c| c.merges == m)
+        {
+            self.merges = m;
+            events.push(Event::new(t, "merge", None).with_detail(format!(
+                "every live leader knows of {m} merge(s) of targets (Remark 5)"
+            )));
+            self.armed = Some(Armed {
+                kind: "formed",
+                not_on: None,
+            });
+        }
+        if let (Some(armed), Some(key)) = (self.armed, agreement) {
+            let formed = any_leader
+                && armed.not_on != Some(key)
+                && formation_norm < self.settings.formation_tolerance
+                && live_leaders(&|c| c.cluster != NO_CLUSTER);
+            if formed {
+                events.push(Event::new(t, armed.kind, None).with_detail(format!(
+                    "‖ξ_L‖ = {formation_norm:.4} below {}",
+                    self.settings.formation_tolerance
+                )));
+                self.armed = None;
+            }
+        }
+        self.note_followers(loc, roles, answers, t, events);
+    }
+
+    /// Arms `reformed` for every leader killed since the last tick.
+    fn note_kills(&mut self, roles: &[Role], agreement: Option<(u32, u64)>, events: &[Event]) {
+        let fresh = &events[self.seen_events.min(events.len())..];
+        let leader_killed = fresh.iter().any(|e| {
+            e.kind == "kill"
+                && e.robot
+                    .is_some_and(|r| roles.get(r as usize) == Some(&Role::Leader))
+        });
+        if leader_killed {
+            self.armed = Some(Armed {
+                kind: "reformed",
+                not_on: agreement,
+            });
+        }
+    }
+
+    fn note_followers(
+        &mut self,
+        loc: &Localization,
+        roles: &[Role],
+        answers: &[Option<ControlMsg>],
+        t: f64,
+        events: &mut Vec<Event>,
+    ) {
+        let followers: Vec<usize> = (0..roles.len())
+            .filter(|&i| roles[i] == Role::Follower)
+            .collect();
+        for &f in &followers {
+            let found = answers[f]
+                .as_ref()
+                .is_some_and(|c| c.flags & ControlMsg::FLAG_DETECTED != 0);
+            if found && !self.detected[f] {
+                self.detected[f] = true;
+                events.push(
+                    Event::new(t, "detect", Some(f as u32)).with_detail("found by an explorer"),
+                );
+            }
+        }
+        let pending = followers.iter().any(|&f| !self.contained[f]);
+        let home_pending = self.settings.home.is_some() && !self.home;
+        if !(pending || home_pending) {
+            self.seen_events = events.len();
+            return;
+        }
+        let outcomes = follower_outcomes(loc, roles, answers, self.settings.hull_margin);
+        for o in &outcomes {
+            let f = o.robot as usize;
+            let active = answers[f]
+                .as_ref()
+                .is_some_and(|c| c.flags & StateMsg::FLAG_ACTIVE != 0);
+            if o.inside_hull && active && !self.contained[f] {
+                self.contained[f] = true;
+                let detail = format!("inside the hull of cluster {}", o.cluster.unwrap_or(0));
+                events.push(Event::new(t, "contained", Some(f as u32)).with_detail(detail));
+            }
+        }
+        if home_pending && self.at_home(loc, roles, answers, &outcomes) {
+            self.home = true;
+            events.push(
+                Event::new(t, "home", None).with_detail("every rescued robot is at the base"),
+            );
+        }
+        self.seen_events = events.len();
+    }
+
+    fn at_home(
+        &self,
+        loc: &Localization,
+        roles: &[Role],
+        answers: &[Option<ControlMsg>],
+        outcomes: &[FollowerOutcome],
+    ) -> bool {
+        let Some(home) = &self.settings.home else {
+            return false;
+        };
+        let cluster_of = |i: usize| {
+            answers[i]
+                .as_ref()
+                .map(|c| c.cluster)
+                .filter(|&c| c != NO_CLUSTER)
+        };
+        let leaders_of = |k: i32| -> Vec<[f64; 2]> {
+            (0..roles.len())
+                .filter(|&i| roles[i] == Role::Leader && !loc.stopped[i])
+                .filter(|&i| cluster_of(i) == Some(k))
+                .map(|i| loc.positions[i])
+                .collect()
+        };
+        let mut clusters: Vec<i32> = Vec::new();
+        for o in outcomes {
+            let f = o.robot as usize;
+            let stranded = o.cluster.is_none_or(|k| leaders_of(k as i32).is_empty());
+            if self.settings.lost_followers && !self.detected[f] {
+                return false;
+            }
+            if stranded {
+                continue;
+            }
+            if !o.inside_hull {
+                return false;
+            }
+            clusters.extend(o.cluster.map(|k| k as i32));
+        }
+        if outcomes.is_empty() {
+            clusters = (0..roles.len()).filter_map(cluster_of).collect();
+        }
+        clusters.sort_unstable();
+        clusters.dedup();
+        !clusters.is_empty()
+            && clusters.iter().all(|&k| {
+                let pts = leaders_of(k);
+                let n = pts.len() as f64;
+                let c = pts
+                    .iter()
+                    .fold([0.0, 0.0], |s, p| [s[0] + p[0] / n, s[1] + p[1] / n]);
+                let d = (c[0] - home.position[0]).hypot(c[1] - home.position[1]);
+                !pts.is_empty() && d <= home.radius
+            })
+    }
+}
