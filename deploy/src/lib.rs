@@ -2,9 +2,11 @@
 //! only parses arguments and calls into these modules.
 
 pub mod bench;
+pub mod figures;
 pub mod grape_cmd;
 pub mod input_error;
 pub mod processes;
+pub mod progress;
 pub mod reference;
 pub mod run;
 pub mod scenario;

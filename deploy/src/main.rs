@@ -40,10 +40,11 @@ enum ClockChoice {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run a scenario (a TOML file or a built-in name) and write summary.json and trace.csv.
+    /// Run a scenario (a TOML file or a built-in name) and write summary.json, trace.csv and
+    /// the figures; the default is the paper's search-and-rescue mission.
     Run {
         /// Scenario file or built-in name (see `corral scenarios`).
-        #[arg(default_value = "formation")]
+        #[arg(default_value = "rescue")]
         scenario: String,
         /// Output directory.
         #[arg(long, default_value = "runs/latest")]
@@ -67,6 +68,11 @@ enum Command {
         /// Also start PROGRAM inside the run's namespace (for testing misbehaving peers).
         #[arg(long = "extra-program", hide = true)]
         extra: Vec<PathBuf>,
+    },
+    /// Redraw the figures (snapshots.png, errors.png) of a run directory.
+    Plot {
+        /// The run's output directory.
+        dir: PathBuf,
     },
     /// Validate a scenario without running it.
     Check {
@@ -129,6 +135,13 @@ fn print_summary(summary: &Summary, out: &std::path::Path) {
     );
 }
 
+fn print_figures(dir: &std::path::Path) -> anyhow::Result<()> {
+    for path in corral::figures::draw_run_figures(dir)? {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
 fn execute(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Run {
@@ -165,8 +178,9 @@ fn execute(command: Command) -> anyhow::Result<()> {
                 )?,
             };
             print_summary(&summary, &out);
-            Ok(())
+            print_figures(&out)
         }
+        Command::Plot { dir } => print_figures(&dir),
         Command::Check { scenario } => {
             let (name, s) = load(&scenario)?;
             let plan = RunPlan::new(name, s, 0);

@@ -20,6 +20,7 @@ use corral_world::plan::{Clock, WorldPlan};
 use corral_world::process::ProcessReport;
 use serde::Serialize;
 
+use crate::progress;
 use crate::scenario::RunPlan;
 
 /// Process group of the agents and pid of the world, for the signal handler.
@@ -226,6 +227,7 @@ pub fn run_processes(
         connect_timeout_s: 30.0 + plan.bodies.len() as f64 * 0.05,
         faults: plan.faults.clone(),
         phases: Some(plan.phases.clone()),
+        progress_every: progress::report_every(plan.ticks),
         out_dir: out.to_path_buf(),
     };
     let plan_path = out.join("world_plan.json");
@@ -320,10 +322,14 @@ fn supervise(
     let from_world = BufReader::new(world_child.stdout.take().context("world stdout")?);
     let mut startup_s = None;
     let mut killed_by_fault = 0;
+    let dt = plan.scenario.world.dt;
+    let bar = progress::run_bar(&plan.name, plan.ticks, dt);
     for line in from_world.lines() {
         let line = line.context("reading the world's requests")?;
         if line == "connected" {
             startup_s = Some(launched.elapsed().as_secs_f64());
+        } else if let Some(tick) = line.strip_prefix("tick ").and_then(|s| s.parse().ok()) {
+            progress::advance(&bar, tick, dt);
         } else if let Some(id) = line
             .strip_prefix("kill ")
             .and_then(|s| s.parse::<usize>().ok())
@@ -337,6 +343,7 @@ fn supervise(
             to_world.flush()?;
         }
     }
+    bar.finish();
     let ended = Instant::now();
     world.reap(true);
     shut_down(&mut agents);

@@ -11,6 +11,7 @@ use anyhow::Context;
 use corral_world::simulation::{Simulation, WorldReport};
 
 use crate::processes::{Intruders, ProcessOptions, run_processes};
+use crate::progress;
 use crate::reference::InProcessTeam;
 use crate::scenario::RunPlan;
 use crate::summary::{RunInfo, Summary, summarize};
@@ -34,12 +35,19 @@ pub fn run_reference(plan: &RunPlan, out: &Path) -> anyhow::Result<Summary> {
     let mut team = InProcessTeam::new(plan)?;
     let started = Instant::now();
     let mut faults = plan.faults.iter().peekable();
+    let dt = plan.scenario.world.dt;
+    let bar = progress::run_bar(&plan.name, plan.ticks, dt);
+    let every = progress::report_every(plan.ticks);
     for tick in 0..plan.ticks {
         while let Some(f) = faults.next_if(|f| f.tick <= tick) {
             sim.stop(f.robot as usize, "kill");
         }
         sim.step(&mut team)?;
+        if tick.is_multiple_of(every) {
+            progress::advance(&bar, tick, dt);
+        }
     }
+    bar.finish();
     let info = RunInfo {
         transport: "memory",
         clock: "lockstep",

@@ -167,10 +167,9 @@ pub struct RunInfo {
     pub processes: Option<ProcessStats>,
 }
 
-/// The GRAPE problem of a plan: leaders' and targets' initial positions, eq. (3) weights.
-pub fn clustering_problem(plan: &RunPlan) -> ClusteringProblem {
-    let p = plan.team.targets.len();
-    let leaders: Vec<usize> = (p..p + plan.team.leaders).collect();
+/// The GRAPE problem of a plan among the leaders `leaders` (ids): their and the targets' initial
+/// positions, eq. (3) weights.
+pub fn clustering_problem(plan: &RunPlan, leaders: &[usize]) -> ClusteringProblem {
     ClusteringProblem {
         leaders: leaders.iter().map(|&id| plan.bodies[id].position).collect(),
         targets: plan.team.targets.iter().map(|t| t.position).collect(),
@@ -196,12 +195,15 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
     let answers = &report.last_answers;
     let team = &plan.team;
     let p = team.targets.len();
-    let mut partition = Partition::new(team.leaders);
+    // Killed leaders are out of the game: Nash stability and J are judged among the survivors.
+    let live: Vec<usize> = (p..p + team.leaders)
+        .filter(|&id| !loc.stopped[id])
+        .collect();
+    let mut partition = Partition::new(live.len());
     let mut clusters: BTreeMap<String, Vec<u32>> = BTreeMap::new();
-    for slot in 0..team.leaders {
-        let id = p + slot;
+    for (slot, &id) in live.iter().enumerate() {
         let cluster = answers[id].as_ref().map_or(NO_CLUSTER, |c| c.cluster);
-        if cluster != NO_CLUSTER && !loc.stopped[id] {
+        if cluster != NO_CLUSTER {
             partition.move_to(slot, Some(cluster as usize));
             clusters
                 .entry(cluster.to_string())
@@ -209,12 +211,12 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
                 .push(id as u32);
         }
     }
-    let merges = (p..p + team.leaders)
-        .filter(|&id| !loc.stopped[id])
-        .filter_map(|id| answers[id].as_ref().map(|c| c.merges))
+    let merges = live
+        .iter()
+        .filter_map(|&id| answers[id].as_ref().map(|c| c.merges))
         .min()
         .unwrap_or(0);
-    let problem = merged_problem(plan, merges, loc);
+    let problem = merged_problem(plan, &live, merges, loc);
     let converged_tick = report.agreed_since;
     let samples = &report.samples;
     let last = samples.last();
@@ -273,8 +275,13 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
 
 /// The GRAPE problem the leaders solved last: with `merges` > 0, the targets merged as their
 /// final positions say (Remark 5), so that Nash stability and J are judged on the merged targets.
-fn merged_problem(plan: &RunPlan, merges: u8, loc: &Localization) -> ClusteringProblem {
-    let mut problem = clustering_problem(plan);
+fn merged_problem(
+    plan: &RunPlan,
+    leaders: &[usize],
+    merges: u8,
+    loc: &Localization,
+) -> ClusteringProblem {
+    let mut problem = clustering_problem(plan, leaders);
     if let (true, Some(distance)) = (merges > 0, plan.scenario.mission.merge_distance) {
         let mut groups = TargetGroups::new(problem.targets.len());
         let at_end: Vec<Option<[f64; 2]>> = (0..problem.targets.len())

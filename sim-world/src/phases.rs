@@ -9,9 +9,10 @@
 //! - `detect`: a lost follower reports that an explorer found it.
 //! - `contained`: a follower (once found, if lost) lies in its cluster's hull for the first time.
 //! - `merge`: every live leader reports one more merge of targets (Remark 5) than before.
-//! - `home`: every follower is found and either inside its cluster's hull or stranded (no live
-//!   leader of its cluster), and the leaders of every cluster holding a follower (every cluster,
-//!   if there are none) have their centroid inside the home region.
+//! - `home`: the formation is complete (no `formed`/`reformed` pending), every follower is found
+//!   and either inside its cluster's hull or stranded (no live leader of its cluster), and the
+//!   leaders of every cluster holding a follower (every cluster, if there are none) have their
+//!   centroid inside the home region.
 
 use broker_free_net::localization::Localization;
 use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role, StateMsg};
@@ -173,7 +174,7 @@ impl Phases {
             }
         }
         let pending = followers.iter().any(|&f| !self.contained[f]);
-        let home_pending = self.settings.home.is_some() && !self.home;
+        let home_pending = self.settings.home.is_some() && !self.home && self.armed.is_none();
         if !(pending || home_pending) {
             self.seen_events = events.len();
             return;

@@ -59,6 +59,8 @@ pub struct WorldPlan {
     pub connect_timeout_s: f64,
     /// Kills to carry out, in tick order.
     pub faults: Vec<Fault>,
+    /// Every n-th tick the world tells the launcher how far it is (`tick K` on stdout).
+    pub progress_every: u64,
     /// The mission's phases to watch for, if any.
     pub phases: Option<crate::phases::PhaseSettings>,
     /// Where trace.csv, run.mcap and world_report.json go.

@@ -209,6 +209,11 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
             crate::simulation::StepError::Trace(e) => WorldProcessError::Io(e),
             crate::simulation::StepError::Record(e) => WorldProcessError::Config(e.to_string()),
         })?;
+        if tick.is_multiple_of(plan.progress_every.max(1)) {
+            let mut out = std::io::stdout().lock();
+            writeln!(out, "tick {tick}")?;
+            out.flush()?;
+        }
     }
     let wall = started.elapsed().as_secs_f64();
     remote

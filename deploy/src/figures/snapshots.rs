@@ -1,0 +1,439 @@
+//! `snapshots.png`: the arena at a few times, one panel each, like a paper's trajectory figure.
+
+use std::collections::BTreeMap;
+use std::f64::consts::PI;
+use std::ops::Range;
+use std::path::Path;
+
+use anyhow::Result;
+use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+
+use super::hull::{Point, convex_hull};
+use super::input::{Arena, Obstacle, Role, Scene, Summary, Trace, sample_at, samples_between};
+use super::{FONT, role_colour};
+
+/// The figure's size in pixels.
+pub const SIZE: (u32, u32) = (1500, 1000);
+/// How far back a robot's trail reaches (s).
+const TRAIL_S: f64 = 15.0;
+/// Panels when `scene.json` names no snapshot times.
+const DEFAULT_PANELS: usize = 6;
+/// A panel's margin around its chart (px).
+const MARGIN: u32 = 8;
+/// The height of a panel's x-axis labels (px).
+const X_LABELS: u32 = 24;
+/// The width of a panel's y-axis labels (px).
+const Y_LABELS: u32 = 36;
+/// The smallest marker radius (px); robots are drawn larger when their radius allows.
+const MIN_MARKER_PX: f64 = 5.0;
+/// Vertices of a circle's outline.
+const CIRCLE_VERTICES: usize = 64;
+
+/// A robot as a panel shows it.
+struct Robot {
+    pos: Point,
+    role: Role,
+    cluster: Option<u32>,
+    killed: bool,
+    trail: Vec<Point>,
+}
+
+/// What one panel shows: the robots at a traced tick.
+struct Panel {
+    t: f64,
+    robots: Vec<Robot>,
+}
+
+/// Draws `snapshots.png` at `path`.
+pub fn draw(path: &Path, summary: &Summary, scene: &Scene, trace: &Trace) -> Result<()> {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE)?;
+    let title = format!(
+        "{} (seed {}): robots, trails (last {TRAIL_S:.0} s) and cluster hulls",
+        summary.scenario, summary.seed
+    );
+    let body = root.titled(&title, (FONT, 26))?;
+    let kills = kill_times(summary);
+    let times = snapshot_times(scene, trace);
+    let panels = body.split_evenly(grid(times.len()));
+    for (i, (area, &t)) in panels.iter().zip(&times).enumerate() {
+        let panel = panel_at(trace, &kills, trace.nearest_tick(t));
+        draw_panel(area, scene, &panel, i == 0)?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// The first time each robot was killed.
+fn kill_times(summary: &Summary) -> BTreeMap<u32, f64> {
+    let mut kills = BTreeMap::new();
+    for e in summary.events.iter().filter(|e| e.kind == "kill") {
+        if let Some(robot) = e.robot {
+            let t = kills.entry(robot).or_insert(e.t);
+            *t = t.min(e.t);
+        }
+    }
+    kills
+}
+
+/// The panels' times: the scene's, or evenly spaced over the trace.
+fn snapshot_times(scene: &Scene, trace: &Trace) -> Vec<f64> {
+    if !scene.snapshots.is_empty() {
+        return scene.snapshots.clone();
+    }
+    let (first, last) = trace.span();
+    let steps = (DEFAULT_PANELS - 1) as f64;
+    (0..DEFAULT_PANELS)
+        .map(|i| first + (last - first) * i as f64 / steps)
+        .collect()
+}
+
+/// Rows and columns for `n` panels: as square as can be, wider than tall.
+fn grid(n: usize) -> (usize, usize) {
+    let n = n.max(1);
+    let rows = (n as f64).sqrt().floor().max(1.0) as usize;
+    (rows, n.div_ceil(rows))
+}
+
+/// The robots at the traced tick `t`: those traced then, and the killed ones where last seen.
+fn panel_at(trace: &Trace, kills: &BTreeMap<u32, f64>, t: f64) -> Panel {
+    let robots = trace
+        .robots
+        .iter()
+        .filter_map(|(id, samples)| {
+            let now = sample_at(samples, t)?;
+            let killed = kills.get(id).is_some_and(|&k| k <= t);
+            (now.t == t || killed).then(|| Robot {
+                pos: now.pos,
+                role: now.role,
+                cluster: now.cluster,
+                killed,
+                trail: samples_between(samples, t - TRAIL_S, t)
+                    .iter()
+                    .map(|s| s.pos)
+                    .collect(),
+            })
+        })
+        .collect();
+    Panel { t, robots }
+}
+
+/// Draws one panel into `area`, with the legend if `legend`.
+fn draw_panel(
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    scene: &Scene,
+    panel: &Panel,
+    legend: bool,
+) -> Result<()> {
+    let area = area.titled(&format!("t = {:.1} s", panel.t), (FONT, 20))?;
+    let (w, h) = area.dim_in_pixel();
+    let plot = (
+        w.saturating_sub(2 * MARGIN + Y_LABELS),
+        h.saturating_sub(2 * MARGIN + X_LABELS),
+    );
+    let (x, y, px_per_m) = equal_aspect(&scene.arena, plot);
+    let mut chart = ChartBuilder::on(&area)
+        .margin(MARGIN)
+        .x_label_area_size(X_LABELS)
+        .y_label_area_size(Y_LABELS)
+        .build_cartesian_2d(x, y)?;
+    chart
+        .configure_mesh()
+        .x_labels(7)
+        .y_labels(7)
+        .disable_mesh()
+        .label_style((FONT, 12))
+        .draw()?;
+    draw_scene(&mut chart, scene, legend)?;
+    draw_hulls(&mut chart, panel, legend)?;
+    for robot in &panel.robots {
+        let colour = role_colour(robot.role).mix(0.55);
+        chart.draw_series([PathElement::new(robot.trail.as_slice(), colour)])?;
+    }
+    let marker = (scene.robot_radius * px_per_m).max(MIN_MARKER_PX).round() as i32;
+    draw_markers(&mut chart, panel, marker, legend)?;
+    if legend {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 13))
+            .draw()?;
+    }
+    Ok(())
+}
+
+/// Draws the arena's border, the obstacles in grey and the home region as a dashed circle
+/// (with a legend entry if `legend`).
+fn draw_scene<'a, 'b: 'a>(
+    chart: &mut PanelChart<'a, 'b>,
+    scene: &Scene,
+    legend: bool,
+) -> Result<()> {
+    let [x0, y0] = scene.arena.min;
+    let [x1, y1] = scene.arena.max;
+    chart.draw_series([Rectangle::new([(x0, y0), (x1, y1)], BLACK.stroke_width(1))])?;
+    for obstacle in &scene.obstacles {
+        let outline = obstacle_outline(obstacle);
+        let fill = Polygon::new(outline.as_slice(), RGBColor(160, 160, 160).filled());
+        chart.draw_series([fill])?;
+        chart.draw_series([PathElement::new(closed(outline), RGBColor(90, 90, 90))])?;
+    }
+    if let Some(home) = &scene.home {
+        let outline = closed(circle_outline(home.position, home.radius));
+        let style = RGBColor(230, 120, 0).stroke_width(2);
+        let anno = chart.draw_series([DashedPathElement::new(outline, 8, 5, style)])?;
+        if legend {
+            anno.label("home")
+                .legend(move |(x, y)| PathElement::new([(x - 8, y), (x + 8, y)], style));
+        }
+    }
+    Ok(())
+}
+
+/// Shades each cluster's hull translucent green (with a legend entry if `legend`).
+fn draw_hulls<'a, 'b: 'a>(
+    chart: &mut PanelChart<'a, 'b>,
+    panel: &Panel,
+    legend: bool,
+) -> Result<()> {
+    let fill = role_colour(Role::Follower).mix(0.2);
+    let edge = role_colour(Role::Follower).mix(0.6);
+    let hulls = cluster_hulls(panel);
+    let fills = chart.draw_series(
+        hulls
+            .iter()
+            .map(|hull| Polygon::new(hull.as_slice(), fill.filled())),
+    )?;
+    if legend {
+        fills
+            .label("cluster hull")
+            .legend(move |(x, y)| Rectangle::new([(x - 8, y - 5), (x + 8, y + 5)], fill.filled()));
+    }
+    chart.draw_series(
+        hulls
+            .into_iter()
+            .map(|hull| PathElement::new(closed(hull), edge)),
+    )?;
+    Ok(())
+}
+
+/// The chart of a panel.
+type PanelChart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// How a robot is drawn.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Marker {
+    /// A target: a red star.
+    Star,
+    /// A leader: a blue diamond.
+    Diamond,
+    /// A follower: a green disc.
+    Disc,
+    /// A killed robot: a black cross.
+    Cross,
+}
+
+/// The markers and their legend labels.
+const MARKERS: [(Marker, &str); 4] = [
+    (Marker::Star, "target"),
+    (Marker::Diamond, "leader"),
+    (Marker::Disc, "follower"),
+    (Marker::Cross, "killed"),
+];
+
+impl Marker {
+    /// A robot's marker: by its role, or a cross once it is killed.
+    fn of(robot: &Robot) -> Marker {
+        match (robot.killed, robot.role) {
+            (true, _) => Marker::Cross,
+            (false, Role::Target) => Marker::Star,
+            (false, Role::Leader) => Marker::Diamond,
+            (false, Role::Follower) => Marker::Disc,
+        }
+    }
+
+    /// The marker of radius `size` px centred on the pixel `(x, y)`.
+    fn shape<DB: DrawingBackend>(
+        self,
+        (x, y): (i32, i32),
+        size: i32,
+    ) -> DynElement<'static, DB, (i32, i32)> {
+        let around = |offsets: Vec<(i32, i32)>| -> Vec<(i32, i32)> {
+            offsets
+                .into_iter()
+                .map(|(dx, dy)| (x + dx, y + dy))
+                .collect()
+        };
+        match self {
+            Marker::Star => {
+                Polygon::new(around(star(size)), role_colour(Role::Target).filled()).into_dyn()
+            }
+            Marker::Diamond => {
+                Polygon::new(around(diamond(size)), role_colour(Role::Leader).filled()).into_dyn()
+            }
+            Marker::Disc => {
+                Circle::new((x, y), size, role_colour(Role::Follower).filled()).into_dyn()
+            }
+            Marker::Cross => Cross::new((x, y), size, BLACK.stroke_width(2)).into_dyn(),
+        }
+    }
+}
+
+/// Draws the robots' markers of radius `size` px, with legend entries if `legend`.
+fn draw_markers<'a, 'b: 'a>(
+    chart: &mut PanelChart<'a, 'b>,
+    panel: &Panel,
+    size: i32,
+    legend: bool,
+) -> Result<()> {
+    for (marker, label) in MARKERS {
+        let robots = panel.robots.iter().filter(|r| Marker::of(r) == marker);
+        let anno = chart
+            .draw_series(robots.map(|r| EmptyElement::at(r.pos) + marker.shape((0, 0), size)))?;
+        if legend {
+            anno.label(label).legend(move |p| marker.shape(p, size));
+        }
+    }
+    Ok(())
+}
+
+/// A five-pointed star of outer radius `r` px, pointing up, as pixel offsets.
+fn star(r: i32) -> Vec<(i32, i32)> {
+    let r = f64::from(r) * 1.4;
+    (0..10)
+        .map(|k| {
+            let a = -PI / 2.0 + f64::from(k) * PI / 5.0;
+            let radius = if k % 2 == 0 { r } else { r * 0.45 };
+            (
+                (radius * a.cos()).round() as i32,
+                (radius * a.sin()).round() as i32,
+            )
+        })
+        .collect()
+}
+
+/// A diamond of half-diagonal `r` px, as pixel offsets.
+fn diamond(r: i32) -> Vec<(i32, i32)> {
+    let r = r + r / 3;
+    vec![(0, -r), (r, 0), (0, r), (-r, 0)]
+}
+
+/// The convex hull of each cluster's live leaders.
+fn cluster_hulls(panel: &Panel) -> Vec<Vec<Point>> {
+    let mut clusters: BTreeMap<u32, Vec<Point>> = BTreeMap::new();
+    for r in &panel.robots {
+        if let (Role::Leader, false, Some(c)) = (r.role, r.killed, r.cluster) {
+            clusters.entry(c).or_default().push(r.pos);
+        }
+    }
+    clusters
+        .values()
+        .map(|points| convex_hull(points))
+        .collect()
+}
+
+/// Ranges that show `arena` (with a little room) at one scale on both axes in a plotting area
+/// of `plot` pixels, and that scale (px per m).
+fn equal_aspect(arena: &Arena, plot: (u32, u32)) -> (Range<f64>, Range<f64>, f64) {
+    let (w, h) = (f64::from(plot.0.max(1)), f64::from(plot.1.max(1)));
+    let span = |i: usize| (arena.max[i] - arena.min[i]) * 1.04;
+    let centre = |i: usize| (arena.max[i] + arena.min[i]) / 2.0;
+    let px_per_m = (w / span(0)).min(h / span(1));
+    let (half_x, half_y) = (w / px_per_m / 2.0, h / px_per_m / 2.0);
+    (
+        centre(0) - half_x..centre(0) + half_x,
+        centre(1) - half_y..centre(1) + half_y,
+        px_per_m,
+    )
+}
+
+/// An obstacle's outline.
+fn obstacle_outline(obstacle: &Obstacle) -> Vec<Point> {
+    match obstacle {
+        Obstacle::Circle { center, radius } => circle_outline(*center, *radius),
+        Obstacle::Box {
+            center: [cx, cy],
+            half_extents: [hx, hy],
+        } => vec![
+            (cx - hx, cy - hy),
+            (cx + hx, cy - hy),
+            (cx + hx, cy + hy),
+            (cx - hx, cy + hy),
+        ],
+        Obstacle::Polygon { points } => points.iter().map(|&[x, y]| (x, y)).collect(),
+    }
+}
+
+/// A circle's outline as a polygon.
+fn circle_outline([cx, cy]: [f64; 2], radius: f64) -> Vec<Point> {
+    (0..CIRCLE_VERTICES)
+        .map(|k| {
+            let a = 2.0 * PI * k as f64 / CIRCLE_VERTICES as f64;
+            (cx + radius * a.cos(), cy + radius * a.sin())
+        })
+        .collect()
+}
+
+/// `outline` with its first point repeated at the end.
+fn closed(mut outline: Vec<Point>) -> Vec<Point> {
+    if let Some(&first) = outline.first() {
+        outline.push(first);
+    }
+    outline
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grids_are_wider_than_tall() {
+        assert_eq!(grid(6), (2, 3));
+        assert_eq!(grid(4), (2, 2));
+        assert_eq!(grid(3), (1, 3));
+        assert_eq!(grid(1), (1, 1));
+        assert_eq!(grid(0), (1, 1));
+    }
+
+    #[test]
+    fn equal_aspect_keeps_one_scale() {
+        let arena = Arena {
+            min: [-10.0, -5.0],
+            max: [10.0, 5.0],
+        };
+        let (x, y, s) = equal_aspect(&arena, (400, 400));
+        assert!((400.0 / (x.end - x.start) - s).abs() < 1e-9);
+        assert!((400.0 / (y.end - y.start) - s).abs() < 1e-9);
+        assert!(x.start < -10.0 && x.end > 10.0 && y.start < -5.0 && y.end > 5.0);
+        assert!((x.end - x.start - 20.8).abs() < 1e-9);
+    }
+
+    #[test]
+    fn outlines() {
+        let square = obstacle_outline(&Obstacle::Box {
+            center: [0.0, -1.0],
+            half_extents: [1.0, 0.5],
+        });
+        assert_eq!(
+            square,
+            [(-1.0, -1.5), (1.0, -1.5), (1.0, -0.5), (-1.0, -0.5)]
+        );
+        let circle = circle_outline([1.0, 2.0], 3.0);
+        assert_eq!(circle.len(), CIRCLE_VERTICES);
+        assert!(
+            circle
+                .iter()
+                .all(|&(x, y)| { ((x - 1.0).powi(2) + (y - 2.0).powi(2)).sqrt() - 3.0 < 1e-9 })
+        );
+        assert_eq!(
+            closed(vec![(0.0, 0.0), (1.0, 0.0)]).last(),
+            Some(&(0.0, 0.0))
+        );
+    }
+}
