@@ -114,3 +114,69 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json exists");
     serde_json::from_str(&text).expect("summary.json is JSON")
 }
+
+/// The run name the launcher gave a run, from the world's plan in its output directory.
+pub fn run_name(out: &Path) -> String {
+    let text = std::fs::read_to_string(out.join("world_plan.json")).expect("world_plan.json");
+    let plan: serde_json::Value = serde_json::from_str(&text).expect("world_plan.json is JSON");
+    plan["run"]
+        .as_str()
+        .expect("the plan names its run")
+        .to_string()
+}
+
+/// Files of run `run` left in /dev/shm (iceoryx2's root is /dev/shm/iceoryx2 for corral) or, from an
+/// older layout, under /tmp/iceoryx2.
+pub fn leftovers(run: &str) -> Vec<String> {
+    let prefix = format!("corral_{run}.");
+    let mut found = Vec::new();
+    let mut dirs = vec![
+        std::path::PathBuf::from("/dev/shm"),
+        std::path::PathBuf::from("/tmp/iceoryx2"),
+    ];
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let path = e.path();
+            if path.is_dir() {
+                dirs.push(path);
+            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(path.display().to_string());
+            }
+        }
+    }
+    found
+}
+
+/// One row of `trace.csv`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TraceRow {
+    /// Simulated time (s).
+    pub t: f64,
+    /// Robot id.
+    pub robot: u32,
+    /// `target`, `leader` or `follower`.
+    pub role: String,
+    /// Position (m).
+    pub position: [f64; 2],
+    /// Cluster, -1 for none.
+    pub cluster: i32,
+}
+
+/// Every row of a run's `trace.csv`.
+pub fn trace_rows(dir: &Path) -> Vec<TraceRow> {
+    let text = std::fs::read_to_string(dir.join("trace.csv")).expect("trace.csv exists");
+    text.lines()
+        .skip(1)
+        .map(|line| {
+            let f: Vec<&str> = line.split(',').collect();
+            let num = |i: usize| f[i].parse::<f64>().expect("a number in trace.csv");
+            TraceRow {
+                t: num(0),
+                robot: f[1].parse().expect("a robot id"),
+                role: f[2].to_string(),
+                position: [num(3), num(4)],
+                cluster: f[7].parse().expect("a cluster"),
+            }
+        })
+        .collect()
+}

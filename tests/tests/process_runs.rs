@@ -5,7 +5,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use corral_tests::{Scratch, binary, corral, run_scenario, summary};
+use corral_tests::{Scratch, binary, corral, leftovers, run_name, run_scenario, summary};
 use serde_json::Value;
 
 /// Process tests run one at a time: each starts dozens of processes on a 2-core machine.
@@ -30,35 +30,6 @@ fn run(scenario: &str, seed: &str, transport: &str, dir: &Scratch) -> Value {
 
 fn trace(dir: &Scratch) -> Vec<u8> {
     std::fs::read(dir.join("trace.csv")).expect("trace.csv exists")
-}
-
-/// The run name the launcher gave a run, from the world's plan in its output directory.
-fn run_name(out: &Path) -> String {
-    let text = std::fs::read_to_string(out.join("world_plan.json")).expect("world_plan.json");
-    let plan: Value = serde_json::from_str(&text).unwrap();
-    plan["run"].as_str().unwrap().to_string()
-}
-
-/// Files of run `run` left in /dev/shm (iceoryx2's root is /dev/shm/iceoryx2 for corral) or, from an
-/// older layout, under /tmp/iceoryx2.
-fn leftovers(run: &str) -> Vec<String> {
-    let prefix = format!("corral_{run}.");
-    let mut found = Vec::new();
-    let mut dirs = vec![
-        std::path::PathBuf::from("/dev/shm"),
-        std::path::PathBuf::from("/tmp/iceoryx2"),
-    ];
-    while let Some(d) = dirs.pop() {
-        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
-            let path = e.path();
-            if path.is_dir() {
-                dirs.push(path);
-            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
-                found.push(path.display().to_string());
-            }
-        }
-    }
-    found
 }
 
 /// Processes whose parent is `pid`.
