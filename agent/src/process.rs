@@ -51,6 +51,12 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
     let links = PeerLinks::new(&node, &ns, me, &[], peer_sizing(&config.team))?;
     let mut runner = AgentRunner::new(config, links)?;
     let mut ports = AgentPorts::new(&node, &ns, me, robots)?;
+    // Tell a launcher that waits (a robot started mid-run) that the next tick will reach us.
+    {
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "ready").and_then(|()| out.flush());
+    }
     let mut loc = Localization::default();
     let mut grid = SpatialGrid::default();
     loop {

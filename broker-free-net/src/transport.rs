@@ -58,11 +58,26 @@ impl MemoryNetwork {
         }
     }
 
-    /// The endpoint of robot `id`, subscribed to nobody yet.
+    /// The endpoint of robot `id`, subscribed to nobody and with nothing waiting: a robot whose
+    /// process starts again begins from nothing, as a new process would.
     pub fn endpoint(&self, id: RobotId) -> MemoryEndpoint {
+        self.forget(id);
         MemoryEndpoint {
             id,
             network: self.clone(),
+        }
+    }
+}
+
+impl MemoryNetwork {
+    /// Drops every subscription of robot `id` and what waits for it (its process ended).
+    pub fn forget(&self, id: RobotId) {
+        let mut q = self.inner.borrow_mut();
+        for list in &mut q.subscribers {
+            list.retain(|&s| s != id);
+        }
+        if let Some(queue) = q.queues.get_mut(id as usize) {
+            queue.clear();
         }
     }
 }

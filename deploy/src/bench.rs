@@ -193,6 +193,8 @@ pub fn reference_scenario(n: usize, ticks: u64) -> Result<Scenario, InputError> 
         ],
         faults: Vec::new(),
         mission: MissionSection::default(),
+        joins: Vec::new(),
+        restarts: Vec::new(),
     };
     scenario.validate("bench")?;
     Ok(scenario)

@@ -107,6 +107,10 @@ fn parse_override(s: &str) -> Result<AgentOverride, String> {
 }
 
 fn main() -> ExitCode {
+    // Like other command-line tools, end quietly when the reader of our output goes away
+    // (`corral run | head -1`) instead of panicking on a broken pipe.
+    // SAFETY: restoring the default disposition of a signal before any thread starts.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     let cli = Cli::parse();
     broker_free_net::iceoryx::quiet_logs();
     match execute(cli.command) {

@@ -101,6 +101,8 @@ pub struct Intruders {
 struct Child {
     pid: i32,
     exited: Option<(i32, u64)>,
+    /// The robot an agent process runs (None for the world and extra programs).
+    robot: Option<u32>,
 }
 
 impl Child {
@@ -227,6 +229,7 @@ pub fn run_processes(
         connect_timeout_s: 30.0 + plan.bodies.len() as f64 * 0.05,
         faults: plan.faults.clone(),
         phases: Some(plan.phases.clone()),
+        starts: plan.starts.clone(),
         progress_every: progress::report_every(plan.ticks),
         out_dir: out.to_path_buf(),
     };
@@ -281,11 +284,14 @@ fn supervise(
     let mut world = Child {
         pid: world_pid,
         exited: None,
+        robot: None,
     };
+    // Every agent process ever started, in spawn order (a restarted robot has two).
     let mut agents: Vec<Child> = Vec::with_capacity(plan.agents.len());
-    let mut group = 0;
+    let group = std::cell::Cell::new(0);
     let mut extras: Vec<Child> = Vec::new();
-    for config in &plan.agents {
+    let start_agent = |id: usize, wait_ready: bool, agents: &mut Vec<Child>| {
+        let config = plan.agents.get(id).context("no such robot")?;
         let program = intruders
             .overrides
             .iter()
@@ -294,18 +300,43 @@ fn supervise(
         let mut cmd = Command::new(program);
         cmd.arg(&world_plan.run)
             .stdin(Stdio::piped())
-            .stdout(Stdio::null());
-        let (mut child, pid) = spawn(cmd, group, libc::SIGKILL)?;
-        if group == 0 {
-            group = pid;
-            AGENTS_GROUP.store(group, Ordering::SeqCst);
+            .stdout(if wait_ready {
+                Stdio::piped()
+            } else {
+                Stdio::null()
+            });
+        let (mut child, pid) = spawn(cmd, group.get(), libc::SIGKILL)?;
+        if group.get() == 0 {
+            group.set(pid);
+            AGENTS_GROUP.store(pid, Ordering::SeqCst);
         }
         let text = serde_json::to_vec(config)?;
         if let Some(mut stdin) = child.stdin.take() {
             // A child that exits before reading its configuration shows up when it is reaped.
             let _ = stdin.write_all(&text);
         }
-        agents.push(Child { pid, exited: None });
+        agents.push(Child {
+            pid,
+            exited: None,
+            robot: Some(config.id),
+        });
+        let Some(out) = child.stdout.take() else {
+            return anyhow::Ok(true);
+        };
+        // Its "ready" line, EOF if it died, or nothing within the connect timeout if it hangs.
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut line = String::new();
+            let ok = BufReader::new(out).read_line(&mut line).is_ok() && line.trim() == "ready";
+            let _ = tx.send(ok);
+        });
+        let timeout = Duration::from_secs_f64(world_plan.connect_timeout_s);
+        anyhow::Ok(rx.recv_timeout(timeout).unwrap_or(false))
+    };
+    for body in 0..plan.agents.len() {
+        if !plan.bodies[body].joins_later {
+            start_agent(body, false, &mut agents)?;
+        }
     }
     for program in &intruders.extra {
         let mut cmd = Command::new(program);
@@ -315,8 +346,12 @@ fn supervise(
             .args(args)
             .stdin(Stdio::null())
             .stdout(Stdio::null());
-        let (_child, pid) = spawn(cmd, group, libc::SIGKILL)?;
-        extras.push(Child { pid, exited: None });
+        let (_child, pid) = spawn(cmd, group.get(), libc::SIGKILL)?;
+        extras.push(Child {
+            pid,
+            exited: None,
+            robot: None,
+        });
     }
     let mut to_world = world_child.stdin.take().context("world stdin")?;
     let from_world = BufReader::new(world_child.stdout.take().context("world stdout")?);
@@ -334,12 +369,26 @@ fn supervise(
             .strip_prefix("kill ")
             .and_then(|s| s.parse::<usize>().ok())
         {
-            if let Some(a) = agents.get_mut(id) {
+            let current = agents
+                .iter_mut()
+                .rev()
+                .find(|a| a.robot == Some(id as u32) && a.exited.is_none());
+            if let Some(a) = current {
                 a.signal(libc::SIGKILL);
                 a.reap(true);
                 killed_by_fault += 1;
             }
             writeln!(to_world, "killed {id}").context("confirming a kill to the world")?;
+            to_world.flush()?;
+        } else if let Some(id) = line
+            .strip_prefix("start ")
+            .and_then(|s| s.parse::<usize>().ok())
+        {
+            let answer = match start_agent(id, true, &mut agents) {
+                Ok(true) => "started",
+                Ok(false) | Err(_) => "failed",
+            };
+            writeln!(to_world, "{answer} {id}").context("answering the world")?;
             to_world.flush()?;
         }
     }
@@ -382,7 +431,12 @@ fn supervise(
     let report: ProcessReport = serde_json::from_str(&text).context("parsing world_report.json")?;
     let stats = ProcessStats {
         processes: counts,
-        agent_peak_rss_kib: agents.iter().map(|a| a.exited.map_or(0, |e| e.1)).collect(),
+        agent_peak_rss_kib: (0..plan.agents.len() as u32)
+            .map(|id| {
+                let runs = agents.iter().filter(|a| a.robot == Some(id));
+                runs.map(|a| a.exited.map_or(0, |e| e.1)).max().unwrap_or(0)
+            })
+            .collect(),
         world_peak_rss_kib: world.exited.map_or(0, |e| e.1),
         startup_s: startup_s.unwrap_or(f64::NAN),
         shutdown_s,

@@ -35,12 +35,20 @@ pub fn run_reference(plan: &RunPlan, out: &Path) -> anyhow::Result<Summary> {
     let mut team = InProcessTeam::new(plan)?;
     let started = Instant::now();
     let mut faults = plan.faults.iter().peekable();
+    let mut starts = plan.starts.iter().peekable();
     let dt = plan.scenario.world.dt;
     let bar = progress::run_bar(&plan.name, plan.ticks, dt);
     let every = progress::report_every(plan.ticks);
     for tick in 0..plan.ticks {
         while let Some(f) = faults.next_if(|f| f.tick <= tick) {
             sim.stop(f.robot as usize, "kill");
+            team.kill(f.robot as usize);
+        }
+        while let Some(s) = starts.next_if(|s| s.tick <= tick) {
+            let id = s.robot as usize;
+            team.start(id)?;
+            let at = (!s.restart).then(|| plan.bodies[id].position);
+            sim.start(id, at, s.kind());
         }
         sim.step(&mut team)?;
         if tick.is_multiple_of(every) {

@@ -20,7 +20,7 @@ use corral_agent::target_motion::TargetBehaviour;
 use corral_world::config::WorldConfig;
 use corral_world::motion::BodySpec;
 use corral_world::phases::{HomeRegion, PhaseSettings};
-use corral_world::plan::Fault;
+use corral_world::plan::{Fault, Start};
 use serde::Deserialize;
 
 use crate::input_error::InputError;
@@ -152,6 +152,31 @@ pub struct FaultEntry {
     pub t: f64,
 }
 
+/// One `[[joins]]` entry: a new rescuer (a leader) whose process starts at a simulated time.
+/// Joining rescuers take the leader ids after the scenario's other leaders, in file order.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JoinEntry {
+    /// When it starts (s).
+    pub t: f64,
+    /// Where it enters the arena (m).
+    pub position: [f64; 2],
+    /// Its GRAPE weights, if not `[agent.grape]`.
+    #[serde(default)]
+    pub grape: Option<GrapeWeights>,
+}
+
+/// One `[[restarts]]` entry: start a killed robot's process again, under its old id and with
+/// fresh state, at a simulated time after its fault.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RestartEntry {
+    /// The robot's id.
+    pub robot: u32,
+    /// When (s).
+    pub t: f64,
+}
+
 /// A whole scenario file.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -185,6 +210,12 @@ pub struct Scenario {
     /// `[mission]`.
     #[serde(default)]
     pub mission: MissionSection,
+    /// `[[joins]]`.
+    #[serde(default)]
+    pub joins: Vec<JoinEntry>,
+    /// `[[restarts]]`.
+    #[serde(default)]
+    pub restarts: Vec<RestartEntry>,
 }
 
 /// The built-in scenarios: (name, one-line description, TOML).
@@ -198,6 +229,11 @@ pub const BUILT_IN: &[(&str, &str, &str)] = &[
         "rescue5",
         "Fig. 7: 5 rescuers, 1 explorer, 1 lost robot, 2 rescuers killed at 40 s",
         include_str!("../scenarios/rescue5.toml"),
+    ),
+    (
+        "reinforced",
+        "rescue5, then a killed rescuer restarts and a new one joins: back to a pentagon",
+        include_str!("../scenarios/reinforced.toml"),
     ),
     (
         "formation",
@@ -402,7 +438,7 @@ impl Scenario {
         }
         self.net
             .topology()
-            .compile(leaders, self.world.dt)
+            .compile(leaders + self.joins.len(), self.world.dt)
             .map_err(|e| invalid(file, "net.graph", e.to_string()))?;
         for (i, f) in self.followers.iter().enumerate() {
             finite_point(file, format!("followers[{i}].position"), f.position)?;
@@ -414,7 +450,39 @@ impl Scenario {
                 &self.world,
             )?;
         }
-        let robots = self.targets.len() + leaders + self.follower_positions(0).len();
+        for (i, j) in self.joins.iter().enumerate() {
+            if !(j.t.is_finite() && (0.0..=r.duration_s).contains(&j.t)) {
+                let got = format!("expected a time in [0, {}] s, got {}", r.duration_s, j.t);
+                return Err(invalid(file, format!("joins[{i}].t"), got));
+            }
+            finite_point(file, format!("joins[{i}].position"), j.position)?;
+            check_reachable(
+                file,
+                &format!("joins[{i}]"),
+                j.position,
+                &obstacles,
+                &self.world,
+            )?;
+            if let Some(w) = &j.grape {
+                check_weights(file, &format!("joins[{i}].grape"), w)?;
+            }
+        }
+        let robots =
+            self.targets.len() + leaders + self.joins.len() + self.follower_positions(0).len();
+        for (i, s) in self.restarts.iter().enumerate() {
+            let killed_before = self.faults.iter().any(|f| f.robot == s.robot && f.t < s.t);
+            if !killed_before {
+                let got = format!(
+                    "expected a robot killed by an earlier [[faults]] entry, got robot {} at {} s",
+                    s.robot, s.t
+                );
+                return Err(invalid(file, format!("restarts[{i}]"), got));
+            }
+            if !(s.t.is_finite() && s.t <= r.duration_s) {
+                let got = format!("expected a time in [0, {}] s, got {}", r.duration_s, s.t);
+                return Err(invalid(file, format!("restarts[{i}].t"), got));
+            }
+        }
         for (i, f) in self.faults.iter().enumerate() {
             if f.robot as usize >= robots {
                 let got = format!("expected a robot id below {robots}, got {}", f.robot);
@@ -598,6 +666,8 @@ pub struct RunPlan {
     pub agents: Vec<AgentConfig>,
     /// The kills to carry out, in tick order.
     pub faults: Vec<Fault>,
+    /// The processes to start mid-run (joins, restarts), in tick order.
+    pub starts: Vec<Start>,
     /// What the world watches for as the mission's phases.
     pub phases: PhaseSettings,
 }
@@ -605,7 +675,9 @@ pub struct RunPlan {
 impl RunPlan {
     /// Lays out `scenario` for a run with `seed`.
     pub fn new(name: String, scenario: Scenario, seed: u64) -> RunPlan {
-        let leaders = scenario.jittered(scenario.leader_positions(seed), seed);
+        let mut leaders = scenario.jittered(scenario.leader_positions(seed), seed);
+        let first_joiner = leaders.len();
+        leaders.extend(scenario.joins.iter().map(|j| j.position));
         let followers = scenario.follower_positions(seed);
         let team = Arc::new(Team {
             targets: scenario
@@ -625,13 +697,17 @@ impl RunPlan {
             role,
             position,
             solid,
+            joins_later: false,
         };
         let mut bodies: Vec<BodySpec> = scenario
             .targets
             .iter()
             .map(|t| body(Role::Target, t.position, t.physical))
             .collect();
-        bodies.extend(leaders.iter().map(|p| body(Role::Leader, *p, true)));
+        bodies.extend(leaders.iter().enumerate().map(|(slot, p)| BodySpec {
+            joins_later: slot >= first_joiner,
+            ..body(Role::Leader, *p, true)
+        }));
         bodies.extend(followers.iter().map(|p| body(Role::Follower, *p, true)));
         let section = Arc::new(scenario.agent.clone());
         let start_positions = Arc::new(bodies.iter().map(|b| b.position).collect::<Vec<_>>());
@@ -639,10 +715,14 @@ impl RunPlan {
         let obstacles = Arc::new(scenario.world.obstacles.clone());
         let agents = (0..bodies.len())
             .map(|id| {
-                let weights = id
-                    .checked_sub(team.targets.len())
+                let slot = id.checked_sub(team.targets.len());
+                let weights = slot
                     .and_then(|slot| scenario.leaders.get(slot))
                     .and_then(|l| l.grape)
+                    .or_else(|| {
+                        let joiner = slot?.checked_sub(first_joiner)?;
+                        scenario.joins.get(joiner)?.grape
+                    })
                     .unwrap_or(scenario.agent.grape);
                 AgentConfig {
                     id: id as u32,
@@ -671,6 +751,24 @@ impl RunPlan {
             })
             .collect();
         faults.sort_by_key(|f| (f.tick, f.robot));
+        let tick_of = |t: f64| (t / scenario.world.dt).round() as u64;
+        let p = team.targets.len();
+        let mut starts: Vec<Start> = scenario
+            .joins
+            .iter()
+            .enumerate()
+            .map(|(j, e)| Start {
+                robot: (p + first_joiner + j) as u32,
+                tick: tick_of(e.t),
+                restart: false,
+            })
+            .chain(scenario.restarts.iter().map(|r| Start {
+                robot: r.robot,
+                tick: tick_of(r.t),
+                restart: true,
+            }))
+            .collect();
+        starts.sort_by_key(|s| (s.tick, s.robot));
         let phases = PhaseSettings {
             formation_tolerance: scenario.run.formation_tolerance,
             hull_margin: scenario.run.hull_margin,
@@ -686,6 +784,7 @@ impl RunPlan {
             team,
             agents,
             faults,
+            starts,
             phases,
         }
     }

@@ -16,6 +16,10 @@ pub struct BodySpec {
     /// Whether it has a physical body: a virtual target has none, robots pass through it and
     /// safety metrics ignore it.
     pub solid: bool,
+    /// A rescuer that joins mid-run: until then it is nowhere (its position is NaN, which every
+    /// spatial query leaves out) and stopped.
+    #[serde(default)]
+    pub joins_later: bool,
 }
 
 /// The bodies of a run and how they move.
@@ -47,10 +51,27 @@ impl World {
             roles: bodies.iter().map(|b| b.role).collect(),
             localization: Localization {
                 tick: 0,
-                positions: bodies.iter().map(|b| b.position).collect(),
-                stopped: vec![false; bodies.len()],
+                positions: bodies
+                    .iter()
+                    .map(|b| {
+                        if b.joins_later {
+                            [f64::NAN; 2]
+                        } else {
+                            b.position
+                        }
+                    })
+                    .collect(),
+                stopped: bodies.iter().map(|b| b.joins_later).collect(),
             },
         }
+    }
+
+    /// Whether `robot` is in the arena (it has not yet joined otherwise).
+    pub fn is_present(&self, robot: usize) -> bool {
+        self.localization
+            .positions
+            .get(robot)
+            .is_some_and(|p| p[0].is_finite() && p[1].is_finite())
     }
 
     /// What the overhead camera sees now.
@@ -67,6 +88,17 @@ impl World {
     pub fn stop(&mut self, robot: usize) {
         if let Some(s) = self.localization.stopped.get_mut(robot) {
             *s = true;
+        }
+    }
+
+    /// Lets `robot` move again: a joining rescuer enters the arena at `at`, a restarted one
+    /// (`at = None`) goes on from where it stopped.
+    pub fn start(&mut self, robot: usize, at: Option<[f64; 2]>) {
+        if let Some(s) = self.localization.stopped.get_mut(robot) {
+            *s = false;
+        }
+        if let (Some(p), Some(at)) = (self.localization.positions.get_mut(robot), at) {
+            *p = at;
         }
     }
 
@@ -122,6 +154,7 @@ mod tests {
             role: Role::Leader,
             position: [0.0, 0.0],
             solid: true,
+            joins_later: false,
         };
         let mut w = World::new(&cfg, &[body; 3]);
         w.stop(2);

@@ -151,7 +151,11 @@ impl Observer {
         self.grid.rebuild(pos, self.search_radius);
         let diameter = 2.0 * self.robot_radius;
         let mut now_touching = HashSet::new();
-        let solid = &self.solid;
+        // A body that has not joined yet is nowhere (NaN): it takes no part.
+        let solid: Vec<bool> = (0..pos.len())
+            .map(|i| self.solid[i] && pos[i].iter().all(|v| v.is_finite()))
+            .collect();
+        let solid = &solid;
         for (i, p) in pos.iter().enumerate().filter(|(i, _)| solid[*i]) {
             let i = i as u32;
             self.grid.for_each_within(pos, *p, self.search_radius, |j| {

@@ -96,7 +96,7 @@ impl Phases {
             .samples()
             .last()
             .map_or(f64::INFINITY, |s| s.formation);
-        self.note_kills(roles, agreement, events);
+        self.note_changes(roles, agreement, events);
         let live_leaders = |f: &dyn Fn(&ControlMsg) -> bool| {
             (0..roles.len())
                 .filter(|&i| roles[i] == Role::Leader && !loc.stopped[i])
@@ -135,17 +135,22 @@ impl Phases {
         self.note_followers(loc, roles, answers, t, events);
     }
 
-    /// Arms `reformed` for every leader killed since the last tick.
-    fn note_kills(&mut self, roles: &[Role], agreement: Option<(u32, u64)>, events: &[Event]) {
+    /// Arms `reformed` after a leader's kill and `formed` after a leader joins or restarts since
+    /// the last tick; either waits for a partition agreed after the change.
+    fn note_changes(&mut self, roles: &[Role], agreement: Option<(u32, u64)>, events: &[Event]) {
         let fresh = &events[self.seen_events.min(events.len())..];
-        let leader_killed = fresh.iter().any(|e| {
-            e.kind == "kill"
-                && e.robot
-                    .is_some_and(|r| roles.get(r as usize) == Some(&Role::Leader))
-        });
-        if leader_killed {
+        let of_leader = |e: &&Event| {
+            e.robot
+                .is_some_and(|r| roles.get(r as usize) == Some(&Role::Leader))
+        };
+        for e in fresh.iter().filter(of_leader) {
+            let kind = match e.kind.as_str() {
+                "kill" => "reformed",
+                "join" | "restart" => "formed",
+                _ => continue,
+            };
             self.armed = Some(Armed {
-                kind: "reformed",
+                kind,
                 not_on: agreement,
             });
         }

@@ -38,6 +38,25 @@ pub struct Fault {
     pub tick: u64,
 }
 
+/// A robot's process to start mid-run.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Start {
+    /// The robot.
+    pub robot: u32,
+    /// Before this tick is published.
+    pub tick: u64,
+    /// A joining rescuer enters at its body's start position; a restarted robot (killed
+    /// before) goes on from where it stopped.
+    pub restart: bool,
+}
+
+impl Start {
+    /// The event it is recorded as: `join` or `restart`.
+    pub fn kind(&self) -> &'static str {
+        if self.restart { "restart" } else { "join" }
+    }
+}
+
 /// Everything the world process needs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WorldPlan {
@@ -59,6 +78,8 @@ pub struct WorldPlan {
     pub connect_timeout_s: f64,
     /// Kills to carry out, in tick order.
     pub faults: Vec<Fault>,
+    /// Processes to start mid-run (joins, restarts), in tick order.
+    pub starts: Vec<Start>,
     /// Every n-th tick the world tells the launcher how far it is (`tick K` on stdout).
     pub progress_every: u64,
     /// The mission's phases to watch for, if any.

@@ -38,8 +38,8 @@ pub enum WorldProcessError {
     /// The obstacles or settings are invalid.
     #[error("{0}")]
     Config(String),
-    /// The launcher did not confirm a kill.
-    #[error("the launcher did not confirm killing robot {0}")]
+    /// The launcher did not confirm a kill or a start.
+    #[error("the launcher did not confirm killing or starting robot {0}")]
     FaultNotConfirmed(u32),
     /// The run was ended by SIGTERM.
     #[error("terminated")]
@@ -125,6 +125,21 @@ fn carry_out_kill(robot: u32, input: &mut impl BufRead) -> Result<(), WorldProce
     }
 }
 
+/// Asks the launcher to start `robot`'s process and waits until it is ready to hear the next
+/// tick (`started N`) or could not be started (`failed N`). Returns whether it started.
+fn carry_out_start(robot: u32, input: &mut impl BufRead) -> Result<bool, WorldProcessError> {
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "start {robot}")?;
+    out.flush()?;
+    let mut line = String::new();
+    input.read_line(&mut line)?;
+    match line.trim() {
+        l if l == format!("started {robot}") => Ok(true),
+        l if l == format!("failed {robot}") => Ok(false),
+        _ => Err(WorldProcessError::FaultNotConfirmed(robot)),
+    }
+}
+
 /// Waits (bounded) until no other node of the run is alive, then deletes every file the run
 /// left. Plain deletion, not iceoryx2's dead-node cleanup: an agent killed while it was creating
 /// a connection leaves a half-made file that the cleanup would wait for forever.
@@ -160,8 +175,9 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
     let node = ns.node("world")?;
     let robots = plan.bodies.len();
     let mut ports = WorldPorts::new(&node, ns, robots)?;
+    let present = plan.bodies.iter().filter(|b| !b.joins_later).count();
     let connected =
-        ports.wait_for_agents(robots, Duration::from_secs_f64(plan.connect_timeout_s))?;
+        ports.wait_for_agents(present, Duration::from_secs_f64(plan.connect_timeout_s))?;
     {
         let mut out = std::io::stdout().lock();
         writeln!(out, "connected")?;
@@ -199,10 +215,27 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
     let mut stdin = std::io::stdin().lock();
     let started = Instant::now();
     let mut faults = plan.faults.iter().peekable();
+    let mut starts = plan.starts.iter().peekable();
     for tick in 0..plan.ticks {
         while let Some(f) = faults.next_if(|f| f.tick <= tick) {
             carry_out_kill(f.robot, &mut stdin)?;
             sim.stop(f.robot as usize, "kill");
+        }
+        while let Some(s) = starts.next_if(|s| s.tick <= tick) {
+            let id = s.robot as usize;
+            if carry_out_start(s.robot, &mut stdin)? {
+                let at = (!s.restart)
+                    .then(|| plan.bodies.get(id).map(|b| b.position))
+                    .flatten();
+                sim.start(id, at, s.kind());
+            } else {
+                let t = tick as f64 * plan.world.dt;
+                let e = Event::new(t, "start_failed", Some(s.robot)).with_detail(format!(
+                    "the launcher could not start robot {id}'s {}",
+                    s.kind()
+                ));
+                sim.push_event(e);
+            }
         }
         sim.step(&mut remote).map_err(|e| match e {
             crate::simulation::StepError::Robots(e) => e,

@@ -485,8 +485,10 @@ impl Scene {
         answers: &[Option<ControlMsg>],
         stamp: Time,
     ) -> SceneUpdate {
-        let robots =
-            (0..self.roles.len()).map(|id| self.robot(id, loc, answers[id].as_ref(), stamp));
+        // A rescuer that has not joined yet is nowhere (NaN) and not drawn.
+        let robots = (0..self.roles.len())
+            .filter(|&id| loc.positions[id].iter().all(|v| v.is_finite()))
+            .map(|id| self.robot(id, loc, answers[id].as_ref(), stamp));
         let hulls = self
             .hull_members(loc, answers)
             .into_iter()

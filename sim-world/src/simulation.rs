@@ -149,6 +149,9 @@ impl<W: Write> Simulation<W> {
         let loc = self.world.localization();
         let t = loc.tick as f64 * self.observer.dt();
         for (id, p) in loc.positions.iter().enumerate() {
+            if !self.world.is_present(id) {
+                continue;
+            }
             let (u, cluster) = match &self.answers[id] {
                 Some(c) if !loc.stopped[id] => (c.control, c.cluster),
                 _ => ([0.0; 2], -1),
@@ -169,6 +172,14 @@ impl<W: Write> Simulation<W> {
     /// Stops `robot` (killed): it stays in place as an obstacle. Records a `kind` event.
     pub fn stop(&mut self, robot: usize, kind: &str) {
         self.world.stop(robot);
+        let t = self.world.localization().tick as f64 * self.observer.dt();
+        self.events.push(Event::new(t, kind, Some(robot as u32)));
+    }
+
+    /// Lets `robot` move again and records a `kind` event: a joining rescuer enters the arena at
+    /// `at`, a restarted one (`at = None`) goes on from where it stopped.
+    pub fn start(&mut self, robot: usize, at: Option<[f64; 2]>, kind: &str) {
+        self.world.start(robot, at);
         let t = self.world.localization().tick as f64 * self.observer.dt();
         self.events.push(Event::new(t, kind, Some(robot as u32)));
     }

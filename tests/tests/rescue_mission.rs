@@ -75,14 +75,23 @@ fn final_rows(rows: &[TraceRow]) -> Vec<&TraceRow> {
     rows.iter().filter(|r| r.t == t).collect()
 }
 
-fn killed(s: &Value) -> Vec<u32> {
+/// The robots of events of `kind`.
+fn robots_of(s: &Value, kind: &str) -> Vec<u32> {
     s["events"]
         .as_array()
         .expect("events")
         .iter()
-        .filter(|e| e["kind"] == "kill")
+        .filter(|e| e["kind"] == kind)
         .filter_map(|e| e["robot"].as_u64().map(|r| r as u32))
         .collect()
+}
+
+/// The robots killed and not restarted.
+fn killed(s: &Value) -> Vec<u32> {
+    let restarted = robots_of(s, "restart");
+    let mut dead = robots_of(s, "kill");
+    dead.retain(|r| !restarted.contains(r));
+    dead
 }
 
 /// Asserts that the live leaders at the end stand on a regular `n`-gon of radius [`RADIUS`]
@@ -248,6 +257,49 @@ fn rescue5_holds_for_twenty_seeds() {
 #[test]
 fn rescue_holds_for_twenty_seeds() {
     (1..=20).for_each(rescue_holds);
+}
+
+#[test]
+fn a_restart_and_a_join_grow_the_triangle_back_to_a_pentagon_as_in_the_reference() {
+    let dir = Scratch::new("reinforced");
+    let s = run_scenario("reinforced", "1", "iceoryx2", PATIENT, dir.path());
+    assert_mission_accomplished(
+        dir.path(),
+        &s,
+        &[
+            "formed",
+            "contained",
+            "kill",
+            "reformed",
+            "restart",
+            "join",
+            "formed",
+            "home",
+        ],
+    );
+    assert_eq!(robots_of(&s, "restart"), vec![2]);
+    assert_eq!(robots_of(&s, "join"), vec![6]);
+    // Every robot's process once (the joining rescuer's at its join), the restarted rescuer's a
+    // second time, and the world.
+    assert_eq!(s["processes"]["killed"], 2);
+    let robots = 8;
+    assert_eq!(s["processes"]["spawned"], robots + 1 + 1);
+    let cluster: Vec<u64> = s["grape"]["clusters"]["0"]
+        .as_array()
+        .expect("cluster 0")
+        .iter()
+        .filter_map(Value::as_u64)
+        .collect();
+    assert_eq!(cluster, vec![1, 2, 3, 5, 6]);
+    assert_regular_polygon(dir.path(), &s, 5);
+    // Starting processes mid-run is as deterministic as the rest: the reference agrees.
+    let reference = Scratch::new("reinforced-mem");
+    run_scenario("reinforced", "1", "memory", &[], reference.path());
+    let trace = |d: &Scratch| std::fs::read(d.join("trace.csv")).expect("trace.csv");
+    assert!(
+        trace(&dir) == trace(&reference),
+        "joins and restarts differ from the reference"
+    );
 }
 
 #[test]
