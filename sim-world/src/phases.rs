@@ -260,3 +260,107 @@ impl Phases {
             })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ROLES: [Role; 5] = [
+        Role::Target,
+        Role::Leader,
+        Role::Leader,
+        Role::Leader,
+        Role::Follower,
+    ];
+
+    struct Bench {
+        observer: Observer,
+        phases: Phases,
+        loc: Localization,
+        events: Vec<Event>,
+    }
+
+    impl Bench {
+        fn new() -> Bench {
+            let settings = PhaseSettings {
+                formation_tolerance: 0.1,
+                hull_margin: 0.01,
+                home: Some(HomeRegion {
+                    position: [0.0, 0.0],
+                    radius: 1.0,
+                }),
+                lost_followers: true,
+            };
+            Bench {
+                observer: Observer::new(0.1, 0.05, Vec::new(), vec![true; 5]),
+                phases: Phases::new(settings, 5),
+                loc: Localization {
+                    tick: 0,
+                    positions: vec![[0.0, 0.5], [-1.0, 0.0], [1.0, 0.0], [0.0, 1.5], [0.0, 0.0]],
+                    stopped: vec![false; 5],
+                },
+                events: Vec::new(),
+            }
+        }
+
+        /// One tick: leaders on partition `evolution` with formation error `error` and `merges`,
+        /// the follower found and active in cluster 0 if `found`. Returns the new event kinds.
+        fn tick(&mut self, evolution: u32, error: f64, merges: u8, found: bool) -> Vec<String> {
+            let before = self.events.len();
+            let answers: Vec<Option<ControlMsg>> = (0..5u32)
+                .map(|id| {
+                    let mut c = ControlMsg::idle(id, ROLES[id as usize], self.loc.tick);
+                    match ROLES[id as usize] {
+                        Role::Leader => {
+                            c.cluster = 0;
+                            c.evolution = evolution;
+                            c.stamp = 0.5;
+                            c.error = [error, 0.0];
+                            c.merges = merges;
+                        }
+                        Role::Follower if found => {
+                            c.cluster = 0;
+                            c.flags = StateMsg::FLAG_ACTIVE | ControlMsg::FLAG_DETECTED;
+                        }
+                        _ => {}
+                    }
+                    (!self.loc.stopped[id as usize]).then_some(c)
+                })
+                .collect();
+            self.observer
+                .record(&self.loc, &ROLES, &answers, &mut self.events);
+            self.phases.record(
+                &self.loc,
+                &ROLES,
+                &answers,
+                &self.observer,
+                &mut self.events,
+            );
+            self.loc.tick += 1;
+            self.events[before..]
+                .iter()
+                .map(|e| e.kind.clone())
+                .collect()
+        }
+    }
+
+    #[test]
+    fn phases_come_once_each_and_a_kill_waits_for_a_new_agreement() {
+        let mut b = Bench::new();
+        assert_eq!(b.tick(1, 1.0, 0, false), ["clustered"]);
+        assert_eq!(b.tick(1, 0.01, 0, false), ["formed"]);
+        // Found, inside the hull, and the leaders' centroid (0, 0.5) is inside the base: home.
+        assert_eq!(b.tick(1, 0.01, 0, true), ["detect", "contained", "home"]);
+        assert!(b.tick(1, 0.01, 0, true).is_empty(), "nothing happens twice");
+        // Leader 3 is killed: the survivors still hold the old partition with a small error,
+        // which is no re-formation; a partition agreed after the kill is.
+        b.loc.stopped[3] = true;
+        b.events.push(Event::new(0.4, "kill", Some(3)));
+        assert!(b.tick(1, 0.01, 0, true).is_empty());
+        assert_eq!(b.tick(2, 0.5, 0, true), ["clustered"]);
+        assert_eq!(b.tick(2, 0.01, 0, true), ["reformed"]);
+        // Every live leader knows of one merge: a merge, then a new formation.
+        assert_eq!(b.tick(3, 0.5, 1, true), ["clustered", "merge"]);
+        assert_eq!(b.tick(3, 0.01, 1, true), ["formed"]);
+    }
+}

@@ -108,3 +108,62 @@ fn missing_file_is_reported() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/scenario.toml"));
 }
+
+#[test]
+fn impossible_mission_settings_are_named() {
+    let with = |section: &str| format!("{GOOD}\n{section}\n");
+    rejected(
+        &with("[mission]\ndetection_radius = -1.0"),
+        &["mission.detection_radius"],
+    );
+    rejected(
+        &with("[mission]\nmerge_distance = nan"),
+        &["mission.merge_distance"],
+    );
+    rejected(
+        &with("[mission]\nhome = { position = [0.0, 0.0], radius = 0.0 }"),
+        &["mission.home.radius"],
+    );
+    rejected(
+        &with("[mission]\nsnapshots = [0.5, 9.0]"),
+        &["mission.snapshots"],
+    );
+    rejected(&with("[mission]\nbase = [0.0, 0.0]"), &["base"]);
+    rejected(
+        &GOOD.replace("duration_s = 1.0", "duration_s = 1.0\nstart_jitter = 2.0"),
+        &["run.start_jitter"],
+    );
+    rejected(
+        &GOOD.replace(
+            "position = [0.0, 0.0]",
+            "position = [0.0, 0.0]\ndepart_s = -3.0",
+        ),
+        &["targets[0].depart_s"],
+    );
+}
+
+#[test]
+fn impossible_joins_and_restarts_are_named() {
+    let with = |section: &str| format!("{GOOD}\n{section}\n");
+    rejected(
+        &with("[[joins]]\nt = 5.0\nposition = [1.0, 0.0]"),
+        &["joins[0].t"],
+    );
+    rejected(
+        &with("[[joins]]\nt = 0.5\nposition = [100.0, 0.0]"),
+        &["joins[0].position"],
+    );
+    // A restart needs an earlier kill of the same robot.
+    rejected(&with("[[restarts]]\nrobot = 1\nt = 0.5"), &["restarts[0]"]);
+    rejected(
+        &with("[[faults]]\nrobot = 1\nt = 0.6\n[[restarts]]\nrobot = 1\nt = 0.5"),
+        &["restarts[0]"],
+    );
+    assert!(
+        check(&with(
+            "[[faults]]\nrobot = 1\nt = 0.2\n[[restarts]]\nrobot = 1\nt = 0.5"
+        ))
+        .0,
+        "a restart after its kill is fine"
+    );
+}
