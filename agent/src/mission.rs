@@ -134,8 +134,10 @@ mod tests {
         assert_eq!((g.root(0), g.root(1), g.root(2)), (0, 1, 1));
         // Moving apart again does not split the group; an unheard target merges nothing.
         assert!(!g.observe(&far, 1.0));
-        assert!(!g.observe(&[Some([0.0, 0.0]), None, Some([0.1, 0.0])], 1.0));
-        assert_eq!(g.root(2), 0);
+        assert!(!g.observe(&[Some([9.6, 0.0]), None, None], 1.0));
+        // A member of a group that comes close brings its whole group along.
+        assert!(g.observe(&[Some([0.0, 0.0]), None, Some([0.1, 0.0])], 1.0));
+        assert_eq!((g.root(1), g.root(2)), (0, 0));
         assert_eq!(g.merges(), 2);
         assert_eq!(g.members(0).collect::<Vec<_>>(), vec![0, 1, 2]);
     }
