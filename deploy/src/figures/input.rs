@@ -8,6 +8,9 @@ use std::path::Path;
 use std::str::FromStr;
 
 use anyhow::{Context, Result, anyhow, bail, ensure};
+use broker_free_net::geometry::ObstacleShape;
+use corral_world::config::Arena;
+use corral_world::phases::HomeRegion;
 use serde::Deserialize;
 use serde::de::DeserializeOwned;
 
@@ -165,56 +168,13 @@ pub struct Scene {
     pub robot_radius: f64,
     /// Obstacles.
     #[serde(default)]
-    pub obstacles: Vec<Obstacle>,
+    pub obstacles: Vec<ObstacleShape>,
     /// Times (s) of the snapshot panels; empty for six evenly spaced ones.
     #[serde(default)]
     pub snapshots: Vec<f64>,
     /// The home region, if the scenario has one.
     #[serde(default)]
-    pub home: Option<Home>,
-}
-
-/// An axis-aligned rectangle, the arena.
-#[derive(Clone, Copy, Debug, Deserialize)]
-pub struct Arena {
-    /// The lower-left corner.
-    pub min: [f64; 2],
-    /// The upper-right corner.
-    pub max: [f64; 2],
-}
-
-/// An obstacle of `scene.json`.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(tag = "kind", rename_all = "lowercase")]
-pub enum Obstacle {
-    /// A disc.
-    Circle {
-        /// Its centre.
-        center: [f64; 2],
-        /// Its radius.
-        radius: f64,
-    },
-    /// An axis-aligned box.
-    Box {
-        /// Its centre.
-        center: [f64; 2],
-        /// Half its width and height.
-        half_extents: [f64; 2],
-    },
-    /// A polygon.
-    Polygon {
-        /// Its vertices in order.
-        points: Vec<[f64; 2]>,
-    },
-}
-
-/// The home region: a disc.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
-pub struct Home {
-    /// Its centre.
-    pub position: [f64; 2],
-    /// Its radius.
-    pub radius: f64,
+    pub home: Option<HomeRegion>,
 }
 
 /// Reads `trace.csv` at `path`, streaming.
@@ -247,7 +207,7 @@ pub fn read_summary(path: &Path) -> Result<Summary> {
 /// Reads `scene.json` at `path` and checks its arena.
 pub fn read_scene(path: &Path) -> Result<Scene> {
     let scene: Scene = read_json(path)?;
-    let Arena { min, max } = scene.arena;
+    let Arena { min, max } = scene.arena.clone();
     ensure!(
         min.iter().chain(&max).all(|v| v.is_finite()) && min[0] < max[0] && min[1] < max[1],
         "{}: the arena's min {min:?} must be below its max {max:?}",
@@ -440,7 +400,7 @@ mod tests {
         assert_eq!(scene.obstacles.len(), 3);
         assert_eq!(
             scene.obstacles[1],
-            Obstacle::Box {
+            ObstacleShape::Box {
                 center: [0.0, -1.0],
                 half_extents: [1.0, 0.6]
             }

@@ -4,7 +4,6 @@
 //! is needed.
 
 mod error_plot;
-mod hull;
 mod input;
 mod snapshots;
 

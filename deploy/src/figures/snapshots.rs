@@ -11,8 +11,14 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
-use super::hull::{Point, convex_hull};
-use super::input::{Arena, Obstacle, Role, Scene, Summary, Trace, sample_at, samples_between};
+use broker_free_net::geometry::ObstacleShape;
+use corral_world::config::Arena;
+use corral_world::hull::convex_hull;
+
+use super::input::{Role, Scene, Summary, Trace, sample_at, samples_between};
+
+/// A point in the plane, as plotters takes it.
+type Point = (f64, f64);
 use super::{FONT, role_colour};
 
 /// The figure's size in pixels.
@@ -334,7 +340,13 @@ fn cluster_hulls(panel: &Panel) -> Vec<Vec<Point>> {
     }
     clusters
         .values()
-        .map(|points| convex_hull(points))
+        .map(|points| {
+            let corners: Vec<[f64; 2]> = points.iter().map(|&(x, y)| [x, y]).collect();
+            convex_hull(&corners)
+                .into_iter()
+                .map(|[x, y]| (x, y))
+                .collect()
+        })
         .collect()
 }
 
@@ -354,10 +366,10 @@ fn equal_aspect(arena: &Arena, plot: (u32, u32)) -> (Range<f64>, Range<f64>, f64
 }
 
 /// An obstacle's outline.
-fn obstacle_outline(obstacle: &Obstacle) -> Vec<Point> {
+fn obstacle_outline(obstacle: &ObstacleShape) -> Vec<Point> {
     match obstacle {
-        Obstacle::Circle { center, radius } => circle_outline(*center, *radius),
-        Obstacle::Box {
+        ObstacleShape::Circle { center, radius } => circle_outline(*center, *radius),
+        ObstacleShape::Box {
             center: [cx, cy],
             half_extents: [hx, hy],
         } => vec![
@@ -366,7 +378,11 @@ fn obstacle_outline(obstacle: &Obstacle) -> Vec<Point> {
             (cx + hx, cy + hy),
             (cx - hx, cy + hy),
         ],
-        Obstacle::Polygon { points } => points.iter().map(|&[x, y]| (x, y)).collect(),
+        // Its vertices may come in any order: the obstacle is their convex hull.
+        ObstacleShape::Polygon { points } => convex_hull(points)
+            .into_iter()
+            .map(|[x, y]| (x, y))
+            .collect(),
     }
 }
 
@@ -416,7 +432,7 @@ mod tests {
 
     #[test]
     fn outlines() {
-        let square = obstacle_outline(&Obstacle::Box {
+        let square = obstacle_outline(&ObstacleShape::Box {
             center: [0.0, -1.0],
             half_extents: [1.0, 0.5],
         });
