@@ -8,7 +8,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::FONT;
-use super::input::{ErrorSample, Event, Role, Summary};
+use corral_world::events::Event;
+
+use super::input::{ErrorSample, Role, Summary};
 use super::role_colour;
 
 /// The figure's size in pixels.
@@ -160,11 +162,7 @@ mod tests {
     use super::*;
 
     fn event(kind: &str, robot: Option<u32>) -> Event {
-        Event {
-            t: 1.0,
-            kind: kind.to_string(),
-            robot,
-        }
+        Event::new(1.0, kind, robot)
     }
 
     #[test]

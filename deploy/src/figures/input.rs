@@ -10,6 +10,7 @@ use std::str::FromStr;
 use anyhow::{Context, Result, anyhow, bail, ensure};
 use broker_free_net::geometry::ObstacleShape;
 use corral_world::config::Arena;
+use corral_world::events::Event;
 use corral_world::phases::HomeRegion;
 use serde::Deserialize;
 use serde::de::DeserializeOwned;
@@ -134,17 +135,6 @@ pub struct ErrorSample {
     pub formation: f64,
     /// ‖ς_F(t)‖, the followers' containment error (m); may be NaN.
     pub containment: f64,
-}
-
-/// An event of `summary.json`.
-#[derive(Clone, Debug, Deserialize)]
-pub struct Event {
-    /// Simulated time (s).
-    pub t: f64,
-    /// What happened: `kill`, `formed`, …
-    pub kind: String,
-    /// The robot concerned, if one.
-    pub robot: Option<u32>,
 }
 
 /// What the figures need of `summary.json`.

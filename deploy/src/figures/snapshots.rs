@@ -51,6 +51,9 @@ struct Robot {
 struct Panel {
     t: f64,
     robots: Vec<Robot>,
+    /// Whether the leaders had agreed on a partition by then: before that each reports the
+    /// cluster it chose alone, and no hull is drawn.
+    agreed: bool,
 }
 
 /// Draws `snapshots.png` at `path`.
@@ -62,27 +65,61 @@ pub fn draw(path: &Path, summary: &Summary, scene: &Scene, trace: &Trace) -> Res
         summary.scenario, summary.seed
     );
     let body = root.titled(&title, (FONT, 26))?;
-    let kills = kill_times(summary);
+    let faults = Faults::of(summary);
     let times = snapshot_times(scene, trace);
     let panels = body.split_evenly(grid(times.len()));
     for (i, (area, &t)) in panels.iter().zip(&times).enumerate() {
-        let panel = panel_at(trace, &kills, trace.nearest_tick(t));
+        let panel = panel_at(trace, &faults, trace.nearest_tick(t));
         draw_panel(area, scene, &panel, i == 0)?;
     }
     root.present()?;
     Ok(())
 }
 
-/// The first time each robot was killed.
-fn kill_times(summary: &Summary) -> BTreeMap<u32, f64> {
-    let mut kills = BTreeMap::new();
-    for e in summary.events.iter().filter(|e| e.kind == "kill") {
-        if let Some(robot) = e.robot {
-            let t = kills.entry(robot).or_insert(e.t);
-            *t = t.min(e.t);
+/// What the summary's events say about who was down when, and when the leaders first agreed.
+struct Faults {
+    /// Per robot, its kills (`true`) and restarts (`false`) in time order.
+    changes: BTreeMap<u32, Vec<(f64, bool)>>,
+    first_agreed: Option<f64>,
+}
+
+impl Faults {
+    fn of(summary: &Summary) -> Faults {
+        let mut changes: BTreeMap<u32, Vec<(f64, bool)>> = BTreeMap::new();
+        for e in &summary.events {
+            let down = match e.kind.as_str() {
+                "kill" => true,
+                "restart" => false,
+                _ => continue,
+            };
+            if let Some(robot) = e.robot {
+                changes.entry(robot).or_default().push((e.t, down));
+            }
+        }
+        changes
+            .values_mut()
+            .for_each(|c| c.sort_by(|a, b| a.0.total_cmp(&b.0)));
+        let first_agreed = summary
+            .events
+            .iter()
+            .filter(|e| e.kind == "clustered")
+            .map(|e| e.t)
+            .reduce(f64::min);
+        Faults {
+            changes,
+            first_agreed,
         }
     }
-    kills
+
+    /// Whether `robot` was killed and not restarted at `t`.
+    fn down(&self, robot: u32, t: f64) -> bool {
+        self.changes.get(&robot).is_some_and(|c| {
+            c.iter()
+                .take_while(|&&(at, _)| at <= t)
+                .last()
+                .is_some_and(|&(_, down)| down)
+        })
+    }
 }
 
 /// The panels' times: the scene's, or evenly spaced over the trace.
@@ -105,13 +142,13 @@ fn grid(n: usize) -> (usize, usize) {
 }
 
 /// The robots at the traced tick `t`: those traced then, and the killed ones where last seen.
-fn panel_at(trace: &Trace, kills: &BTreeMap<u32, f64>, t: f64) -> Panel {
+fn panel_at(trace: &Trace, faults: &Faults, t: f64) -> Panel {
     let robots = trace
         .robots
         .iter()
         .filter_map(|(id, samples)| {
             let now = sample_at(samples, t)?;
-            let killed = kills.get(id).is_some_and(|&k| k <= t);
+            let killed = faults.down(*id, t);
             (now.t == t || killed).then(|| Robot {
                 pos: now.pos,
                 role: now.role,
@@ -124,7 +161,11 @@ fn panel_at(trace: &Trace, kills: &BTreeMap<u32, f64>, t: f64) -> Panel {
             })
         })
         .collect();
-    Panel { t, robots }
+    Panel {
+        t,
+        robots,
+        agreed: faults.first_agreed.is_some_and(|a| a <= t),
+    }
 }
 
 /// Draws one panel into `area`, with the legend if `legend`.
@@ -332,6 +373,9 @@ fn diamond(r: i32) -> Vec<(i32, i32)> {
 
 /// The convex hull of each cluster's live leaders.
 fn cluster_hulls(panel: &Panel) -> Vec<Vec<Point>> {
+    if !panel.agreed {
+        return Vec::new();
+    }
     let mut clusters: BTreeMap<u32, Vec<Point>> = BTreeMap::new();
     for r in &panel.robots {
         if let (Role::Leader, false, Some(c)) = (r.role, r.killed, r.cluster) {
@@ -406,7 +450,28 @@ fn closed(mut outline: Vec<Point>) -> Vec<Point> {
 
 #[cfg(test)]
 mod tests {
+    use corral_world::events::Event;
+
     use super::*;
+
+    #[test]
+    fn a_restarted_robot_is_down_only_between_its_kill_and_its_restart() {
+        let summary = Summary {
+            scenario: "s".into(),
+            seed: 1,
+            events: vec![
+                Event::new(0.1, "clustered", None),
+                Event::new(40.0, "kill", Some(2)),
+                Event::new(52.0, "restart", Some(2)),
+            ],
+        };
+        let faults = Faults::of(&summary);
+        assert!(!faults.down(2, 39.9));
+        assert!(faults.down(2, 45.0));
+        assert!(!faults.down(2, 60.0));
+        assert!(!faults.down(3, 45.0));
+        assert_eq!(faults.first_agreed, Some(0.1));
+    }
 
     #[test]
     fn grids_are_wider_than_tall() {
