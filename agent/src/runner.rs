@@ -152,10 +152,12 @@ impl Hearing {
                 transport.subscribe(peer)?;
             }
         }
-        // Opening a subscription costs files and milliseconds, keeping one costs nothing: a
-        // peer is dropped only once it is half a range beyond reach, so robots that hover at
-        // the edge of the range do not churn subscriptions.
-        let far = 1.5 * r.radius + 3.0 * r.margin;
+        // Opening a subscription costs files and milliseconds, keeping one costs about 0.8 µs
+        // a tick (two receive calls): a peer is dropped once it is 15 % of a range beyond
+        // reach, so robots that hover at the edge of the range do not churn subscriptions,
+        // while a packed cluster does not poll peers far outside its sensing range (1.5 ranges
+        // cost 20 % more wall time at N = 100 with the followers packed in one hull).
+        let far = 1.15 * r.radius + 3.0 * r.margin;
         let gone: Vec<RobotId> = self
             .current
             .iter()
