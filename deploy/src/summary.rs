@@ -82,7 +82,8 @@ pub struct MissionSummary {
     pub found: Vec<u32>,
     /// Lost robots inside their cluster's hull at the end.
     pub contained_at_end: Vec<u32>,
-    /// Lost robots whose cluster has no live rescuer at the end: nobody is left to guide them.
+    /// Robots (found ones, if they were lost) outside every hull whose cluster has no live
+    /// rescuer at the end: nobody is left to guide them.
     pub stranded: Vec<u32>,
     /// Target merges all live leaders know of at the end (Remark 5).
     pub merges: u8,
@@ -267,7 +268,7 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
         safety: report.safety,
         net: net_summary(&report.last_seen),
         mission: (plan.scenario.mission != MissionSection::default())
-            .then(|| mission_summary(report, &outcomes, merges)),
+            .then(|| mission_summary(plan, report, &outcomes, merges)),
         events: report.events.clone(),
         runtime: info.processes,
     }
@@ -295,6 +296,7 @@ fn merged_problem(
 }
 
 fn mission_summary(
+    plan: &RunPlan,
     report: &WorldReport,
     outcomes: &[FollowerOutcome],
     merges: u8,
@@ -308,11 +310,20 @@ fn mission_summary(
                 && answers[i].as_ref().is_some_and(|c| c.cluster == k as i32)
         })
     };
-    let found = report
+    let found: Vec<u32> = report
         .events
         .iter()
         .filter(|e| e.kind == "detect")
         .filter_map(|e| e.robot)
+        .collect();
+    // A lost robot nobody found yet is not stranded: it is still lost (it is not in `found`).
+    let lost = plan.scenario.mission.detection_radius.is_some();
+    let sought = |o: &&FollowerOutcome| !lost || found.contains(&o.robot);
+    let stranded = outcomes
+        .iter()
+        .filter(sought)
+        .filter(|o| !o.inside_hull && !o.cluster.is_some_and(live_leader_in))
+        .map(|o| o.robot)
         .collect();
     MissionSummary {
         found,
@@ -321,11 +332,7 @@ fn mission_summary(
             .filter(|o| o.inside_hull)
             .map(|o| o.robot)
             .collect(),
-        stranded: outcomes
-            .iter()
-            .filter(|o| !o.inside_hull && !o.cluster.is_some_and(live_leader_in))
-            .map(|o| o.robot)
-            .collect(),
+        stranded,
         merges,
         home_s: report.events.iter().find(|e| e.kind == "home").map(|e| e.t),
     }

@@ -334,3 +334,23 @@ fn killing_every_rescuer_strands_the_lost_robot_and_the_run_still_ends_cleanly()
     assert!(!kinds.contains(&"home"), "{kinds:?}");
     assert!(leftovers(&run_name(&out)).is_empty());
 }
+
+#[test]
+fn a_lost_robot_nobody_finds_stays_put_and_is_reported_as_not_found() {
+    let dir = Scratch::new("unfound");
+    // The explorer never leaves its start, 2.9 m from the lost robot: beyond the 2 m reach.
+    let text = include_str!("../../deploy/scenarios/rescue5.toml")
+        .replace("depart_s = 18.0", "depart_s = 1000.0");
+    let path = dir.join("unfound.toml");
+    std::fs::write(&path, text).expect("scenario written");
+    let out = dir.join("out");
+    let s = run_scenario(path.to_str().expect("UTF-8"), "1", "memory", &[], &out);
+    assert_eq!(s["mission"]["found"], Value::Array(Vec::new()));
+    assert_eq!(s["mission"]["stranded"], Value::Array(Vec::new()));
+    assert_eq!(s["mission"]["home_s"], Value::Null);
+    // It never moved: its last traced position is its start.
+    let rows = trace_rows(&out);
+    let lost: Vec<&TraceRow> = rows.iter().filter(|r| r.role == "follower").collect();
+    let (first, last) = (lost.first().expect("rows"), lost.last().expect("rows"));
+    assert_eq!(first.position, last.position);
+}
