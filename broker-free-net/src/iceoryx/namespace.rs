@@ -33,6 +33,9 @@ const ROOT_DIR: &str = "/dev/shm/iceoryx2/";
 /// The longest accepted run name.
 pub const MAX_RUN_NAME_LEN: usize = 24;
 
+/// Connections to departed publishers a subscriber keeps until it has returned their samples.
+const EXPIRED_CONNECTIONS: usize = 2;
+
 /// One run's iceoryx2 instance: the config every node of the run uses, and the clean-up of the
 /// run's files.
 #[derive(Debug, Clone)]
@@ -75,6 +78,14 @@ impl RunNamespace {
         config.global.node.cleanup_dead_nodes_on_creation = false;
         config.global.node.cleanup_dead_nodes_on_destruction = false;
         config.global.service.cleanup_dead_nodes_on_open = false;
+        // Every subscriber keeps room for this many connections to publishers that went away
+        // while it still held their samples; the default of 128 makes each subscription cost
+        // 472 KiB of memory that is zeroed when it is made, and every receive walks the slots.
+        // Our subscribers borrow at most EXPIRED_CONNECTIONS samples at once (the localization
+        // two, a peer or the controls one), and a robot's publisher is only ever replaced by
+        // one restart at a time.
+        config.defaults.publish_subscribe.subscriber_expired_connection_buffer =
+            EXPIRED_CONNECTIONS;
         Ok(RunNamespace {
             run: run.to_string(),
             prefix,
