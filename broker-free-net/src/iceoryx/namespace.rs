@@ -84,8 +84,10 @@ impl RunNamespace {
         // Our subscribers borrow at most EXPIRED_CONNECTIONS samples at once (the localization
         // two, a peer or the controls one), and a robot's publisher is only ever replaced by
         // one restart at a time.
-        config.defaults.publish_subscribe.subscriber_expired_connection_buffer =
-            EXPIRED_CONNECTIONS;
+        config
+            .defaults
+            .publish_subscribe
+            .subscriber_expired_connection_buffer = EXPIRED_CONNECTIONS;
         Ok(RunNamespace {
             run: run.to_string(),
             prefix,
