@@ -44,8 +44,9 @@ const RADIUS: f64 = 1.3;
 
 /// How far a survivor may sit from its vertex of the regular polygon at the end: at rest the only
 /// perturbations are the robust term's chattering (μ·dt = 5 mm per tick) and the bodies held
-/// inside the hull, which stay beyond d_c; 5 cm is ten times the largest deviation measured
-/// (4 mm over 20 seeds), and well below the 0.2 m formation tolerance of the scenarios.
+/// inside the hull, which stay beyond d_c; 5 cm is over eight times the largest deviation
+/// measured (5.9 mm over the 40 seeded runs of rescue and rescue5), and well below the 0.2 m
+/// formation tolerance of the scenarios.
 const VERTEX_TOLERANCE: f64 = 0.05;
 
 /// Asserts that `want` occurs in `events` in this order (other events may come in between).
