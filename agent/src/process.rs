@@ -8,6 +8,7 @@
 use std::time::Duration;
 
 use broker_free_net::iceoryx::clock::{AgentPorts, TickWait};
+use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::peer::{PeerLinks, PeerSizing};
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::{Localization, SpatialGrid};
@@ -44,7 +45,7 @@ pub fn peer_sizing(team: &Team) -> PeerSizing {
 /// Runs robot `config.id` in run `run` until the world stops the run.
 pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
     let ns = RunNamespace::new(run)?;
-    let node = ns.node(&format!("agent-{}", config.id))?;
+    let node = ns.node(&agent_node_name(config.id))?;
     let me = config.id;
     let robots = config.team.robots();
     let cell = config.section.avoidance.d_c;

@@ -145,7 +145,7 @@ impl Phases {
         };
         for e in fresh.iter().filter(of_leader) {
             let kind = match e.kind.as_str() {
-                "kill" => "reformed",
+                "kill" | "crashed" => "reformed",
                 "join" | "restart" => "formed",
                 _ => continue,
             };

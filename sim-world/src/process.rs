@@ -11,6 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use broker_free_net::iceoryx::clock::{TickHeader, WorldPorts};
+use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::Localization;
 use broker_free_net::message::ControlMsg;
@@ -57,6 +58,10 @@ struct RemoteRobots {
     late_before: Vec<bool>,
     late_events: Vec<Event>,
     dt: f64,
+    /// To ask whether a late robot's process is still there.
+    ns: RunNamespace,
+    /// Robots found late whose process has ended on its own (not a scenario's fault).
+    crashed: Vec<usize>,
 }
 
 impl Robots for RemoteRobots {
@@ -82,6 +87,16 @@ impl Robots for RemoteRobots {
                     Instant::now() + self.deadline,
                     answers,
                 )?;
+                if !collected.late.is_empty() {
+                    // A robot whose process ended on its own answers no tick again: it
+                    // becomes a stopped body instead of costing the deadline every tick.
+                    let alive = self.ns.alive_node_names();
+                    for &id in &collected.late {
+                        if !alive.contains(&agent_node_name(id)) {
+                            self.crashed.push(id as usize);
+                        }
+                    }
+                }
                 for id in collected.late {
                     let id = id as usize;
                     if !self.late_before[id] {
@@ -211,6 +226,8 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         late_before: vec![false; robots],
         late_events: Vec::new(),
         dt: plan.world.dt,
+        ns: ns.clone(),
+        crashed: Vec::new(),
     };
     let mut stdin = std::io::stdin().lock();
     let started = Instant::now();
@@ -242,6 +259,9 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
             crate::simulation::StepError::Trace(e) => WorldProcessError::Io(e),
             crate::simulation::StepError::Record(e) => WorldProcessError::Config(e.to_string()),
         })?;
+        for id in remote.crashed.drain(..) {
+            sim.stop(id, "crashed");
+        }
         if tick.is_multiple_of(plan.progress_every.max(1)) {
             let mut out = std::io::stdout().lock();
             writeln!(out, "tick {tick}")?;

@@ -39,6 +39,12 @@ pub fn binary(name: &str) -> PathBuf {
     target_dir().join(profile()).join(name)
 }
 
+/// The program `name` in the directory of the running executable (the test binaries' helpers
+/// find `rogue-hang` this way).
+pub fn next_to_this_program(name: &str) -> Option<PathBuf> {
+    Some(std::env::current_exe().ok()?.parent()?.join(name))
+}
+
 /// Runs `corral` with `args` and returns its output.
 pub fn corral(args: &[&str]) -> Output {
     Command::new(binary("corral"))

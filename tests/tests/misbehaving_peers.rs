@@ -257,3 +257,37 @@ fn an_agent_ignoring_sigterm_is_killed_at_shutdown() {
     assert_eq!(s["processes"]["killed"], 1);
     assert_nothing_left(&dir.join("out"));
 }
+
+#[test]
+fn an_agent_whose_process_dies_on_its_own_becomes_a_stopped_body_and_is_clustered_out() {
+    let dir = Scratch::new("crash");
+    let scenario = short_formation(&dir, 4.0);
+    let out = dir.join("out");
+    // Leader 3 connects and ends at its first tick. With a 2 s deadline, a world that kept
+    // waiting for it would need 400 ticks × 2 s; one that notices the process is gone waits
+    // once and then runs at full speed (the bound leaves a wide margin for a loaded machine).
+    let program = format!("3={}", binary("rogue-quit").display());
+    let started = Instant::now();
+    let s = run(
+        &scenario,
+        &out,
+        &["--agent-program", &program, "--deadline-ms", "2000"],
+    );
+    let wall = started.elapsed();
+    assert!(wall < Duration::from_secs(60), "the run took {wall:?}");
+    assert_eq!(count(&s, &["ticks"]), 400, "the run ended early");
+    let events = s["events"].as_array().unwrap();
+    let crashed: Vec<&Value> = events.iter().filter(|e| e["kind"] == "crashed").collect();
+    assert_eq!(crashed.len(), 1, "{events:?}");
+    assert_eq!(crashed[0]["robot"], 3);
+    // Noticed at tick 0, when it missed its deadline: a stopped body from tick 1 on.
+    assert_eq!(crashed[0]["t"], 0.01);
+    // Nobody tells the survivors: they find out by gossip within the 1 s heartbeat timeout and
+    // re-cluster without it.
+    let members = s["grape"]["clusters"]["0"].as_array().unwrap();
+    assert_eq!(members.len(), 5, "{}", s["grape"]);
+    assert!(!members.contains(&Value::from(3)));
+    assert_eq!(s["processes"]["spawned"], 10);
+    assert_eq!(s["processes"]["exited_clean"], 9);
+    assert_nothing_left(&out);
+}

@@ -16,6 +16,7 @@ use std::io;
 use std::path::{Path, PathBuf};
 
 use iceoryx2::config::Config;
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::Path as IceoryxPath;
 use iceoryx2::prelude::{
     CallbackProgression, FileName, Node, NodeBuilder, NodeName, NodeState, SemanticString,
@@ -32,6 +33,12 @@ const ROOT_DIR: &str = "/dev/shm/iceoryx2/";
 
 /// The longest accepted run name.
 pub const MAX_RUN_NAME_LEN: usize = 24;
+
+/// The iceoryx2 node name of robot `id`'s agent process: how the world tells whether a robot's
+/// process is still there.
+pub fn agent_node_name(id: u32) -> String {
+    format!("agent-{id}")
+}
 
 /// Connections to departed publishers a subscriber keeps until it has returned their samples.
 const EXPIRED_CONNECTIONS: usize = 2;
@@ -166,6 +173,23 @@ impl RunNamespace {
             CallbackProgression::Continue
         });
         alive
+    }
+
+    /// The names of this run's nodes that are alive (their processes still hold their monitor
+    /// lock). A process that ended, cleanly or not, has none.
+    pub fn alive_node_names(&self) -> Vec<String> {
+        let mut names = Vec::new();
+        // A failed listing names nobody: a caller then takes every node for gone, which a
+        // caller that only asks about robots that already missed a deadline can afford.
+        let _ = Node::<ipc::Service>::list(&self.config, |state| {
+            if let NodeState::Alive(view) = &state
+                && let Some(details) = view.details()
+            {
+                names.push(details.name().as_str().to_string());
+            }
+            CallbackProgression::Continue
+        });
+        names
     }
 
     /// The runs that left files in `/dev/shm`, found by their prefix, whatever their state.

@@ -6,10 +6,7 @@ use std::os::unix::process::CommandExt;
 use std::process::{Command, ExitCode};
 
 fn main() -> ExitCode {
-    let Some(hang) = std::env::current_exe()
-        .ok()
-        .and_then(|exe| Some(exe.parent()?.join("rogue-hang")))
-    else {
+    let Some(hang) = corral_tests::next_to_this_program("rogue-hang") else {
         eprintln!("rogue-stubborn: cannot locate rogue-hang");
         return ExitCode::FAILURE;
     };
