@@ -160,21 +160,33 @@ fn malformed_packets_are_rejected_and_change_nothing() {
     assert_nothing_left(&flooded_out);
 }
 
-/// Runs 2 s of `formation` (200 ticks) with robot [`FOLLOWER`] replaced by `program` and a 20 ms
-/// deadline. Returns the summary, the wall time of the whole `corral` command and the trace.
-fn run_with_hanging_follower(dir: &Scratch, program: &str) -> (Value, Duration, String) {
-    let scenario = short_formation(dir, 2.0);
+/// Runs `duration_s` of `formation` with `robot` replaced by `program` and a tick deadline of
+/// `deadline_ms`. Returns the summary, the wall time of the whole `corral` command and the trace.
+fn run_with_rogue(
+    dir: &Scratch,
+    robot: u32,
+    program: &str,
+    duration_s: f64,
+    deadline_ms: &str,
+) -> (Value, Duration, String) {
+    let scenario = short_formation(dir, duration_s);
     let out = dir.join("out");
-    let program = format!("{FOLLOWER}={}", binary(program).display());
+    let program = format!("{robot}={}", binary(program).display());
     let started = Instant::now();
     let s = run(
         &scenario,
         &out,
-        &["--agent-program", &program, "--deadline-ms", "20"],
+        &["--agent-program", &program, "--deadline-ms", deadline_ms],
     );
     let wall = started.elapsed();
     let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
     (s, wall, trace)
+}
+
+/// Runs 2 s of `formation` (200 ticks) with robot [`FOLLOWER`] replaced by `program` and a 20 ms
+/// deadline.
+fn run_with_hanging_follower(dir: &Scratch, program: &str) -> (Value, Duration, String) {
+    run_with_rogue(dir, FOLLOWER, program, 2.0, "20")
 }
 
 /// Asserts that the run went its full length, that [`FOLLOWER`] was reported late and never
@@ -261,19 +273,11 @@ fn an_agent_ignoring_sigterm_is_killed_at_shutdown() {
 #[test]
 fn an_agent_whose_process_dies_on_its_own_becomes_a_stopped_body_and_is_clustered_out() {
     let dir = Scratch::new("crash");
-    let scenario = short_formation(&dir, 4.0);
     let out = dir.join("out");
     // Leader 3 connects and ends at its first tick. With a 2 s deadline, a world that kept
     // waiting for it would need 400 ticks × 2 s; one that notices the process is gone waits
     // once and then runs at full speed (the bound leaves a wide margin for a loaded machine).
-    let program = format!("3={}", binary("rogue-quit").display());
-    let started = Instant::now();
-    let s = run(
-        &scenario,
-        &out,
-        &["--agent-program", &program, "--deadline-ms", "2000"],
-    );
-    let wall = started.elapsed();
+    let (s, wall, _) = run_with_rogue(&dir, 3, "rogue-quit", 4.0, "2000");
     assert!(wall < Duration::from_secs(60), "the run took {wall:?}");
     assert_eq!(count(&s, &["ticks"]), 400, "the run ended early");
     let events = s["events"].as_array().unwrap();
