@@ -173,17 +173,12 @@ impl Agent {
                     .ok_or(AgentError::UnknownId(config.id))?;
                 let grape = GrapeState::new(slot, team.leaders);
                 let wire = Arc::from(grape.partition().as_slice());
-                let weights = LeaderWeights {
-                    reward: config.weights.w_r,
-                    distance: config.weights.w_d,
-                };
+                let weights = LeaderWeights::from(config.weights);
                 let problem = ClusteringProblem {
                     leaders: vec![[0.0; 2]; team.leaders],
                     targets: team.targets.iter().map(|t| t.position).collect(),
                     importance: team.targets.iter().map(|t| t.importance).collect(),
-                    utility: UtilityModel::Eq3 {
-                        weights: vec![weights; team.leaders],
-                    },
+                    utility: UtilityModel::eq3_uniform(team.leaders, weights),
                 };
                 RoleState::Leader(Box::new(LeaderState {
                     slot,

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::avoidance::AvoidanceParams;
 use crate::formation::FormationShape;
 use crate::gains::Gains;
+use crate::grape::LeaderWeights;
 use crate::mission::MissionRules;
 use crate::target_motion::TargetBehaviour;
 
@@ -28,6 +29,15 @@ pub struct GrapeWeights {
 
 fn one() -> f64 {
     1.0
+}
+
+impl From<GrapeWeights> for LeaderWeights {
+    fn from(w: GrapeWeights) -> LeaderWeights {
+        LeaderWeights {
+            reward: w.w_r,
+            distance: w.w_d,
+        }
+    }
 }
 
 impl Default for GrapeWeights {

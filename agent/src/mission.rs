@@ -20,7 +20,6 @@ pub struct MissionRules {
 #[derive(Clone, Debug, PartialEq)]
 pub struct TargetGroups {
     roots: Vec<usize>,
-    merges: usize,
 }
 
 impl TargetGroups {
@@ -28,7 +27,6 @@ impl TargetGroups {
     pub fn new(n_targets: usize) -> TargetGroups {
         TargetGroups {
             roots: (0..n_targets).collect(),
-            merges: 0,
         }
     }
 
@@ -39,7 +37,10 @@ impl TargetGroups {
 
     /// How many merges have happened: the number of targets minus the number of groups.
     pub fn merges(&self) -> usize {
-        self.merges
+        let groups = (0..self.roots.len())
+            .filter(|&k| self.roots[k] == k)
+            .count();
+        self.roots.len() - groups
     }
 
     /// The targets of the group rooted at `root`, in index order.
@@ -50,7 +51,7 @@ impl TargetGroups {
     /// Merges every two groups that have targets closer than `distance`, by the positions
     /// known (`None`: not heard). Returns whether any merge happened.
     pub fn observe(&mut self, positions: &[Option<[f64; 2]>], distance: f64) -> bool {
-        let before = self.merges;
+        let before = self.merges();
         let n = self.roots.len().min(positions.len());
         for a in 0..n {
             for b in a + 1..n {
@@ -63,7 +64,7 @@ impl TargetGroups {
                 }
             }
         }
-        self.merges > before
+        self.merges() > before
     }
 
     fn join(&mut self, a: usize, b: usize) {
@@ -73,7 +74,6 @@ impl TargetGroups {
                 *r = keep;
             }
         }
-        self.merges += 1;
     }
 
     /// The centroid of the known positions of the targets of the group rooted at `root`, or

@@ -266,15 +266,7 @@ fn equal_distances_give_cluster_sizes_proportional_to_importance() {
             leaders: vec![[0.0, 0.0]; n],
             targets,
             importance: ratios.iter().map(|r| 30.0 * r).collect(),
-            utility: UtilityModel::Eq3 {
-                weights: vec![
-                    LeaderWeights {
-                        reward: 1.0,
-                        distance: 1.0
-                    };
-                    n
-                ],
-            },
+            utility: UtilityModel::eq3_uniform(n, LeaderWeights::UNIT),
         };
         for (graph, seed) in [(complete_graph(n), 5), (line_graph(n), 6)] {
             let outcome = run_synchronous(&problem, &graph, seed, MAX_ROUNDS).expect("valid");

@@ -446,15 +446,7 @@ fn grape_instance(n: usize, m: usize, seed: u64) -> ClusteringProblem {
         leaders: (0..n).map(|i| point(0, i, 300.0 * scale)).collect(),
         targets: (0..m).map(|k| point(1, k, 500.0 * scale)).collect(),
         importance: (0..m).map(|k| mean * (1.0 + draw(2, k, 0))).collect(),
-        utility: UtilityModel::Eq3 {
-            weights: vec![
-                LeaderWeights {
-                    reward: 1.0,
-                    distance: 1.0,
-                };
-                n
-            ],
-        },
+        utility: UtilityModel::eq3_uniform(n, LeaderWeights::UNIT),
     }
 }
 

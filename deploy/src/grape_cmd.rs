@@ -37,15 +37,7 @@ impl UtilityChoice {
     /// The utility model for `n_leaders` leaders.
     fn model(self, n_leaders: usize) -> UtilityModel {
         match self {
-            UtilityChoice::Eq3 => UtilityModel::Eq3 {
-                weights: vec![
-                    LeaderWeights {
-                        reward: 1.0,
-                        distance: 1.0,
-                    };
-                    n_leaders
-                ],
-            },
+            UtilityChoice::Eq3 => UtilityModel::eq3_uniform(n_leaders, LeaderWeights::UNIT),
             UtilityChoice::GrapeLog => UtilityModel::GrapeLog,
         }
     }

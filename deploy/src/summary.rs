@@ -178,13 +178,7 @@ pub fn clustering_problem(plan: &RunPlan, leaders: &[usize]) -> ClusteringProble
         utility: UtilityModel::Eq3 {
             weights: leaders
                 .iter()
-                .map(|&id| {
-                    let w = plan.agents[id].weights;
-                    LeaderWeights {
-                        reward: w.w_r,
-                        distance: w.w_d,
-                    }
-                })
+                .map(|&id| LeaderWeights::from(plan.agents[id].weights))
                 .collect(),
         },
     }

@@ -16,7 +16,12 @@ pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
 /// Whether `p` lies in the convex hull of `points`, allowing `margin` metres outside it
 /// (a hull of one or two points is a point or segment: within `margin` of it counts).
 pub fn inside_hull(points: &[[f64; 2]], p: [f64; 2], margin: f64) -> bool {
-    let hull = convex_hull(points);
+    inside_convex_hull(&convex_hull(points), p, margin)
+}
+
+/// [`inside_hull`] for a hull already built by [`convex_hull`], so that many points can be
+/// tested against one cluster's hull without building it again.
+pub fn inside_convex_hull(hull: &[[f64; 2]], p: [f64; 2], margin: f64) -> bool {
     if hull.len() >= 3 {
         let q = Vector2::new(p[0], p[1]);
         let poly: Vec<Vector2> = hull.iter().map(|v| Vector2::new(v[0], v[1])).collect();
@@ -24,7 +29,7 @@ pub fn inside_hull(points: &[[f64; 2]], p: [f64; 2], margin: f64) -> bool {
             return true;
         }
     }
-    distance_to_boundary(&hull, p) <= margin
+    distance_to_boundary(hull, p) <= margin
 }
 
 fn distance_to_boundary(hull: &[[f64; 2]], p: [f64; 2]) -> f64 {

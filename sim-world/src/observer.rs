@@ -4,7 +4,7 @@
 //! ‖ξ_L(t)‖ (eq. 15 over all leaders), ‖ς_F(t)‖ (eq. 23 over the active followers), whether the
 //! leaders agree on one partition, and safety (closest pair, collisions, obstacle penetrations).
 
-use std::collections::HashSet;
+use std::collections::{BTreeMap, HashSet};
 
 use broker_free_net::geometry::Obstacle;
 use broker_free_net::localization::{Localization, SpatialGrid};
@@ -12,7 +12,7 @@ use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role, StateMsg};
 use serde::{Deserialize, Serialize};
 
 use crate::events::Event;
-use crate::hull::inside_hull;
+use crate::hull::{convex_hull, inside_convex_hull};
 
 /// One sample of the error norms.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -151,12 +151,11 @@ impl Observer {
         self.grid.rebuild(pos, self.search_radius);
         let diameter = 2.0 * self.robot_radius;
         let mut now_touching = HashSet::new();
-        // A body that has not joined yet is nowhere (NaN): it takes no part.
-        let solid: Vec<bool> = (0..pos.len())
-            .map(|i| self.solid[i] && pos[i].iter().all(|v| v.is_finite()))
-            .collect();
-        let solid = &solid;
-        for (i, p) in pos.iter().enumerate().filter(|(i, _)| solid[*i]) {
+        // A body that has not joined yet is nowhere (NaN): it takes no part (the grid leaves
+        // non-finite positions out of every query already).
+        let solid = &self.solid;
+        let present = |(i, p): &(usize, &[f64; 2])| solid[*i] && p.iter().all(|v| v.is_finite());
+        for (i, p) in pos.iter().enumerate().filter(present) {
             let i = i as u32;
             self.grid.for_each_within(pos, *p, self.search_radius, |j| {
                 if j <= i || !solid[j as usize] {
@@ -173,7 +172,7 @@ impl Observer {
         self.collisions += now_touching.difference(&self.contacts).count() as u64;
         self.contacts = now_touching;
         let mut now_inside = HashSet::new();
-        for (i, p) in pos.iter().enumerate().filter(|(i, _)| solid[*i]) {
+        for (i, p) in pos.iter().enumerate().filter(present) {
             for (k, o) in self.obstacles.iter().enumerate() {
                 if o.signed_distance(*p) < self.robot_radius {
                     now_inside.insert((i as u32, k as u32));
@@ -250,17 +249,24 @@ pub fn follower_outcomes(
             .filter(|&c| c != NO_CLUSTER)
             .map(|c| c as u32)
     };
+    // Each cluster's hull is built once, however many followers it holds.
+    let mut members: BTreeMap<u32, Vec<[f64; 2]>> = BTreeMap::new();
+    for j in (0..roles.len()).filter(|&j| roles[j] == Role::Leader && !loc.stopped[j]) {
+        if let Some(k) = cluster_of(j) {
+            members.entry(k).or_default().push(loc.positions[j]);
+        }
+    }
+    let hulls: BTreeMap<u32, Vec<[f64; 2]>> = members
+        .into_iter()
+        .map(|(k, points)| (k, convex_hull(&points)))
+        .collect();
     (0..roles.len())
         .filter(|&i| roles[i] == Role::Follower)
         .map(|i| {
             let cluster = cluster_of(i);
-            let leaders: Vec<[f64; 2]> = (0..roles.len())
-                .filter(|&j| roles[j] == Role::Leader && !loc.stopped[j])
-                .filter(|&j| cluster.is_some() && cluster_of(j) == cluster)
-                .map(|j| loc.positions[j])
-                .collect();
-            let inside_hull =
-                !leaders.is_empty() && inside_hull(&leaders, loc.positions[i], margin);
+            let inside_hull = cluster
+                .and_then(|k| hulls.get(&k))
+                .is_some_and(|hull| inside_convex_hull(hull, loc.positions[i], margin));
             FollowerOutcome {
                 robot: i as u32,
                 cluster,

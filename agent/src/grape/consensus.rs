@@ -173,15 +173,7 @@ mod tests {
             leaders: vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]],
             targets: vec![[0.0, 1.0], [2.0, 1.0]],
             importance: vec![10.0, 10.0],
-            utility: UtilityModel::Eq3 {
-                weights: vec![
-                    LeaderWeights {
-                        reward: 1.0,
-                        distance: 1.0
-                    };
-                    3
-                ],
-            },
+            utility: UtilityModel::eq3_uniform(3, LeaderWeights::UNIT),
         }
     }
 

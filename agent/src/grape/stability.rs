@@ -124,15 +124,7 @@ mod tests {
             leaders: vec![[0.0, 0.0], [10.0, 0.0]],
             targets: vec![[0.0, 1.0], [10.0, 1.0]],
             importance: vec![10.0, 10.0],
-            utility: UtilityModel::Eq3 {
-                weights: vec![
-                    LeaderWeights {
-                        reward: 1.0,
-                        distance: 1.0
-                    };
-                    2
-                ],
-            },
+            utility: UtilityModel::eq3_uniform(2, LeaderWeights::UNIT),
         }
     }
 
@@ -161,15 +153,7 @@ mod tests {
         assert_eq!(j, 18.0);
         let big = ClusteringProblem {
             leaders: vec![[0.0, 0.0]; 40],
-            utility: UtilityModel::Eq3 {
-                weights: vec![
-                    LeaderWeights {
-                        reward: 1.0,
-                        distance: 1.0
-                    };
-                    40
-                ],
-            },
+            utility: UtilityModel::eq3_uniform(40, LeaderWeights::UNIT),
             ..problem
         };
         assert!(matches!(

@@ -176,15 +176,7 @@ mod tests {
             leaders: (0..n).map(|i| [i as f64, 0.0]).collect(),
             targets: vec![[0.0, 5.0], [n as f64, 5.0]],
             importance: vec![30.0, 60.0],
-            utility: UtilityModel::Eq3 {
-                weights: vec![
-                    LeaderWeights {
-                        reward: 1.0,
-                        distance: 1.0
-                    };
-                    n
-                ],
-            },
+            utility: UtilityModel::eq3_uniform(n, LeaderWeights::UNIT),
         }
     }
 

@@ -13,6 +13,14 @@ pub struct LeaderWeights {
     pub distance: f64,
 }
 
+impl LeaderWeights {
+    /// w_r = w_d = 1: every term of eq. (3) counted once.
+    pub const UNIT: LeaderWeights = LeaderWeights {
+        reward: 1.0,
+        distance: 1.0,
+    };
+}
+
 /// The utility Ω_ik that leader i gets from the cluster of target k.
 #[derive(Clone, Debug, PartialEq)]
 pub enum UtilityModel {
@@ -29,6 +37,13 @@ pub enum UtilityModel {
 }
 
 impl UtilityModel {
+    /// Eq. (3) with the same `weights` for each of `n_leaders` leaders.
+    pub fn eq3_uniform(n_leaders: usize, weights: LeaderWeights) -> UtilityModel {
+        UtilityModel::Eq3 {
+            weights: vec![weights; n_leaders],
+        }
+    }
+
     /// The utility of belonging to no cluster: `Some(0.0)` for the demo's void task, `None` for
     /// eq. (3), where staying out is not an option.
     pub fn void_utility(&self) -> Option<f64> {
