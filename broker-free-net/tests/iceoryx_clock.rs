@@ -6,8 +6,8 @@ mod iceoryx_common;
 
 use std::time::{Duration, Instant};
 
-use broker_free_net::iceoryx::RunNamespace;
 use broker_free_net::iceoryx::clock::{AgentPorts, TickHeader, TickWait, WorldPorts};
+use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::Localization;
 use broker_free_net::message::{ControlMsg, RobotId, Role};
 use iceoryx_common::TestRun;
@@ -84,7 +84,7 @@ fn lockstep_ticks_reach_every_agent_and_back() {
             })
             .collect();
         world
-            .wait_for_agents(AGENTS, Duration::from_secs(10))
+            .wait_for_agents(AGENTS, Duration::from_secs(10), || false)
             .unwrap();
         let startup = start.elapsed();
         assert_eq!(world.connected_agents(), vec![0, 1, 2]);
@@ -154,13 +154,47 @@ fn a_world_without_agents_times_out() {
         let mut world = WorldPorts::new(&node, ns, 2).unwrap();
         let agent_node = ns.node("agent-1").unwrap();
         let _one = AgentPorts::new(&agent_node, ns, 1, 2).unwrap();
-        assert!(world.wait_for_agents(1, Duration::ZERO).is_ok());
+        assert!(world.wait_for_agents(1, Duration::ZERO, || false).is_ok());
         let before = Instant::now();
-        let err = world.wait_for_agents(2, SHORT_DEADLINE).unwrap_err();
+        let err = world
+            .wait_for_agents(2, SHORT_DEADLINE, || false)
+            .unwrap_err();
         assert!(before.elapsed() >= SHORT_DEADLINE);
         assert!(err.to_string().contains("connected: [1]"), "{err}");
         // A localization that does not cover the run is refused, not sent.
         assert!(world.publish_tick(&localization(0), 0).is_err());
+    }
+    run.finish();
+}
+
+#[test]
+fn a_world_waiting_for_agents_gives_up_when_told_to() {
+    // The world's SIGTERM may arrive between two waits, where it interrupts nothing: the wait
+    // must still end soon after, not at its 30 s connect timeout.
+    let run = TestRun::new("giveup");
+    let ns = &run.ns;
+    {
+        let node = ns.node("world").unwrap();
+        let mut world = WorldPorts::new(&node, ns, 2).unwrap();
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let before = Instant::now();
+        let err = std::thread::scope(|s| {
+            s.spawn(|| {
+                std::thread::sleep(Duration::from_millis(100));
+                stop.store(true, std::sync::atomic::Ordering::SeqCst);
+            });
+            world
+                .wait_for_agents(2, Duration::from_secs(30), || {
+                    stop.load(std::sync::atomic::Ordering::SeqCst)
+                })
+                .unwrap_err()
+        });
+        assert!(matches!(err, IceoryxError::Interrupted { .. }), "{err}");
+        assert!(
+            before.elapsed() < Duration::from_secs(5),
+            "{:?}",
+            before.elapsed()
+        );
     }
     run.finish();
 }

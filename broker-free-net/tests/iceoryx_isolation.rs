@@ -58,7 +58,7 @@ fn runs_do_not_see_each_other() {
         let _agent_b = AgentPorts::new(&nodes_b[1], &b.ns, 0, 1).unwrap();
         assert!(
             world_a
-                .wait_for_agents(1, Duration::from_millis(20))
+                .wait_for_agents(1, Duration::from_millis(20), || false)
                 .is_err()
         );
         assert!(world_a.connected_agents().is_empty());

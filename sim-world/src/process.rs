@@ -126,13 +126,29 @@ impl Robots for RemoteRobots {
     }
 }
 
+/// The launcher's next line; its end (the launcher is gone) is an `UnexpectedEof` error.
+fn launcher_reply(input: &mut impl BufRead) -> std::io::Result<String> {
+    let mut line = String::new();
+    if input.read_line(&mut line)? == 0 {
+        return Err(std::io::ErrorKind::UnexpectedEof.into());
+    }
+    Ok(line)
+}
+
+/// Whether `outcome` says the launcher is gone: SIGTERM (its death signal) or its pipe closed,
+/// which the world can see a moment before the signal arrives.
+fn launcher_gone(outcome: &Result<(), WorldProcessError>) -> bool {
+    TERMINATE.load(Ordering::SeqCst)
+        || matches!(outcome, Err(WorldProcessError::Io(e))
+            if matches!(e.kind(), std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::UnexpectedEof))
+}
+
 /// Asks the launcher to kill `robot` and waits for its confirmation.
 fn carry_out_kill(robot: u32, input: &mut impl BufRead) -> Result<(), WorldProcessError> {
     let mut out = std::io::stdout().lock();
     writeln!(out, "kill {robot}")?;
     out.flush()?;
-    let mut line = String::new();
-    input.read_line(&mut line)?;
+    let line = launcher_reply(input)?;
     if line.trim() == format!("killed {robot}") {
         Ok(())
     } else {
@@ -146,8 +162,7 @@ fn carry_out_start(robot: u32, input: &mut impl BufRead) -> Result<bool, WorldPr
     let mut out = std::io::stdout().lock();
     writeln!(out, "start {robot}")?;
     out.flush()?;
-    let mut line = String::new();
-    input.read_line(&mut line)?;
+    let line = launcher_reply(input)?;
     match line.trim() {
         l if l == format!("started {robot}") => Ok(true),
         l if l == format!("failed {robot}") => Ok(false),
@@ -179,7 +194,7 @@ pub fn run(plan: &WorldPlan) -> Result<(), WorldProcessError> {
     let outcome = run_in(&ns, plan);
     // A SIGTERM also interrupts iceoryx2's waits, which then fail: either way the run is over
     // and its launcher gone, so the world removes what the run left.
-    if TERMINATE.load(Ordering::SeqCst) {
+    if launcher_gone(&outcome) {
         clean_up(&ns);
         return Err(WorldProcessError::Terminated);
     }
@@ -191,8 +206,11 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
     let robots = plan.bodies.len();
     let mut ports = WorldPorts::new(&node, ns, robots)?;
     let present = plan.bodies.iter().filter(|b| !b.joins_later).count();
-    let connected =
-        ports.wait_for_agents(present, Duration::from_secs_f64(plan.connect_timeout_s))?;
+    let connected = ports.wait_for_agents(
+        present,
+        Duration::from_secs_f64(plan.connect_timeout_s),
+        || TERMINATE.load(Ordering::SeqCst),
+    )?;
     {
         let mut out = std::io::stdout().lock();
         writeln!(out, "connected")?;
@@ -298,4 +316,25 @@ pub struct ProcessReport {
     pub wall_time_s: f64,
     /// Wall time until every agent was connected (s).
     pub connect_s: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_closed_launcher_pipe_counts_as_the_launcher_gone() {
+        // The launcher's end closes before its death signal arrives: EOF on its replies and
+        // EPIPE on our lines must both lead to clean-up, without waiting for SIGTERM.
+        let eof = launcher_reply(&mut std::io::empty()).map(|_| ());
+        assert!(launcher_gone(&eof.map_err(WorldProcessError::Io)));
+        let broken = Err(WorldProcessError::Io(std::io::ErrorKind::BrokenPipe.into()));
+        assert!(launcher_gone(&broken));
+        assert!(!launcher_gone(&Err(WorldProcessError::FaultNotConfirmed(
+            3
+        ))));
+        assert!(!launcher_gone(&Ok(())));
+        let reply = launcher_reply(&mut "killed 3\n".as_bytes()).unwrap();
+        assert_eq!(reply.trim(), "killed 3");
+    }
 }

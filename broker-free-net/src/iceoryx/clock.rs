@@ -221,6 +221,9 @@ fn wait(
 /// connected.
 const AGENT_PORT_PREFIX: &str = "agent-";
 
+/// How often [`WorldPorts::wait_for_agents`] asks whether to give up.
+pub const GIVE_UP_CHECK: Duration = Duration::from_millis(50);
+
 /// The world's end of the tick channel.
 pub struct WorldPorts {
     robots: usize,
@@ -266,15 +269,23 @@ impl WorldPorts {
     }
 
     /// Blocks until at least `count` agents are connected (their controls publishers exist) or
-    /// `timeout` passed. Returns how long it waited.
+    /// `timeout` passed, or `give_up` says so (asked at least every [`GIVE_UP_CHECK`]: a
+    /// signal that arrives between two waits does not interrupt the next one). Returns how long
+    /// it waited.
     pub fn wait_for_agents(
         &mut self,
         count: usize,
         timeout: Duration,
+        give_up: impl Fn() -> bool,
     ) -> Result<Duration, IceoryxError> {
         let start = Instant::now();
         let deadline = start + timeout;
         loop {
+            if give_up() {
+                return Err(IceoryxError::Interrupted {
+                    service: self.names.reply.to_string(),
+                });
+            }
             // Only publishers named after a robot of this run count: a stray process that opens
             // the service cannot make the world start early.
             let mut ids = self.connected_agents();
@@ -293,7 +304,11 @@ impl WorldPorts {
                     waited: now - start,
                 });
             }
-            wait(&self.names.reply, &self.reply, deadline - now)?;
+            wait(
+                &self.names.reply,
+                &self.reply,
+                (deadline - now).min(GIVE_UP_CHECK),
+            )?;
         }
     }
 
