@@ -12,6 +12,7 @@ use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::peer::{PeerLinks, PeerSizing};
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::{Localization, SpatialGrid};
+use broker_free_net::message::Role;
 
 use crate::config::{AgentConfig, Team};
 use crate::runner::{AgentRunner, RunnerError};
@@ -49,7 +50,11 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
     let me = config.id;
     let robots = config.team.robots();
     let cell = config.section.avoidance.d_c;
-    let links = PeerLinks::new(&node, &ns, me, &[], peer_sizing(&config.team))?;
+    let mut links = PeerLinks::new(&node, &ns, me, &[], peer_sizing(&config.team))?;
+    if config.team.role_of(me) != Some(Role::Leader) {
+        // The runner drops the GRAPE part of what a non-leader hears before any check.
+        links = links.states_only();
+    }
     let mut runner = AgentRunner::new(config, links)?;
     let mut ports = AgentPorts::new(&node, &ns, me, robots)?;
     // Tell a launcher that waits (a robot started mid-run) that the next tick will reach us.

@@ -23,7 +23,14 @@ pub struct SpatialGrid {
     ids: Vec<u32>,
     /// `starts[c]..starts[c + 1]` indexes `ids` for cell `c`.
     starts: Vec<u32>,
+    /// Scratch of [`SpatialGrid::rebuild`]: each body's cell ([`OUTSIDE`] if not indexed), then
+    /// the next free place of each cell; kept to reuse their memory.
+    cell_of_body: Vec<u32>,
+    fill: Vec<u32>,
 }
+
+/// The cell of a body that is not indexed (a non-finite position).
+const OUTSIDE: u32 = u32::MAX;
 
 impl SpatialGrid {
     /// Indexes `positions` with square cells of side `cell` (> 0; use the largest query radius).
@@ -66,37 +73,41 @@ impl SpatialGrid {
         self.columns = ((hi[0] - lo[0]) / cell) as usize + 1;
         self.rows = ((hi[1] - lo[1]) / cell) as usize + 1;
         let cells = self.columns * self.rows;
+        // A counting sort by cell: each body's cell is computed once.
+        let mut cell_of_body = std::mem::take(&mut self.cell_of_body);
+        cell_of_body.clear();
+        cell_of_body.extend(positions.iter().map(|&p| self.cell_of(p)));
         self.starts.clear();
         self.starts.resize(cells + 1, 0);
-        for p in positions {
-            if let Some(c) = self.cell_of(*p) {
-                self.starts[c + 1] += 1;
-            }
+        for &c in cell_of_body.iter().filter(|&&c| c != OUTSIDE) {
+            self.starts[c as usize + 1] += 1;
         }
         for c in 0..cells {
             self.starts[c + 1] += self.starts[c];
         }
         self.ids.clear();
         self.ids.resize(self.starts[cells] as usize, 0);
-        let mut fill = self.starts.clone();
-        for (id, p) in positions.iter().enumerate() {
-            if let Some(c) = self.cell_of(*p) {
-                self.ids[fill[c] as usize] = id as u32;
-                fill[c] += 1;
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.starts);
+        for (id, &c) in cell_of_body.iter().enumerate() {
+            if c != OUTSIDE {
+                let slot = &mut self.fill[c as usize];
+                self.ids[*slot as usize] = id as u32;
+                *slot += 1;
             }
         }
+        self.cell_of_body = cell_of_body;
     }
 
-    fn cell_of(&self, p: [f64; 2]) -> Option<usize> {
-        if !(p[0].is_finite() && p[1].is_finite()) {
-            return None;
+    /// The cell of `p`, or [`OUTSIDE`] for a non-finite position. Every finite position the grid
+    /// is built from lies at or beyond the origin, so truncation is the floor here.
+    fn cell_of(&self, p: [f64; 2]) -> u32 {
+        let cx = (p[0] - self.origin[0]) / self.cell;
+        let cy = (p[1] - self.origin[1]) / self.cell;
+        if !(cx >= 0.0 && cy >= 0.0) || cx as usize >= self.columns || cy as usize >= self.rows {
+            return OUTSIDE;
         }
-        let cx = ((p[0] - self.origin[0]) / self.cell).floor();
-        let cy = ((p[1] - self.origin[1]) / self.cell).floor();
-        if cx < 0.0 || cy < 0.0 || cx as usize >= self.columns || cy as usize >= self.rows {
-            return None;
-        }
-        Some(cy as usize * self.columns + cx as usize)
+        (cy as usize * self.columns + cx as usize) as u32
     }
 
     /// Calls `f(id)` for every indexed body within `radius` of `p` (by `positions`, the slice the

@@ -65,6 +65,7 @@ impl MemoryNetwork {
         MemoryEndpoint {
             id,
             network: self.clone(),
+            taken: Vec::new(),
         }
     }
 }
@@ -86,6 +87,9 @@ impl MemoryNetwork {
 pub struct MemoryEndpoint {
     id: RobotId,
     network: MemoryNetwork,
+    /// The queue taken by the last [`Transport::receive`], swapped back in empty by the next,
+    /// so that neither vector is reallocated tick after tick.
+    taken: Vec<(RobotId, Packet)>,
 }
 
 /// The in-memory back end cannot fail.
@@ -111,14 +115,16 @@ impl Transport for MemoryEndpoint {
     }
 
     fn receive(&mut self, sink: &mut dyn FnMut(RobotId, Packet)) -> Result<(), MemoryError> {
-        let taken = {
-            let mut q = self.network.inner.borrow_mut();
-            q.queues
-                .get_mut(self.id as usize)
-                .map(std::mem::take)
-                .unwrap_or_default()
-        };
-        taken.into_iter().for_each(|(from, p)| sink(from, p));
+        if let Some(queue) = self
+            .network
+            .inner
+            .borrow_mut()
+            .queues
+            .get_mut(self.id as usize)
+        {
+            std::mem::swap(queue, &mut self.taken);
+        }
+        self.taken.drain(..).for_each(|(from, p)| sink(from, p));
         Ok(())
     }
 

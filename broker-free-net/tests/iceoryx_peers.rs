@@ -110,6 +110,17 @@ fn robots_hear_exactly_their_subscriptions() {
         }
         let ticks: Vec<u64> = received(&mut r0).iter().map(|p| p.state.tick).collect();
         assert_eq!(ticks, vec![3, 4, 5]);
+
+        // A robot outside GRAPE hears a leader's state without its partition.
+        let mut r3 = PeerLinks::new(&nodes[2], ns, 3, &[1], SIZING)
+            .unwrap()
+            .states_only();
+        r1.publish(&leader_packet(1, 6)).unwrap();
+        let state_alone = Packet {
+            grape: None,
+            ..leader_packet(1, 6)
+        };
+        assert_eq!(received(&mut r3), vec![state_alone]);
     }
     run.finish();
 }

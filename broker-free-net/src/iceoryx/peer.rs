@@ -131,6 +131,8 @@ pub struct PeerLinks<'n> {
     publisher: Publisher<ipc::Service, [u16], PacketHeader>,
     /// Subscribers by peer id, so that receiving visits peers in ascending order.
     subscribers: BTreeMap<RobotId, (ServiceName, PeerSubscriber)>,
+    /// Whether received packets keep their GRAPE part (see [`PeerLinks::states_only`]).
+    with_grape: bool,
 }
 
 impl<'n> PeerLinks<'n> {
@@ -157,11 +159,20 @@ impl<'n> PeerLinks<'n> {
             name,
             publisher,
             subscribers: BTreeMap::new(),
+            with_grape: true,
         };
         for &peer in hears {
             links.subscribe(peer)?;
         }
         Ok(links)
+    }
+
+    /// These links for a robot that takes no part in GRAPE: received packets carry the sender's
+    /// state alone, so that the partition and liveness slices are not copied out of shared
+    /// memory only to be dropped.
+    pub fn states_only(mut self) -> Self {
+        self.with_grape = false;
+        self
     }
 
     /// Whether this robot hears `peer`.
@@ -249,7 +260,16 @@ impl Transport for PeerLinks<'_> {
                 .receive()
                 .map_err(|e| IceoryxError::receive(name, e))?
             {
-                sink(peer, sample.user_header().packet(sample.payload()));
+                let header = sample.user_header();
+                let packet = if self.with_grape {
+                    header.packet(sample.payload())
+                } else {
+                    Packet {
+                        state: header.state,
+                        grape: None,
+                    }
+                };
+                sink(peer, packet);
             }
         }
         Ok(())
