@@ -12,7 +12,7 @@ use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::peer::{PeerLinks, PeerSizing};
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::{Localization, SpatialGrid};
-use broker_free_net::message::Role;
+use broker_free_net::message::{RobotId, Role};
 
 use crate::config::{AgentConfig, Team};
 use crate::runner::{AgentRunner, RunnerError};
@@ -43,6 +43,19 @@ pub fn peer_sizing(team: &Team) -> PeerSizing {
     }
 }
 
+/// The peers whose whole packets robot `me` hears: a leader needs its fellow leaders' GRAPE
+/// messages; everyone else (and a leader hearing a target) needs states alone, which the
+/// runner would otherwise strip before any check.
+pub fn heard_whole(team: &Team, me: RobotId) -> std::ops::Range<RobotId> {
+    match team.role_of(me) {
+        Some(Role::Leader) => {
+            let first = team.targets.len() as RobotId;
+            first..first + team.leaders as RobotId
+        }
+        _ => 0..0,
+    }
+}
+
 /// Runs robot `config.id` in run `run` until the world stops the run.
 pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
     let ns = RunNamespace::new(run)?;
@@ -50,11 +63,14 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
     let me = config.id;
     let robots = config.team.robots();
     let cell = config.section.avoidance.d_c;
-    let mut links = PeerLinks::new(&node, &ns, me, &[], peer_sizing(&config.team))?;
-    if config.team.role_of(me) != Some(Role::Leader) {
-        // The runner drops the GRAPE part of what a non-leader hears before any check.
-        links = links.states_only();
-    }
+    let links = PeerLinks::new(
+        &node,
+        &ns,
+        me,
+        &[],
+        heard_whole(&config.team, me),
+        peer_sizing(&config.team),
+    )?;
     let mut runner = AgentRunner::new(config, links)?;
     let mut ports = AgentPorts::new(&node, &ns, me, robots)?;
     // Tell a launcher that waits (a robot started mid-run) that the next tick will reach us.

@@ -78,6 +78,18 @@ impl StateMsg {
     /// Set when the sender takes part in the protocol (a follower: it has been contacted).
     pub const FLAG_ACTIVE: u8 = 1;
 
+    /// Every field zero: what shared memory holds before a robot writes its first state.
+    pub const ZEROED: StateMsg = StateMsg {
+        sender: 0,
+        role: 0,
+        flags: 0,
+        reserved: [0; 2],
+        cluster: 0,
+        tick: 0,
+        position: [0.0; 2],
+        offset: [0.0; 2],
+    };
+
     /// The sender's role, if its code is valid.
     pub fn role(&self) -> Option<Role> {
         Role::from_code(self.role)

@@ -43,7 +43,7 @@ fn clean_exit_leaves_only_what_remove_leftovers_takes() {
         let agent_node = ns.node("agent-0").unwrap();
         let _world = WorldPorts::new(&world_node, ns, 1).unwrap();
         let _agent = AgentPorts::new(&agent_node, ns, 0, 1).unwrap();
-        let _links = PeerLinks::new(&agent_node, ns, 0, &[0], SIZING).unwrap();
+        let _links = PeerLinks::new(&agent_node, ns, 0, &[0], 0..0, SIZING).unwrap();
         ns.leftover_files()
     };
     // Shared memory, service configs, node monitors and the two nodes' own directories.
@@ -95,7 +95,7 @@ fn killed_nodes_are_cleaned_up() {
         let ns = RunNamespace::new(&name).unwrap();
         let node = ns.node("agent-0").unwrap();
         let _agent = AgentPorts::new(&node, &ns, 0, 1).unwrap();
-        let _links = PeerLinks::new(&node, &ns, 0, &[1], SIZING).unwrap();
+        let _links = PeerLinks::new(&node, &ns, 0, &[1], 0..0, SIZING).unwrap();
         println!("{READY}");
         // Blocks until the parent kills this process; should the parent vanish instead, leave
         // without dropping anything.

@@ -42,10 +42,10 @@ fn runs_do_not_see_each_other() {
     {
         let nodes_a = [a.ns.node("agent-0").unwrap(), a.ns.node("agent-1").unwrap()];
         let nodes_b = [b.ns.node("agent-0").unwrap(), b.ns.node("agent-1").unwrap()];
-        let mut a0 = PeerLinks::new(&nodes_a[0], &a.ns, 0, &[], SIZING).unwrap();
-        let mut a1 = PeerLinks::new(&nodes_a[1], &a.ns, 1, &[0], SIZING).unwrap();
-        let mut b0 = PeerLinks::new(&nodes_b[0], &b.ns, 0, &[], SIZING).unwrap();
-        let mut b1 = PeerLinks::new(&nodes_b[1], &b.ns, 1, &[0], SIZING).unwrap();
+        let mut a0 = PeerLinks::new(&nodes_a[0], &a.ns, 0, &[], 0..0, SIZING).unwrap();
+        let mut a1 = PeerLinks::new(&nodes_a[1], &a.ns, 1, &[0], 0..0, SIZING).unwrap();
+        let mut b0 = PeerLinks::new(&nodes_b[0], &b.ns, 0, &[], 0..0, SIZING).unwrap();
+        let mut b1 = PeerLinks::new(&nodes_b[1], &b.ns, 1, &[0], 0..0, SIZING).unwrap();
 
         a0.publish(&packet(10)).unwrap();
         b0.publish(&packet(20)).unwrap();

@@ -65,9 +65,9 @@ fn robots_hear_exactly_their_subscriptions() {
             .map(|i| ns.node(&format!("agent-{i}")).unwrap())
             .collect();
         // Robot 0 hears 1 and 2, robot 1 hears 0, robot 2 hears nobody yet.
-        let mut r0 = PeerLinks::new(&nodes[0], ns, 0, &[2, 1], SIZING).unwrap();
-        let mut r1 = PeerLinks::new(&nodes[1], ns, 1, &[0], SIZING).unwrap();
-        let mut r2 = PeerLinks::new(&nodes[2], ns, 2, &[], SIZING).unwrap();
+        let mut r0 = PeerLinks::new(&nodes[0], ns, 0, &[2, 1], 0..8, SIZING).unwrap();
+        let mut r1 = PeerLinks::new(&nodes[1], ns, 1, &[0], 0..8, SIZING).unwrap();
+        let mut r2 = PeerLinks::new(&nodes[2], ns, 2, &[], 0..8, SIZING).unwrap();
 
         let plain = Packet {
             state: state(0, 1),
@@ -111,10 +111,8 @@ fn robots_hear_exactly_their_subscriptions() {
         let ticks: Vec<u64> = received(&mut r0).iter().map(|p| p.state.tick).collect();
         assert_eq!(ticks, vec![3, 4, 5]);
 
-        // A robot outside GRAPE hears a leader's state without its partition.
-        let mut r3 = PeerLinks::new(&nodes[2], ns, 3, &[1], SIZING)
-            .unwrap()
-            .states_only();
+        // A robot that hears robot 1 on its board gets the state without the partition.
+        let mut r3 = PeerLinks::new(&nodes[2], ns, 3, &[1], 0..0, SIZING).unwrap();
         r1.publish(&leader_packet(1, 6)).unwrap();
         let state_alone = Packet {
             grape: None,
@@ -131,7 +129,7 @@ fn garbage_from_a_peer_reaches_the_checks() {
     let ns = &run.ns;
     {
         let node = ns.node("agent-0").unwrap();
-        let mut r0 = PeerLinks::new(&node, ns, 0, &[5], SIZING).unwrap();
+        let mut r0 = PeerLinks::new(&node, ns, 0, &[5], 0..8, SIZING).unwrap();
 
         // A rogue process writes into robot 5's service directly, with a longer slice than the
         // run's partition and nonsense in every field.

@@ -10,6 +10,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use broker_free_net::geometry::Obstacle;
+use broker_free_net::iceoryx::board::LIVES;
 use broker_free_net::message::Role;
 use broker_free_net::net_config::NetConfig;
 use broker_free_net::seeded::{Purpose, unit};
@@ -481,6 +482,19 @@ impl Scenario {
             if !(s.t.is_finite() && s.t <= r.duration_s) {
                 let got = format!("expected a time in [0, {}] s, got {}", r.duration_s, s.t);
                 return Err(invalid(file, format!("restarts[{i}].t"), got));
+            }
+            let starts = 1 + self.restarts[..=i]
+                .iter()
+                .filter(|o| o.robot == s.robot)
+                .count();
+            if starts > LIVES {
+                let got = format!(
+                    "expected at most {} restarts of one robot, got a restart number {} of robot {}",
+                    LIVES - 1,
+                    starts - 1,
+                    s.robot
+                );
+                return Err(invalid(file, format!("restarts[{i}]"), got));
             }
         }
         for (i, f) in self.faults.iter().enumerate() {

@@ -166,4 +166,23 @@ fn impossible_joins_and_restarts_are_named() {
         .0,
         "a restart after its kill is fine"
     );
+    // A robot's process can start 8 times (its state board has 8 lives): 7 restarts pass,
+    // the 8th is named.
+    let restarts = |n: usize| {
+        (0..n)
+            .map(|k| {
+                let t = 0.1 + 0.1 * k as f64;
+                format!(
+                    "[[faults]]\nrobot = 1\nt = {t}\n[[restarts]]\nrobot = 1\nt = {}",
+                    t + 0.05
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert!(
+        check(&with(&restarts(7))).0,
+        "7 restarts of one robot are fine"
+    );
+    rejected(&with(&restarts(8)), &["restarts[7]", "at most 7 restarts"]);
 }

@@ -4,7 +4,8 @@
 //! | module | what it carries |
 //! | --- | --- |
 //! | [`namespace`] | one run's isolated iceoryx2 instance: config, nodes, service names, clean-up |
-//! | [`peer`] | robot-to-robot packets ([`crate::transport::Transport`] over publish-subscribe) |
+//! | [`peer`] | robot-to-robot packets ([`crate::transport::Transport`] over publish-subscribe and boards) |
+//! | [`board`] | each robot's latest states on a blackboard, for the peers that need no GRAPE message |
 //! | [`clock`] | the world's ticks (localization) and the robots' control replies |
 //! | [`barrier`] | a bare lockstep barrier, the floor the clock's tick cost is measured against |
 //!
@@ -13,6 +14,7 @@
 //! failure is an [`IceoryxError`] that names the service or port involved.
 
 pub mod barrier;
+pub mod board;
 pub mod clock;
 pub mod namespace;
 pub mod peer;

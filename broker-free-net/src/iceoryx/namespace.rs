@@ -162,6 +162,24 @@ impl RunNamespace {
         removed
     }
 
+    /// Removes what the dead node `name` of this run left in the services it had open (its
+    /// ports), so that a process starting again under that name can take its place. Called by
+    /// a restarted robot for its own earlier process, which was killed between two ticks.
+    pub fn remove_dead_node(&self, name: &str) {
+        // A failed listing removes nothing: the caller's next step then fails with its reason.
+        let _ = Node::<ipc::Service>::list(&self.config, |state| {
+            if let NodeState::Dead(view) = state
+                && view
+                    .details()
+                    .as_ref()
+                    .is_some_and(|d| d.name().as_str() == name)
+            {
+                let _ = view.try_remove_stale_resources();
+            }
+            CallbackProgression::Continue
+        });
+    }
+
     /// How many nodes of this run are alive (their processes still hold their monitor lock).
     pub fn alive_nodes(&self) -> usize {
         let mut alive = 0;

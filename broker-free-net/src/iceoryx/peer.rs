@@ -1,17 +1,22 @@
-//! Robot-to-robot packets over iceoryx2 publish-subscribe: [`PeerLinks`] implements
-//! [`Transport`].
+//! Robot-to-robot packets over iceoryx2: [`PeerLinks`] implements [`Transport`], hearing the
+//! peers whose GRAPE messages a robot needs over publish-subscribe and every other peer on its
+//! state board ([`super::board`]).
 //!
 //! Every robot owns one service, `peer/<id>`, with a `[u16]` payload and a [`PacketHeader`] user
 //! header: the header carries the [`StateMsg`] and the GRAPE message's fixed part (sender, σ^i,
 //! τ^i), the slice carries the partition Π^i followed, when the header says so, by the liveness
-//! ages of the same length (empty for a robot without a GRAPE message). A robot
-//! hears exactly the peers it subscribed to; every publisher × subscriber pair costs iceoryx2 a
-//! shared-memory connection, so subscribe to the peers that can be in range, not to everyone.
+//! ages of the same length (empty for a robot without a GRAPE message), and one board,
+//! `state/<id>`, with its latest states. A robot hears exactly the peers it subscribed to;
+//! every publisher × subscriber pair costs iceoryx2 a shared-memory connection that both ends
+//! visit on every tick, a board reader one load per entry, so a robot hears whole only the
+//! peers whose GRAPE messages it needs, and subscribes to the peers that can be in range, not
+//! to everyone.
 //!
 //! Nothing a peer sends is trusted here: a header with garbage fields and a slice of any length
 //! are handed on as they came; [`StateMsg::check`] and [`GrapeMsg::check`] reject them.
 
 use std::collections::BTreeMap;
+use std::ops::Range;
 use std::sync::Arc;
 
 use iceoryx2::port::publisher::Publisher;
@@ -19,6 +24,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{Node, ServiceName, ZeroCopySend, ipc};
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
+use super::board::{StateReader, StateWriter};
 use super::{IceoryxError, RunNamespace};
 use crate::message::{AGE_UNKNOWN, GrapeHeader, GrapeMsg, Packet, RobotId, StateMsg};
 use crate::transport::Transport;
@@ -46,16 +52,7 @@ impl Default for PacketHeader {
     /// An all-zero header, what iceoryx2 writes before [`PeerLinks::publish`] fills it.
     fn default() -> Self {
         PacketHeader {
-            state: StateMsg {
-                sender: 0,
-                role: 0,
-                flags: 0,
-                reserved: [0; 2],
-                cluster: 0,
-                tick: 0,
-                position: [0.0; 2],
-                offset: [0.0; 2],
-            },
+            state: StateMsg::ZEROED,
             grape: GrapeHeader {
                 sender: 0,
                 evolution: 0,
@@ -122,31 +119,48 @@ pub struct PeerSizing {
 type PeerService = PortFactory<ipc::Service, [u16], PacketHeader>;
 type PeerSubscriber = Subscriber<ipc::Service, [u16], PacketHeader>;
 
-/// One robot's end of the iceoryx2 peer network: its publisher and a subscriber per peer it hears.
+/// How a robot hears one peer.
+enum Link {
+    /// Whole packets over the peer's publish-subscribe service (boxed: a subscriber is large
+    /// and few links are whole).
+    Whole(Box<(ServiceName, PeerSubscriber)>),
+    /// The peer's states on its board.
+    State(StateReader),
+}
+
+/// One robot's end of the iceoryx2 peer network: its publisher, its board, and a link per peer
+/// it hears.
 pub struct PeerLinks<'n> {
     node: &'n Node<ipc::Service>,
     ns: &'n RunNamespace,
     sizing: PeerSizing,
     name: ServiceName,
     publisher: Publisher<ipc::Service, [u16], PacketHeader>,
-    /// Subscribers by peer id, so that receiving visits peers in ascending order.
-    subscribers: BTreeMap<RobotId, (ServiceName, PeerSubscriber)>,
-    /// Whether received packets keep their GRAPE part (see [`PeerLinks::states_only`]).
-    with_grape: bool,
+    board: StateWriter,
+    me: RobotId,
+    /// The peers heard whole; every other peer is heard on its board.
+    whole: Range<RobotId>,
+    /// Links by peer id, so that receiving visits peers in ascending order.
+    links: BTreeMap<RobotId, Link>,
 }
 
 impl<'n> PeerLinks<'n> {
-    /// Robot `me`'s links: opens (or creates) its own service and publisher, then subscribes to
-    /// every peer in `hears`. Services are opened or created with the same settings on every side,
-    /// so the order in which robots start does not matter.
+    /// Robot `me`'s links: opens (or creates) its own service, publisher and board, then hears
+    /// every peer in `hears`: the peers in `whole` (a leader's fellow leaders, whose GRAPE
+    /// messages it needs) over publish-subscribe, the others on their boards. The robots of
+    /// `whole` hear each other whole, so a robot publishes whole packets only if it is in
+    /// `whole` itself. Services are opened or created with the same settings on every side, so
+    /// the order in which robots start does not matter.
     pub fn new(
         node: &'n Node<ipc::Service>,
         ns: &'n RunNamespace,
         me: RobotId,
         hears: &[RobotId],
+        whole: Range<RobotId>,
         sizing: PeerSizing,
     ) -> Result<Self, IceoryxError> {
         let (name, service) = open(node, ns, me, sizing)?;
+        let board = StateWriter::new(node, ns, me, sizing.max_subscribers)?;
         let publisher = service
             .publisher_builder()
             .initial_max_slice_len((2 * sizing.partition_len).max(1))
@@ -158,8 +172,10 @@ impl<'n> PeerLinks<'n> {
             sizing,
             name,
             publisher,
-            subscribers: BTreeMap::new(),
-            with_grape: true,
+            board,
+            me,
+            whole,
+            links: BTreeMap::new(),
         };
         for &peer in hears {
             links.subscribe(peer)?;
@@ -167,17 +183,9 @@ impl<'n> PeerLinks<'n> {
         Ok(links)
     }
 
-    /// These links for a robot that takes no part in GRAPE: received packets carry the sender's
-    /// state alone, so that the partition and liveness slices are not copied out of shared
-    /// memory only to be dropped.
-    pub fn states_only(mut self) -> Self {
-        self.with_grape = false;
-        self
-    }
-
     /// Whether this robot hears `peer`.
     pub fn is_subscribed(&self, peer: RobotId) -> bool {
-        self.subscribers.contains_key(&peer)
+        self.links.contains_key(&peer)
     }
 }
 
@@ -208,9 +216,13 @@ fn open(
 impl Transport for PeerLinks<'_> {
     type Error = IceoryxError;
 
-    /// Writes the header, the partition and the liveness ages straight into a loaned
-    /// shared-memory sample.
+    /// Writes the state to this robot's board and, if peers may hear this robot whole, the
+    /// header, the partition and the liveness ages straight into a loaned shared-memory sample.
     fn publish(&mut self, packet: &Packet) -> Result<(), IceoryxError> {
+        self.board.write(&packet.state);
+        if !self.whole.contains(&self.me) {
+            return Ok(());
+        }
         let partition: &[u16] = packet.grape.as_ref().map_or(&[], |g| &g.partition);
         let ages: &[u16] = packet
             .grape
@@ -222,8 +234,7 @@ impl Transport for PeerLinks<'_> {
             .loan_slice_uninit(partition.len() + ages.len())
             .map_err(|e| IceoryxError::send(&self.name, e))?;
         *sample.user_header_mut() = PacketHeader::of(packet);
-        let all = partition.iter().chain(ages);
-        let mut values = all.copied();
+        let mut values = partition.iter().chain(ages).copied();
         sample
             .write_from_fn(|_| values.next().unwrap_or(AGE_UNKNOWN))
             .send()
@@ -231,45 +242,54 @@ impl Transport for PeerLinks<'_> {
         Ok(())
     }
 
-    /// Opens (or creates) `peer`'s service and subscribes to it. Packets `peer` sent before are
-    /// not delivered.
+    /// Starts hearing `peer`: subscribes to its service or opens a reader of its board. Packets
+    /// `peer` sent before are not delivered.
     fn subscribe(&mut self, peer: RobotId) -> Result<(), IceoryxError> {
-        if self.subscribers.contains_key(&peer) {
+        if self.links.contains_key(&peer) {
             return Ok(());
         }
-        let (name, service) = open(self.node, self.ns, peer, self.sizing)?;
-        let subscriber = service
-            .subscriber_builder()
-            .buffer_size(BUFFER)
-            .create()
-            .map_err(|e| IceoryxError::port(&name, "subscriber", e))?;
-        self.subscribers.insert(peer, (name, subscriber));
+        let link = if self.whole.contains(&peer) {
+            let (name, service) = open(self.node, self.ns, peer, self.sizing)?;
+            let subscriber = service
+                .subscriber_builder()
+                .buffer_size(BUFFER)
+                .create()
+                .map_err(|e| IceoryxError::port(&name, "subscriber", e))?;
+            Link::Whole(Box::new((name, subscriber)))
+        } else {
+            Link::State(StateReader::new(
+                self.node,
+                self.ns,
+                peer,
+                self.sizing.max_subscribers,
+            )?)
+        };
+        self.links.insert(peer, link);
         Ok(())
     }
 
-    /// Drops the subscriber of `peer`; its packets not yet received are lost.
+    /// Stops hearing `peer`; its packets not yet received are lost.
     fn unsubscribe(&mut self, peer: RobotId) -> Result<(), IceoryxError> {
-        self.subscribers.remove(&peer);
+        self.links.remove(&peer);
         Ok(())
     }
 
-    /// Drains every subscriber, peers in ascending id order, each peer's packets in send order.
+    /// Drains every link, peers in ascending id order, each peer's packets in send order.
     fn receive(&mut self, sink: &mut dyn FnMut(RobotId, Packet)) -> Result<(), IceoryxError> {
-        for (&peer, (name, subscriber)) in &self.subscribers {
-            while let Some(sample) = subscriber
-                .receive()
-                .map_err(|e| IceoryxError::receive(name, e))?
-            {
-                let header = sample.user_header();
-                let packet = if self.with_grape {
-                    header.packet(sample.payload())
-                } else {
-                    Packet {
-                        state: header.state,
-                        grape: None,
+        for (&peer, link) in &mut self.links {
+            match link {
+                Link::Whole(whole) => {
+                    let (name, subscriber) = &**whole;
+                    while let Some(sample) = subscriber
+                        .receive()
+                        .map_err(|e| IceoryxError::receive(name, e))?
+                    {
+                        sink(peer, sample.user_header().packet(sample.payload()));
                     }
-                };
-                sink(peer, packet);
+                }
+                Link::State(reader) => {
+                    reader.receive(|state| sink(peer, Packet { state, grape: None }));
+                }
             }
         }
         Ok(())

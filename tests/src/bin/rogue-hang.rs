@@ -13,7 +13,7 @@ use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::peer::PeerLinks;
 use broker_free_net::localization::Localization;
 use corral_agent::config::AgentConfig;
-use corral_agent::process::peer_sizing;
+use corral_agent::process::{heard_whole, peer_sizing};
 
 /// Set by `rogue-quit`: end at the first tick instead of hanging.
 const QUIT: &str = "CORRAL_ROGUE_QUIT";
@@ -26,8 +26,15 @@ fn connect_and_hang(run: &str, config: &AgentConfig) -> Result<Infallible, Strin
     let node = ns
         .node(&agent_node_name(config.id))
         .map_err(|e| e.to_string())?;
-    let _links = PeerLinks::new(&node, &ns, config.id, &[], peer_sizing(&config.team))
-        .map_err(|e| e.to_string())?;
+    let _links = PeerLinks::new(
+        &node,
+        &ns,
+        config.id,
+        &[],
+        heard_whole(&config.team, config.id),
+        peer_sizing(&config.team),
+    )
+    .map_err(|e| e.to_string())?;
     let mut ports =
         AgentPorts::new(&node, &ns, config.id, config.team.robots()).map_err(|e| e.to_string())?;
     if std::env::var_os(QUIT).is_some() {

@@ -1,0 +1,277 @@
+//! Robots' states on iceoryx2 blackboards: robot `id` writes its [`StateMsg`] to the blackboard
+//! `state/<id>`, and a robot that needs only a peer's state (not its GRAPE message) reads it
+//! there instead of subscribing to the peer's publish-subscribe service.
+//!
+//! Why: every publisher × subscriber pair of publish-subscribe costs both ends on every tick
+//! (the subscriber two receive calls, the publisher a visit to reclaim the samples the
+//! subscriber returned), and a follower in a packed cluster hears dozens of peers. A blackboard
+//! entry is one lock-free value in shared memory: the writer stores without knowing its readers,
+//! a reader loads a copy.
+//!
+//! A board has two entries per life of its robot, written alternately, each a [`BoardSlot`]:
+//! the state, the life and a sequence number. (A robot started again after a kill begins a new
+//! life on fresh entries: iceoryx2 keeps an entry's write access with the process that took
+//! it, even after that process died.) In lockstep a robot writes once per tick and reads its
+//! peers once per tick, and no robot starts tick k + 1 before every robot has finished tick k,
+//! so between two reads of a reader a peer writes at most twice (its packet of the tick before
+//! and perhaps that of this tick): the two entries always hold everything the reader has not
+//! seen, and every state reaches every reader exactly once. With the realtime clock a reader
+//! hears the newest two states of each peer.
+
+use iceoryx2::port::reader::{EntryHandle, Reader};
+use iceoryx2::port::writer::{EntryHandleMut, Writer, WriterCreateError};
+use iceoryx2::prelude::{Node, ServiceName, ZeroCopySend, ipc};
+use iceoryx2::service::builder::blackboard::{BlackboardCreateError, BlackboardOpenError};
+use iceoryx2::service::port_factory::blackboard::PortFactory;
+
+use super::namespace::agent_node_name;
+use super::{IceoryxError, RunNamespace};
+use crate::message::{RobotId, StateMsg};
+
+/// How many times one robot's process can start in a run: the first start and
+/// `LIVES - 1` restarts.
+pub const LIVES: usize = 8;
+
+/// A board's keys: life `l` writes keys `2l` and `2l + 1`.
+type Key = u8;
+
+fn key(life: usize, parity: usize) -> Key {
+    (2 * life + parity) as Key
+}
+
+/// One entry of a robot's board.
+#[repr(C)]
+#[derive(ZeroCopySend, Clone, Copy, Debug, PartialEq)]
+pub struct BoardSlot {
+    /// The writer's state.
+    pub state: StateMsg,
+    /// The writing process's life: 0 for the robot's first process, 1 after one restart, ….
+    pub life: u64,
+    /// How many states this life has written, this one included; 0: never written.
+    pub sequence: u64,
+}
+
+impl BoardSlot {
+    /// What a board holds before its robot writes.
+    const EMPTY: BoardSlot = BoardSlot {
+        state: StateMsg::ZEROED,
+        life: 0,
+        sequence: 0,
+    };
+
+    /// The order in which the states of one board were written.
+    fn order(&self) -> (u64, u64) {
+        (self.life, self.sequence)
+    }
+
+    fn is_written(&self) -> bool {
+        self.sequence > 0
+    }
+}
+
+type BoardService = PortFactory<ipc::Service, Key>;
+
+/// How often opening or creating a board is retried while another process is creating it.
+const ATTEMPTS: usize = 100;
+
+/// Opens robot `id`'s board, creating it if it does not exist yet: a reader may come first.
+fn open(
+    node: &Node<ipc::Service>,
+    ns: &RunNamespace,
+    id: RobotId,
+    max_readers: usize,
+) -> Result<(ServiceName, BoardService), IceoryxError> {
+    let name = ns.service_name(&["state", &id.to_string()])?;
+    let mut last = String::new();
+    for _ in 0..ATTEMPTS {
+        let opened = node
+            .service_builder(&name)
+            .blackboard_opener::<Key>()
+            .max_readers(max_readers)
+            .open();
+        match opened {
+            Ok(service) => return Ok((name, service)),
+            Err(
+                BlackboardOpenError::DoesNotExist | BlackboardOpenError::ServiceInCorruptedState,
+            ) => {}
+            Err(e) => return Err(IceoryxError::service(&name, format!("{e:?}"))),
+        }
+        let created = (0..2 * LIVES)
+            .fold(
+                node.service_builder(&name)
+                    .blackboard_creator::<Key>()
+                    .max_readers(max_readers)
+                    .max_nodes(max_readers + 1),
+                |builder, k| builder.add::<BoardSlot>(k as Key, BoardSlot::EMPTY),
+            )
+            .create();
+        match created {
+            Ok(service) => return Ok((name, service)),
+            // Someone else made it between our two attempts: open it.
+            Err(
+                e @ (BlackboardCreateError::AlreadyExists
+                | BlackboardCreateError::IsBeingCreatedByAnotherInstance),
+            ) => last = format!("{e:?}"),
+            Err(e) => return Err(IceoryxError::service(&name, format!("{e:?}"))),
+        }
+        std::thread::yield_now();
+    }
+    Err(IceoryxError::service(&name, last))
+}
+
+/// A robot's end of its own board.
+pub struct StateWriter {
+    slots: [EntryHandleMut<ipc::Service, Key, BoardSlot>; 2],
+    life: u64,
+    sequence: u64,
+    /// Kept for as long as the entry handles: the board's one writer port.
+    _writer: Writer<ipc::Service, Key>,
+}
+
+impl StateWriter {
+    /// Robot `id`'s writer of its board (`max_readers`: every robot of the run must pass the
+    /// same). A robot whose earlier process was killed finds that process's writer still
+    /// registered: it removes what the dead process left in the run, then writes the first
+    /// life that nobody wrote or took yet.
+    pub fn new(
+        node: &Node<ipc::Service>,
+        ns: &RunNamespace,
+        id: RobotId,
+        max_readers: usize,
+    ) -> Result<Self, IceoryxError> {
+        let (name, service) = open(node, ns, id, max_readers)?;
+        let writer = match service.writer_builder().create() {
+            Err(WriterCreateError::ExceedsMaxSupportedWriters) => {
+                ns.remove_dead_node(&agent_node_name(id));
+                service.writer_builder().create()
+            }
+            other => other,
+        }
+        .map_err(|e| IceoryxError::port(&name, "writer", format!("{e:?}")))?;
+        // A life is used once: one whose first state is on the board belonged to an earlier
+        // process, whether that process died or ended cleanly.
+        let look = service
+            .reader_builder()
+            .create()
+            .map_err(|e| IceoryxError::port(&name, "reader", format!("{e:?}")))?;
+        let written = |life: usize| {
+            look.entry::<BoardSlot>(&key(life, 1))
+                .map(|e| e.get().is_written())
+                .unwrap_or(true)
+        };
+        let mut last = String::from("no life left");
+        for life in (0..LIVES).filter(|&l| !written(l)) {
+            let entries = (
+                writer.entry::<BoardSlot>(&key(life, 0)),
+                writer.entry::<BoardSlot>(&key(life, 1)),
+            );
+            match entries {
+                (Ok(even), Ok(odd)) => {
+                    return Ok(StateWriter {
+                        slots: [even, odd],
+                        life: life as u64,
+                        sequence: 0,
+                        _writer: writer,
+                    });
+                }
+                (Err(e), _) | (_, Err(e)) => last = format!("{e:?}"),
+            }
+        }
+        Err(IceoryxError::port(
+            &name,
+            "writer entry",
+            format!("all {LIVES} lives of the robot are taken ({last})"),
+        ))
+    }
+
+    /// Writes `state` over the older of this life's two entries.
+    pub fn write(&mut self, state: &StateMsg) {
+        self.sequence += 1;
+        let slot = BoardSlot {
+            state: *state,
+            life: self.life,
+            sequence: self.sequence,
+        };
+        self.slots[(self.sequence % 2) as usize].update_with_copy(slot);
+    }
+}
+
+/// One robot's reader of a peer's board.
+pub struct StateReader {
+    /// Every life's two entries.
+    lives: Vec<[EntryHandle<ipc::Service, Key, BoardSlot>; 2]>,
+    /// The life read now: the newest one whose first state was written.
+    life: usize,
+    /// The order of the newest state handed on (or present when the reader was made).
+    seen: (u64, u64),
+    _reader: Reader<ipc::Service, Key>,
+}
+
+impl StateReader {
+    /// A reader of `peer`'s board. What the board holds now is not handed on: like a new
+    /// subscription, a new reader hears what is written from now on.
+    pub fn new(
+        node: &Node<ipc::Service>,
+        ns: &RunNamespace,
+        peer: RobotId,
+        max_readers: usize,
+    ) -> Result<Self, IceoryxError> {
+        let (name, service) = open(node, ns, peer, max_readers)?;
+        let reader = service
+            .reader_builder()
+            .create()
+            .map_err(|e| IceoryxError::port(&name, "reader", format!("{e:?}")))?;
+        let entry = |k: Key| {
+            reader
+                .entry::<BoardSlot>(&k)
+                .map_err(|e| IceoryxError::port(&name, "reader entry", format!("{e:?}")))
+        };
+        let lives = (0..LIVES)
+            .map(|l| Ok([entry(key(l, 0))?, entry(key(l, 1))?]))
+            .collect::<Result<Vec<_>, IceoryxError>>()?;
+        let mut board = StateReader {
+            lives,
+            life: 0,
+            seen: (0, 0),
+            _reader: reader,
+        };
+        board.follow_restarts();
+        board.seen = board
+            .current()
+            .iter()
+            .map(BoardSlot::order)
+            .max()
+            .unwrap_or((0, 0));
+        Ok(board)
+    }
+
+    fn current(&self) -> [BoardSlot; 2] {
+        let [even, odd] = &self.lives[self.life];
+        [*even.get(), *odd.get()]
+    }
+
+    /// Moves on to the peer's newest life: a life has begun once its first state (sequence 1,
+    /// the odd entry) is written.
+    fn follow_restarts(&mut self) {
+        while self
+            .lives
+            .get(self.life + 1)
+            .is_some_and(|[_, odd]| odd.get().is_written())
+        {
+            self.life += 1;
+        }
+    }
+
+    /// Hands on every state written since the last call, oldest first.
+    pub fn receive(&mut self, mut sink: impl FnMut(StateMsg)) {
+        self.follow_restarts();
+        let mut slots = self.current();
+        slots.sort_by_key(BoardSlot::order);
+        for slot in slots {
+            if slot.order() > self.seen {
+                self.seen = slot.order();
+                sink(slot.state);
+            }
+        }
+    }
+}

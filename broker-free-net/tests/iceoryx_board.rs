@@ -1,0 +1,100 @@
+//! A robot's state board: every state written reaches a reader exactly once as long as the
+//! writer writes at most twice between two reads (the lockstep clock's guarantee), a new reader
+//! hears nothing written before it, a robot starting again under its old id is heard, and what
+//! a peer writes reaches the receiver's checks untouched.
+
+mod iceoryx_common;
+
+use broker_free_net::iceoryx::board::{StateReader, StateWriter};
+use broker_free_net::message::{RobotId, Role, StateMsg};
+use iceoryx_common::TestRun;
+
+const MAX_READERS: usize = 4;
+
+fn state(sender: RobotId, tick: u64) -> StateMsg {
+    StateMsg {
+        sender,
+        role: Role::Follower as u8,
+        flags: StateMsg::FLAG_ACTIVE,
+        reserved: [0; 2],
+        cluster: 0,
+        tick,
+        position: [tick as f64, -(tick as f64)],
+        offset: [0.0; 2],
+    }
+}
+
+fn ticks(reader: &mut StateReader) -> Vec<u64> {
+    let mut got = Vec::new();
+    reader.receive(|s| got.push(s.tick));
+    got
+}
+
+#[test]
+fn every_state_reaches_a_reader_once_in_write_order() {
+    let run = TestRun::new("board");
+    let ns = &run.ns;
+    {
+        let node = ns.node("agent-0").unwrap();
+        let other = ns.node("agent-1").unwrap();
+        // The reader comes first and makes the board; the writer takes it over.
+        let mut early = StateReader::new(&other, ns, 0, MAX_READERS).unwrap();
+        let mut writer = StateWriter::new(&node, ns, 0, MAX_READERS).unwrap();
+        assert_eq!(ticks(&mut early), Vec::<u64>::new());
+        writer.write(&state(0, 1));
+        assert_eq!(ticks(&mut early), vec![1]);
+        assert_eq!(ticks(&mut early), Vec::<u64>::new());
+        // Two writes between two reads: both arrive, oldest first.
+        writer.write(&state(0, 2));
+        writer.write(&state(0, 3));
+        assert_eq!(ticks(&mut early), vec![2, 3]);
+        // A reader made now hears only what comes after.
+        let mut late = StateReader::new(&other, ns, 0, MAX_READERS).unwrap();
+        assert_eq!(ticks(&mut late), Vec::<u64>::new());
+        writer.write(&state(0, 4));
+        assert_eq!(ticks(&mut late), vec![4]);
+        assert_eq!(ticks(&mut early), vec![4]);
+        let mut whole = None;
+        late.receive(|s| whole = Some(s));
+        assert_eq!(whole, None);
+        writer.write(&state(0, 5));
+        late.receive(|s| whole = Some(s));
+        assert_eq!(whole, Some(state(0, 5)));
+        // Nothing is judged here: a state with a NaN and a forged sender is handed on as it
+        // was written, for the receiver's checks to refuse and count.
+        let mut garbage = state(0, 6);
+        garbage.sender = RobotId::MAX;
+        garbage.position[0] = f64::NAN;
+        writer.write(&garbage);
+        let mut got = None;
+        late.receive(|s| got = Some(s));
+        let got = got.expect("the garbage state");
+        assert_eq!(got.sender, RobotId::MAX);
+        assert!(got.position[0].is_nan());
+        assert_eq!(ticks(&mut early), vec![5, 6]);
+
+        // The robot's process ends and a new one starts under the same id: its states, whose
+        // ticks start over, order after the old ones.
+        drop(writer);
+        let mut again = StateWriter::new(&node, ns, 0, MAX_READERS).unwrap();
+        again.write(&state(0, 0));
+        assert_eq!(ticks(&mut early), vec![0]);
+    }
+    run.finish();
+}
+
+#[test]
+fn a_board_refuses_more_readers_than_it_was_made_for() {
+    let run = TestRun::new("boardfull");
+    let ns = &run.ns;
+    {
+        let node = ns.node("agent-0").unwrap();
+        let _writer = StateWriter::new(&node, ns, 0, 1).unwrap();
+        let _one = StateReader::new(&node, ns, 0, 1).unwrap();
+        let err = StateReader::new(&node, ns, 0, 1)
+            .err()
+            .expect("a second reader");
+        assert!(err.to_string().contains("state/0"), "{err}");
+    }
+    run.finish();
+}
