@@ -333,10 +333,14 @@ impl Agent {
                     .get(j as usize)
                     .is_some_and(|t| !t.physical);
                 if j != me && !virtual_target {
-                    near.push(vec2(loc.positions[j as usize]));
+                    near.push(j);
                 }
             });
-        robot_repulsion(x, near, p) + obstacle_repulsion(x, &self.obstacles, p)
+        // In peer-id order, whatever order the grid found them in: the sum's rounding must not
+        // depend on how the neighbours were looked up.
+        near.sort_unstable();
+        let others = near.iter().map(|&j| vec2(loc.positions[j as usize]));
+        robot_repulsion(x, others, p) + obstacle_repulsion(x, &self.obstacles, p)
     }
 }
 

@@ -62,7 +62,6 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
     let node = ns.node(&agent_node_name(config.id))?;
     let me = config.id;
     let robots = config.team.robots();
-    let cell = config.section.avoidance.d_c;
     let links = PeerLinks::new(
         &node,
         &ns,
@@ -80,14 +79,14 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
         let _ = writeln!(out, "ready").and_then(|()| out.flush());
     }
     let mut loc = Localization::default();
-    let mut grid = SpatialGrid::default();
+    // Two neighbour queries a tick: scanning N bodies beats indexing them.
+    let grid = SpatialGrid::scanning();
     loop {
         match ports.wait_tick(&mut loc, WORLD_SILENCE)? {
             TickWait::Tick(_) => {
                 if loc.stopped.get(me as usize).copied().unwrap_or(true) {
                     continue;
                 }
-                grid.rebuild(&loc.positions, cell);
                 let control = runner.step(&loc, &grid)?;
                 ports.reply(&control)?;
             }

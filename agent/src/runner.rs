@@ -54,6 +54,8 @@ struct Hearing {
     fixed: Vec<RobotId>,
     ranged: Option<Ranged>,
     current: BTreeSet<RobotId>,
+    /// Scratch of [`Hearing::update`], kept so that a tick allocates nothing.
+    changed: Vec<RobotId>,
 }
 
 struct Ranged {
@@ -123,6 +125,7 @@ impl Hearing {
             fixed,
             ranged,
             current: BTreeSet::new(),
+            changed: Vec::new(),
         })
     }
 
@@ -141,16 +144,16 @@ impl Hearing {
         }
         let Some(r) = &self.ranged else { return Ok(()) };
         let here = loc.positions[me as usize];
-        let mut near = Vec::new();
+        let (current, near) = (&self.current, &mut self.changed);
+        near.clear();
         grid.for_each_within(&loc.positions, here, r.radius + r.margin, |j| {
-            if j != me && r.candidates.contains(&j) {
+            if j != me && r.candidates.contains(&j) && !current.contains(&j) {
                 near.push(j);
             }
         });
-        for peer in near {
-            if self.current.insert(peer) {
-                transport.subscribe(peer)?;
-            }
+        for &peer in near.iter() {
+            self.current.insert(peer);
+            transport.subscribe(peer)?;
         }
         // Opening a subscription costs files and milliseconds, keeping one costs about 0.8 µs
         // a tick (two receive calls): a peer is dropped once it is 15 % of a range beyond
@@ -158,17 +161,19 @@ impl Hearing {
         // while a packed cluster does not poll peers far outside its sensing range (1.5 ranges
         // cost 20 % more wall time at N = 100 with the followers packed in one hull).
         let far = 1.15 * r.radius + 3.0 * r.margin;
-        let gone: Vec<RobotId> = self
-            .current
-            .iter()
-            .copied()
-            .filter(|&j| r.candidates.contains(&j) && !self.fixed.contains(&j))
-            .filter(|&j| {
-                let q = loc.positions[j as usize];
-                (q[0] - here[0]).powi(2) + (q[1] - here[1]).powi(2) > far * far
-            })
-            .collect();
-        for peer in gone {
+        let gone = &mut self.changed;
+        gone.clear();
+        gone.extend(
+            self.current
+                .iter()
+                .copied()
+                .filter(|&j| r.candidates.contains(&j) && !self.fixed.contains(&j))
+                .filter(|&j| {
+                    let q = loc.positions[j as usize];
+                    (q[0] - here[0]).powi(2) + (q[1] - here[1]).powi(2) > far * far
+                }),
+        );
+        for &peer in gone.iter() {
             self.current.remove(&peer);
             transport.unsubscribe(peer)?;
         }

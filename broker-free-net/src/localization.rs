@@ -27,6 +27,8 @@ pub struct SpatialGrid {
     /// the next free place of each cell; kept to reuse their memory.
     cell_of_body: Vec<u32>,
     fill: Vec<u32>,
+    /// A grid that indexes nothing: see [`SpatialGrid::scanning`].
+    scan: bool,
 }
 
 /// The cell of a body that is not indexed (a non-finite position).
@@ -41,8 +43,21 @@ impl SpatialGrid {
         grid
     }
 
-    /// Re-indexes `positions`, reusing this grid's buffers.
+    /// A grid that indexes nothing and answers every query by scanning all bodies, in
+    /// ascending id order. For a process that asks one or two questions a tick (an agent
+    /// process), a scan of N bodies per question is cheaper than indexing N bodies per tick.
+    pub fn scanning() -> SpatialGrid {
+        SpatialGrid {
+            scan: true,
+            ..SpatialGrid::default()
+        }
+    }
+
+    /// Re-indexes `positions`, reusing this grid's buffers (nothing to do for a scanning grid).
     pub fn rebuild(&mut self, positions: &[[f64; 2]], cell: f64) {
+        if self.scan {
+            return;
+        }
         let cell = if cell.is_finite() && cell > 0.0 {
             cell
         } else {
@@ -111,7 +126,8 @@ impl SpatialGrid {
     }
 
     /// Calls `f(id)` for every indexed body within `radius` of `p` (by `positions`, the slice the
-    /// grid was built from), in ascending id order within each cell, cells in row-major order.
+    /// grid was built from), in ascending id order within each cell, cells in row-major order
+    /// (a scanning grid: in ascending id order). Callers whose result depends on the order sort.
     pub fn for_each_within(
         &self,
         positions: &[[f64; 2]],
@@ -119,7 +135,21 @@ impl SpatialGrid {
         radius: f64,
         mut f: impl FnMut(u32),
     ) {
-        if self.columns == 0 || !(p[0].is_finite() && p[1].is_finite()) {
+        if !(p[0].is_finite() && p[1].is_finite()) {
+            return;
+        }
+        let r2 = radius * radius;
+        let near = |q: [f64; 2]| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) <= r2;
+        if self.scan {
+            // A non-finite position is never near.
+            for (id, &q) in positions.iter().enumerate() {
+                if near(q) {
+                    f(id as u32);
+                }
+            }
+            return;
+        }
+        if self.columns == 0 {
             return;
         }
         let span = |v: f64, o: f64, n: usize| {
@@ -133,13 +163,11 @@ impl SpatialGrid {
         };
         let (x0, x1) = span(p[0], self.origin[0], self.columns);
         let (y0, y1) = span(p[1], self.origin[1], self.rows);
-        let r2 = radius * radius;
         for cy in y0..=y1.min(self.rows.saturating_sub(1)) {
             for cx in x0..=x1 {
                 let c = cy * self.columns + cx;
                 for &id in &self.ids[self.starts[c] as usize..self.starts[c + 1] as usize] {
-                    let q = positions[id as usize];
-                    if (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) <= r2 {
+                    if near(positions[id as usize]) {
                         f(id);
                     }
                 }
@@ -161,15 +189,25 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
-        let pts: Vec<[f64; 2]> = (0..300)
+        let mut pts: Vec<[f64; 2]> = (0..300)
             .map(|_| [next() * 50.0 - 25.0, next() * 20.0])
             .collect();
+        // A body the camera lost is in no one's range.
+        pts[3] = [f64::NAN, 0.0];
         let grid = SpatialGrid::build(&pts, 1.5);
+        let mut scan = SpatialGrid::scanning();
+        scan.rebuild(&pts, 1.5);
         for (i, p) in pts.iter().enumerate().step_by(7) {
             for r in [0.5, 1.5, 4.0] {
+                let mut scanned = Vec::new();
+                scan.for_each_within(&pts, *p, r, |id| scanned.push(id));
                 let mut got = Vec::new();
                 grid.for_each_within(&pts, *p, r, |id| got.push(id));
                 got.sort();
+                assert_eq!(
+                    got, scanned,
+                    "body {i}, radius {r}: the scan is in id order"
+                );
                 let want: Vec<u32> = (0..pts.len() as u32)
                     .filter(|&j| {
                         let q = pts[j as usize];
