@@ -2,8 +2,8 @@
 //!
 //! Lifecycle: read the configuration, open the peer links and the tick channel (the controls
 //! publisher last: the world counts it as "connected"), then per tick: wait for the world,
-//! step the runner, reply. A stop from the world ends the loop cleanly; a robot the world shows
-//! as stopped does nothing.
+//! step the runner, reply. A stop from the world ends the loop cleanly, and the agent prints its
+//! peak resident set for the launcher; a robot the world shows as stopped does nothing.
 
 use std::time::Duration;
 
@@ -13,6 +13,7 @@ use broker_free_net::iceoryx::peer::{PeerLinks, PeerSizing};
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::{Localization, SpatialGrid};
 use broker_free_net::message::{RobotId, Role};
+use broker_free_net::peak_rss::{own_peak_rss_kib, report_line};
 
 use crate::config::{AgentConfig, Team};
 use crate::runner::{AgentRunner, RunnerError};
@@ -90,7 +91,15 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
                 let control = runner.step(&loc, &grid)?;
                 ports.reply(&control)?;
             }
-            TickWait::Stop => return Ok(()),
+            TickWait::Stop => {
+                // The launcher's wait4 would count its own pages from before our exec.
+                if let Some(kib) = own_peak_rss_kib() {
+                    use std::io::Write;
+                    let mut out = std::io::stdout().lock();
+                    let _ = writeln!(out, "{}", report_line(kib)).and_then(|()| out.flush());
+                }
+                return Ok(());
+            }
             TickWait::TimedOut => return Err(AgentProcessError::WorldSilent(WORLD_SILENCE)),
         }
     }

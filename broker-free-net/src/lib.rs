@@ -11,5 +11,6 @@ pub mod link;
 pub mod localization;
 pub mod message;
 pub mod net_config;
+pub mod peak_rss;
 pub mod seeded;
 pub mod transport;

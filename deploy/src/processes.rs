@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use broker_free_net::iceoryx::RunNamespace;
+use broker_free_net::peak_rss;
 use corral_world::plan::{Clock, WorldPlan};
 use corral_world::process::ProcessReport;
 use serde::Serialize;
@@ -103,6 +104,8 @@ struct Child {
     exited: Option<(i32, u64)>,
     /// The robot an agent process runs (None for the world and extra programs).
     robot: Option<u32>,
+    /// An agent's standard output, where it reports its own peak resident set as it ends.
+    report: Option<BufReader<std::process::ChildStdout>>,
 }
 
 impl Child {
@@ -121,6 +124,17 @@ impl Child {
             self.exited = Some((status, usage.ru_maxrss.max(0) as u64));
         }
         self.exited.is_some()
+    }
+
+    /// The peak resident set (KiB) of an exited child: what it reported itself, else `wait4`'s
+    /// (which also counts the launcher's pages between fork and exec).
+    fn peak_rss_kib(&mut self) -> u64 {
+        let reported = self.report.take().and_then(|out| {
+            out.lines()
+                .map_while(Result::ok)
+                .find_map(|l| peak_rss::parse_report_line(&l))
+        });
+        reported.unwrap_or(self.exited.map_or(0, |e| e.1))
     }
 
     fn signal(&self, signal: libc::c_int) {
@@ -285,6 +299,7 @@ fn supervise(
         pid: world_pid,
         exited: None,
         robot: None,
+        report: None,
     };
     // Every agent process ever started, in spawn order (a restarted robot has two).
     let mut agents: Vec<Child> = Vec::with_capacity(plan.agents.len());
@@ -300,11 +315,7 @@ fn supervise(
         let mut cmd = Command::new(program);
         cmd.arg(&world_plan.run)
             .stdin(Stdio::piped())
-            .stdout(if wait_ready {
-                Stdio::piped()
-            } else {
-                Stdio::null()
-            });
+            .stdout(Stdio::piped());
         let (mut child, pid) = spawn(cmd, group.get(), libc::SIGKILL)?;
         if group.get() == 0 {
             group.set(pid);
@@ -315,23 +326,39 @@ fn supervise(
             // A child that exits before reading its configuration shows up when it is reaped.
             let _ = stdin.write_all(&text);
         }
-        agents.push(Child {
-            pid,
-            exited: None,
-            robot: Some(config.id),
-        });
-        let Some(out) = child.stdout.take() else {
+        let out = child.stdout.take().map(BufReader::new);
+        if !wait_ready {
+            // Read when it has ended: a pipe keeps what was written until then.
+            agents.push(Child {
+                pid,
+                exited: None,
+                robot: Some(config.id),
+                report: out,
+            });
             return anyhow::Ok(true);
-        };
+        }
         // Its "ready" line, EOF if it died, or nothing within the connect timeout if it hangs.
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
             let mut line = String::new();
-            let ok = BufReader::new(out).read_line(&mut line).is_ok() && line.trim() == "ready";
+            let ok = out.map(|mut out| {
+                let ready = out.read_line(&mut line).is_ok() && line.trim() == "ready";
+                (ready, out)
+            });
             let _ = tx.send(ok);
         });
         let timeout = Duration::from_secs_f64(world_plan.connect_timeout_s);
-        anyhow::Ok(rx.recv_timeout(timeout).unwrap_or(false))
+        let (ready, report) = match rx.recv_timeout(timeout) {
+            Ok(Some((ready, out))) => (ready, Some(out)),
+            _ => (false, None),
+        };
+        agents.push(Child {
+            pid,
+            exited: None,
+            robot: Some(config.id),
+            report,
+        });
+        anyhow::Ok(ready)
     };
     for body in 0..plan.agents.len() {
         if !plan.bodies[body].joins_later {
@@ -351,6 +378,7 @@ fn supervise(
             pid,
             exited: None,
             robot: None,
+            report: None,
         });
     }
     let mut to_world = world_child.stdin.take().context("world stdin")?;
@@ -433,11 +461,13 @@ fn supervise(
         processes: counts,
         agent_peak_rss_kib: (0..plan.agents.len() as u32)
             .map(|id| {
-                let runs = agents.iter().filter(|a| a.robot == Some(id));
-                runs.map(|a| a.exited.map_or(0, |e| e.1)).max().unwrap_or(0)
+                let runs = agents.iter_mut().filter(|a| a.robot == Some(id));
+                runs.map(|a| a.peak_rss_kib()).max().unwrap_or(0)
             })
             .collect(),
-        world_peak_rss_kib: world.exited.map_or(0, |e| e.1),
+        world_peak_rss_kib: report
+            .peak_rss_kib
+            .unwrap_or_else(|| world.exited.map_or(0, |e| e.1)),
         startup_s: startup_s.unwrap_or(f64::NAN),
         shutdown_s,
     };

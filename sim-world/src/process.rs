@@ -15,6 +15,7 @@ use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::Localization;
 use broker_free_net::message::ControlMsg;
+use broker_free_net::peak_rss::own_peak_rss_kib;
 
 use crate::events::Event;
 use crate::plan::{Clock, WorldPlan};
@@ -297,6 +298,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         world: sim.report(),
         wall_time_s: wall,
         connect_s: connected.as_secs_f64(),
+        peak_rss_kib: own_peak_rss_kib(),
     };
     sim.finish()
         .map_err(|e| WorldProcessError::Config(e.to_string()))?;
@@ -316,6 +318,8 @@ pub struct ProcessReport {
     pub wall_time_s: f64,
     /// Wall time until every agent was connected (s).
     pub connect_s: f64,
+    /// The world process's own peak resident set (KiB), see [`own_peak_rss_kib`].
+    pub peak_rss_kib: Option<u64>,
 }
 
 #[cfg(test)]

@@ -130,6 +130,22 @@ fn a_run_has_one_process_per_robot_plus_the_world_and_leaves_nothing() {
         saw_all && most == 24,
         "expected 24 processes (23 robots + world), saw at most {most}"
     );
+    // Each agent reports its own peak resident set: one per robot, and an agent of 23 robots
+    // stays within a few MiB (the 8 MiB budget of the performance targets, with room).
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
+    let rss: Vec<u64> = summary["agent_peak_rss_kib"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    assert_eq!(rss.len(), 23);
+    assert!(
+        rss.iter().all(|&k| (1024..16 * 1024).contains(&k)),
+        "{rss:?}"
+    );
     assert!(
         leftovers(&run_name(dir.path())).is_empty(),
         "{:?}",
