@@ -18,7 +18,7 @@
 //! seen, and every state reaches every reader exactly once. With the realtime clock a reader
 //! hears the newest two states of each peer.
 
-use iceoryx2::port::reader::{EntryHandle, Reader};
+use iceoryx2::port::reader::{BlackboardValue, EntryHandle, Reader};
 use iceoryx2::port::writer::{EntryHandleMut, Writer, WriterCreateError};
 use iceoryx2::prelude::{Node, ServiceName, ZeroCopySend, ipc};
 use iceoryx2::service::builder::blackboard::{BlackboardCreateError, BlackboardOpenError};
@@ -202,6 +202,9 @@ pub struct StateReader {
     lives: Vec<[EntryHandle<ipc::Service, Key, BoardSlot>; 2]>,
     /// The life read now: the newest one whose first state was written.
     life: usize,
+    /// That life's two entries as last loaded: an entry is loaded again only when its writer
+    /// has changed it since (one atomic load to tell).
+    held: [BlackboardValue<BoardSlot>; 2],
     /// The order of the newest state handed on (or present when the reader was made).
     seen: (u64, u64),
     _reader: Reader<ipc::Service, Key>,
@@ -229,49 +232,68 @@ impl StateReader {
         let lives = (0..LIVES)
             .map(|l| Ok([entry(key(l, 0))?, entry(key(l, 1))?]))
             .collect::<Result<Vec<_>, IceoryxError>>()?;
-        let mut board = StateReader {
+        let life = newest_life(&lives, 0);
+        let held = load(&lives[life]);
+        let seen = held[0].order().max(held[1].order());
+        Ok(StateReader {
             lives,
-            life: 0,
-            seen: (0, 0),
+            life,
+            held,
+            seen,
             _reader: reader,
-        };
-        board.follow_restarts();
-        board.seen = board
-            .current()
-            .iter()
-            .map(BoardSlot::order)
-            .max()
-            .unwrap_or((0, 0));
-        Ok(board)
+        })
     }
 
-    fn current(&self) -> [BoardSlot; 2] {
+    /// Hands on every state written since the last call, oldest first. A peer that wrote
+    /// nothing new may have started a new life (a restart): then its new life is read.
+    pub fn receive(&mut self, mut sink: impl FnMut(StateMsg)) {
         let [even, odd] = &self.lives[self.life];
-        [*even.get(), *odd.get()]
-    }
-
-    /// Moves on to the peer's newest life: a life has begun once its first state (sequence 1,
-    /// the odd entry) is written.
-    fn follow_restarts(&mut self) {
-        while self
-            .lives
-            .get(self.life + 1)
-            .is_some_and(|[_, odd]| odd.get().is_written())
-        {
-            self.life += 1;
+        for (entry, held) in [even, odd].into_iter().zip(&mut self.held) {
+            if !entry.is_up_to_date(held) {
+                *held = entry.get();
+            }
+        }
+        if self.hand_on(&mut sink) {
+            return;
+        }
+        let newest = newest_life(&self.lives, self.life);
+        if newest != self.life {
+            self.life = newest;
+            self.held = load(&self.lives[newest]);
+            self.hand_on(&mut sink);
         }
     }
 
-    /// Hands on every state written since the last call, oldest first.
-    pub fn receive(&mut self, mut sink: impl FnMut(StateMsg)) {
-        self.follow_restarts();
-        let mut slots = self.current();
+    /// Hands on the held states newer than the last one handed on; returns whether any was.
+    fn hand_on(&mut self, sink: &mut impl FnMut(StateMsg)) -> bool {
+        let mut slots = [*self.held[0], *self.held[1]];
         slots.sort_by_key(BoardSlot::order);
+        let mut any = false;
         for slot in slots {
             if slot.order() > self.seen {
                 self.seen = slot.order();
                 sink(slot.state);
+                any = true;
             }
         }
+        any
     }
+}
+
+/// The newest life from `from` on whose first state (sequence 1, the odd entry) is written.
+fn newest_life(lives: &[[EntryHandle<ipc::Service, Key, BoardSlot>; 2]], from: usize) -> usize {
+    let mut life = from;
+    while lives
+        .get(life + 1)
+        .is_some_and(|[_, odd]| odd.get().is_written())
+    {
+        life += 1;
+    }
+    life
+}
+
+fn load(
+    [even, odd]: &[EntryHandle<ipc::Service, Key, BoardSlot>; 2],
+) -> [BlackboardValue<BoardSlot>; 2] {
+    [even.get(), odd.get()]
 }
