@@ -119,13 +119,13 @@ pub struct PeerSizing {
 type PeerService = PortFactory<ipc::Service, [u16], PacketHeader>;
 type PeerSubscriber = Subscriber<ipc::Service, [u16], PacketHeader>;
 
-/// How a robot hears one peer.
+/// How a robot hears one peer (both kinds boxed: a subscriber and a board reader are hundreds
+/// of bytes, and the map of links is walked every tick).
 enum Link {
-    /// Whole packets over the peer's publish-subscribe service (boxed: a subscriber is large
-    /// and few links are whole).
+    /// Whole packets over the peer's publish-subscribe service.
     Whole(Box<(ServiceName, PeerSubscriber)>),
     /// The peer's states on its board.
-    State(StateReader),
+    State(Box<StateReader>),
 }
 
 /// One robot's end of the iceoryx2 peer network: its publisher, its board, and a link per peer
@@ -257,12 +257,12 @@ impl Transport for PeerLinks<'_> {
                 .map_err(|e| IceoryxError::port(&name, "subscriber", e))?;
             Link::Whole(Box::new((name, subscriber)))
         } else {
-            Link::State(StateReader::new(
+            Link::State(Box::new(StateReader::new(
                 self.node,
                 self.ns,
                 peer,
                 self.sizing.max_subscribers,
-            )?)
+            )?))
         };
         self.links.insert(peer, link);
         Ok(())
