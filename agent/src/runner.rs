@@ -53,7 +53,8 @@ pub enum RunnerError {
 struct Hearing {
     fixed: Vec<RobotId>,
     ranged: Option<Ranged>,
-    current: BTreeSet<RobotId>,
+    /// The peers heard now, ascending.
+    current: Vec<RobotId>,
     /// Scratch of [`Hearing::update`], kept so that a tick allocates nothing.
     changed: Vec<RobotId>,
 }
@@ -124,7 +125,7 @@ impl Hearing {
         Ok(Hearing {
             fixed,
             ranged,
-            current: BTreeSet::new(),
+            current: Vec::new(),
             changed: Vec::new(),
         })
     }
@@ -137,9 +138,12 @@ impl Hearing {
         grid: &SpatialGrid,
         transport: &mut T,
     ) -> Result<(), T::Error> {
-        for &peer in &self.fixed {
-            if self.current.insert(peer) {
-                transport.subscribe(peer)?;
+        if self.current.is_empty() {
+            for &peer in &self.fixed {
+                if let Err(at) = self.current.binary_search(&peer) {
+                    self.current.insert(at, peer);
+                    transport.subscribe(peer)?;
+                }
             }
         }
         let Some(r) = &self.ranged else { return Ok(()) };
@@ -147,17 +151,19 @@ impl Hearing {
         let (current, near) = (&self.current, &mut self.changed);
         near.clear();
         grid.for_each_within(&loc.positions, here, r.radius + r.margin, |j| {
-            if j != me && r.candidates.contains(&j) && !current.contains(&j) {
+            if j != me && r.candidates.contains(&j) && current.binary_search(&j).is_err() {
                 near.push(j);
             }
         });
         for &peer in near.iter() {
-            self.current.insert(peer);
+            if let Err(at) = self.current.binary_search(&peer) {
+                self.current.insert(at, peer);
+            }
             transport.subscribe(peer)?;
         }
-        // Opening a subscription costs files and milliseconds, keeping one costs about 0.8 µs
-        // a tick (two receive calls): a peer is dropped once it is 15 % of a range beyond
-        // reach, so robots that hover at the edge of the range do not churn subscriptions,
+        // Opening a link costs files and milliseconds, keeping one a board load or two
+        // receive calls a tick (0.2 or 0.8 µs): a peer is dropped once it is 15 % of a range
+        // beyond reach, so robots that hover at the edge of the range do not churn links,
         // while a packed cluster does not poll peers far outside its sensing range (1.5 ranges
         // cost 20 % more wall time at N = 100 with the followers packed in one hull).
         let far = 1.15 * r.radius + 3.0 * r.margin;
@@ -174,7 +180,9 @@ impl Hearing {
                 }),
         );
         for &peer in gone.iter() {
-            self.current.remove(&peer);
+            if let Ok(at) = self.current.binary_search(&peer) {
+                self.current.remove(at);
+            }
             transport.unsubscribe(peer)?;
         }
         Ok(())
@@ -195,7 +203,10 @@ pub struct AgentRunner<T: Transport> {
     detection_radius: Option<f64>,
     /// Packets stamped with the current tick, offered at the next one.
     held: Vec<Packet>,
+    /// This tick's packets as they came from the transport.
     arrived: Vec<Packet>,
+    /// The buffer `held` will take over at the next tick (no tick allocates).
+    spare: Vec<Packet>,
     delivered: Vec<Delivered<Packet>>,
     /// This robot's position at the previous tick (the disk graph is evaluated at send time).
     previous_position: [f64; 2],
@@ -245,6 +256,7 @@ impl<T: Transport> AgentRunner<T> {
             schedule,
             held: Vec::new(),
             arrived: Vec::new(),
+            spare: Vec::new(),
             delivered: Vec::new(),
             previous_position,
             rejects: RejectCounters::default(),
@@ -267,12 +279,14 @@ impl<T: Transport> AgentRunner<T> {
             }
         })?;
         self.rejects.malformed += impostors;
-        let mut pending = std::mem::take(&mut self.held);
-        pending.append(&mut self.arrived);
-        for packet in pending.drain(..) {
+        // Last tick's held packets first, then this tick's arrivals; admitting refills
+        // `held`, which takes over the emptied buffer of the tick before.
+        let mut previous = std::mem::replace(&mut self.held, std::mem::take(&mut self.spare));
+        let mut arrived = std::mem::take(&mut self.arrived);
+        for packet in previous.drain(..).chain(arrived.drain(..)) {
             self.admit(packet, tick);
         }
-        self.arrived = pending;
+        (self.spare, self.arrived) = (previous, arrived);
         self.delivered.clear();
         self.inbox.release(tick, &mut self.delivered);
         let out = self.agent.tick(&TickInput {
