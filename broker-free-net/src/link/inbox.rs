@@ -1,6 +1,6 @@
 //! A receiver's inbox: admits messages through the link model and releases them when due.
 
-use std::cmp::{Ordering, Reverse};
+use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::collections::binary_heap::PeekMut;
 
@@ -42,33 +42,9 @@ impl LinkCounters {
 /// Order of a waiting message: (deliver tick, sender, sent tick, offer sequence number).
 type QueueKey = (u64, u32, u64, u64);
 
-/// A message waiting for its delivery tick, ordered by its key alone.
-struct Queued<T> {
-    /// Reversed so that the max-heap pops the earliest key first.
-    key: Reverse<QueueKey>,
-    /// The message.
-    payload: T,
-}
-
-impl<T> PartialEq for Queued<T> {
-    fn eq(&self, other: &Self) -> bool {
-        self.key == other.key
-    }
-}
-
-impl<T> Eq for Queued<T> {}
-
-impl<T> PartialOrd for Queued<T> {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-impl<T> Ord for Queued<T> {
-    fn cmp(&self, other: &Self) -> Ordering {
-        self.key.cmp(&other.key)
-    }
-}
+/// A waiting message's key and the slot of [`Inbox::slots`] that holds it: the heap moves
+/// these small entries, not the messages.
+type Waiting = Reverse<(QueueKey, usize)>;
 
 /// The messages travelling to one receiver, with the link model that decides their fate.
 ///
@@ -79,10 +55,13 @@ impl<T> Ord for Queued<T> {
 pub struct Inbox<T> {
     /// Decides drops and delivery ticks.
     model: LinkModel,
-    /// Admitted messages not yet released, earliest key on top.
-    waiting: BinaryHeap<Queued<T>>,
-    /// Buffer for the messages due at one release, reused across ticks.
-    due: Vec<(u32, u64, u64, T)>,
+    /// Admitted messages not yet released, earliest key on top (reversed for the max-heap).
+    waiting: BinaryHeap<Waiting>,
+    /// The waiting messages, each in a slot; free slots are listed in `free`.
+    slots: Vec<Option<T>>,
+    free: Vec<usize>,
+    /// Buffer for the keys and slots due at one release, reused across ticks.
+    due: Vec<(u32, u64, u64, usize)>,
     /// Sequence number of the next offer (breaks ties between equal (sender, sent tick)).
     next_seq: u64,
     /// Packet counts so far.
@@ -95,6 +74,8 @@ impl<T> Inbox<T> {
         Self {
             model,
             waiting: BinaryHeap::new(),
+            slots: Vec::new(),
+            free: Vec::new(),
             due: Vec::new(),
             next_seq: 0,
             counters: LinkCounters::default(),
@@ -121,10 +102,17 @@ impl<T> Inbox<T> {
             Admission::DeliverAt(tick) => {
                 let key = (tick, sender, sent_tick, self.next_seq);
                 self.next_seq += 1;
-                self.waiting.push(Queued {
-                    key: Reverse(key),
-                    payload,
-                });
+                let slot = match self.free.pop() {
+                    Some(slot) => {
+                        self.slots[slot] = Some(payload);
+                        slot
+                    }
+                    None => {
+                        self.slots.push(Some(payload));
+                        self.slots.len() - 1
+                    }
+                };
+                self.waiting.push(Reverse((key, slot)));
             }
         }
         Ok(admission)
@@ -134,28 +122,28 @@ impl<T> Inbox<T> {
     /// (sender, sent tick). `out` is not cleared first.
     pub fn release(&mut self, now_tick: u64, out: &mut Vec<Delivered<T>>) {
         while let Some(top) = self.waiting.peek_mut() {
-            if top.key.0.0 > now_tick {
+            let Reverse(((deliver, sender, sent_tick, seq), slot)) = *top;
+            if deliver > now_tick {
                 break;
             }
-            let Queued {
-                key: Reverse((_, sender, sent_tick, seq)),
-                payload,
-            } = PeekMut::pop(top);
-            self.due.push((sender, sent_tick, seq, payload));
+            PeekMut::pop(top);
+            self.due.push((sender, sent_tick, seq, slot));
         }
         // Keys are unique (seq), so an unstable sort is deterministic.
         self.due
             .sort_unstable_by_key(|&(sender, sent_tick, seq, _)| (sender, sent_tick, seq));
         self.counters.delivered += self.due.len() as u64;
-        out.extend(
-            self.due
-                .drain(..)
-                .map(|(sender, sent_tick, _, payload)| Delivered {
+        for (sender, sent_tick, _, slot) in self.due.drain(..) {
+            self.free.push(slot);
+            // Every queued slot holds its message until it is released here.
+            if let Some(payload) = self.slots[slot].take() {
+                out.push(Delivered {
                     sender,
                     sent_tick,
                     payload,
-                }),
-        );
+                });
+            }
+        }
     }
 
     /// Packet counts so far.
