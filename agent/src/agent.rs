@@ -65,8 +65,8 @@ pub enum AgentError {
     },
 }
 
-/// The newest state heard from each peer heard within the heartbeat timeout, by id (ascending,
-/// so every sum over them runs in peer-id order).
+/// The newest state heard from each peer, by id (ascending, so every sum over them runs in
+/// peer-id order); a state older than the heartbeat timeout counts as not heard ([`fresh`]).
 type HeardStates = BTreeMap<RobotId, Heard>;
 
 /// The newest state heard from one peer.
@@ -283,11 +283,15 @@ impl Agent {
     /// lines 14–20) over the received messages in sender order.
     fn hear(&mut self, input: &TickInput<'_>) {
         let timeout = timeout_ticks(&self.config);
-        self.heard
-            .retain(|_, h| input.tick.saturating_sub(h.at_tick) <= timeout);
+        let stale = |h: &Heard| input.tick.saturating_sub(h.at_tick) > timeout;
+        // A stale state counts as absent wherever states are read (they all ask for fresh
+        // ones); dropping them is only to bound memory, so it happens once per timeout.
+        if input.tick.is_multiple_of(timeout.max(1)) {
+            self.heard.retain(|_, h| !stale(h));
+        }
         for d in input.heard {
             let slot = self.heard.entry(d.sender);
-            let newer = |h: &Heard| h.state.tick <= d.payload.state.tick;
+            let newer = |h: &Heard| stale(h) || h.state.tick <= d.payload.state.tick;
             let heard = Heard {
                 state: d.payload.state,
                 at_tick: input.tick,
