@@ -57,6 +57,14 @@ pub fn heard_whole(team: &Team, me: RobotId) -> std::ops::Range<RobotId> {
     }
 }
 
+/// Writes `line` to the launcher (standard output). A launcher that does not listen loses
+/// nothing the run needs.
+fn tell_launcher(line: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{line}").and_then(|()| out.flush());
+}
+
 /// Runs robot `config.id` in run `run` until the world stops the run.
 pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
     let ns = RunNamespace::new(run)?;
@@ -74,11 +82,7 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
     let mut runner = AgentRunner::new(config, links)?;
     let mut ports = AgentPorts::new(&node, &ns, me, robots)?;
     // Tell a launcher that waits (a robot started mid-run) that the next tick will reach us.
-    {
-        use std::io::Write;
-        let mut out = std::io::stdout().lock();
-        let _ = writeln!(out, "ready").and_then(|()| out.flush());
-    }
+    tell_launcher("ready");
     let mut loc = Localization::default();
     // Two neighbour queries a tick: scanning N bodies beats indexing them.
     let grid = SpatialGrid::scanning();
@@ -94,9 +98,7 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
             TickWait::Stop => {
                 // The launcher's wait4 would count its own pages from before our exec.
                 if let Some(kib) = own_peak_rss_kib() {
-                    use std::io::Write;
-                    let mut out = std::io::stdout().lock();
-                    let _ = writeln!(out, "{}", report_line(kib)).and_then(|()| out.flush());
+                    tell_launcher(&report_line(kib));
                 }
                 return Ok(());
             }

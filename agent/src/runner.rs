@@ -130,7 +130,18 @@ impl Hearing {
         })
     }
 
-    /// Brings the transport's subscriptions up to date with the camera's positions.
+    /// Subscribes to the fixed publishers, once, before the first tick.
+    fn subscribe_fixed<T: Transport>(&mut self, transport: &mut T) -> Result<(), T::Error> {
+        for &peer in &self.fixed {
+            if let Err(at) = self.current.binary_search(&peer) {
+                self.current.insert(at, peer);
+                transport.subscribe(peer)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Brings the ranged subscriptions up to date with the camera's positions.
     fn update<T: Transport>(
         &mut self,
         me: RobotId,
@@ -138,14 +149,6 @@ impl Hearing {
         grid: &SpatialGrid,
         transport: &mut T,
     ) -> Result<(), T::Error> {
-        if self.current.is_empty() {
-            for &peer in &self.fixed {
-                if let Err(at) = self.current.binary_search(&peer) {
-                    self.current.insert(at, peer);
-                    transport.subscribe(peer)?;
-                }
-            }
-        }
         let Some(r) = &self.ranged else { return Ok(()) };
         let here = loc.positions[me as usize];
         let (current, near) = (&self.current, &mut self.changed);
@@ -237,7 +240,8 @@ impl<T: Transport> AgentRunner<T> {
         };
         let grid = SpatialGrid::build(&start.positions, config.section.avoidance.d_c);
         hearing
-            .update(config.id, &start, &grid, &mut transport)
+            .subscribe_fixed(&mut transport)
+            .and_then(|()| hearing.update(config.id, &start, &grid, &mut transport))
             .map_err(|e| RunnerError::Transport(e.to_string()))?;
         let previous_position = start
             .positions

@@ -68,9 +68,7 @@ impl MemoryNetwork {
             taken: Vec::new(),
         }
     }
-}
 
-impl MemoryNetwork {
     /// Drops every subscription of robot `id` and what waits for it (its process ended).
     pub fn forget(&self, id: RobotId) {
         let mut q = self.inner.borrow_mut();

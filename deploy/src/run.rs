@@ -10,6 +10,7 @@ use std::time::Instant;
 use anyhow::Context;
 use corral_world::simulation::{Simulation, WorldReport};
 
+use crate::figures::Scene;
 use crate::processes::{Intruders, ProcessOptions, run_processes};
 use crate::progress;
 use crate::reference::InProcessTeam;
@@ -47,8 +48,7 @@ pub fn run_reference(plan: &RunPlan, out: &Path) -> anyhow::Result<Summary> {
         while let Some(s) = starts.next_if(|s| s.tick <= tick) {
             let id = s.robot as usize;
             team.start(id)?;
-            let at = (!s.restart).then(|| plan.bodies[id].position);
-            sim.start(id, at, s.kind());
+            sim.start(id, s.entry(&plan.bodies), s.kind());
         }
         sim.step(&mut team)?;
         if tick.is_multiple_of(every) {
@@ -116,13 +116,13 @@ pub fn write_plot_inputs(plan: &RunPlan, report: &WorldReport, out: &Path) -> an
     errors.flush()?;
     let world = &plan.scenario.world;
     let mission = &plan.scenario.mission;
-    let scene = serde_json::json!({
-        "arena": { "min": world.arena.min, "max": world.arena.max },
-        "robot_radius": world.robot_radius,
-        "obstacles": world.obstacles,
-        "snapshots": mission.snapshots,
-        "home": mission.home,
-    });
+    let scene = Scene {
+        arena: world.arena.clone(),
+        robot_radius: world.robot_radius,
+        obstacles: world.obstacles.clone(),
+        snapshots: mission.snapshots.clone(),
+        home: mission.home.clone(),
+    };
     let path = out.join("scene.json");
     std::fs::write(&path, serde_json::to_string_pretty(&scene)? + "\n")
         .with_context(|| format!("writing {}", path.display()))

@@ -51,6 +51,15 @@ pub struct Start {
 }
 
 impl Start {
+    /// Where the robot enters the arena: a joining rescuer at its body's start position, a
+    /// restarted one nowhere new (`None`: it goes on from where it stopped).
+    pub fn entry(&self, bodies: &[BodySpec]) -> Option<[f64; 2]> {
+        if self.restart {
+            return None;
+        }
+        bodies.get(self.robot as usize).map(|b| b.position)
+    }
+
     /// The event it is recorded as: `join` or `restart`.
     pub fn kind(&self) -> &'static str {
         if self.restart { "restart" } else { "join" }

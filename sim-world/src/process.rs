@@ -144,13 +144,22 @@ fn launcher_gone(outcome: &Result<(), WorldProcessError>) -> bool {
             if matches!(e.kind(), std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::UnexpectedEof))
 }
 
+/// Writes `line` to the launcher (standard output).
+fn tell_launcher(line: &str) -> std::io::Result<()> {
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{line}")?;
+    out.flush()
+}
+
+/// Sends `request` to the launcher and returns its reply, trimmed.
+fn ask_launcher(request: &str, input: &mut impl BufRead) -> std::io::Result<String> {
+    tell_launcher(request)?;
+    Ok(launcher_reply(input)?.trim().to_string())
+}
+
 /// Asks the launcher to kill `robot` and waits for its confirmation.
 fn carry_out_kill(robot: u32, input: &mut impl BufRead) -> Result<(), WorldProcessError> {
-    let mut out = std::io::stdout().lock();
-    writeln!(out, "kill {robot}")?;
-    out.flush()?;
-    let line = launcher_reply(input)?;
-    if line.trim() == format!("killed {robot}") {
+    if ask_launcher(&format!("kill {robot}"), input)? == format!("killed {robot}") {
         Ok(())
     } else {
         Err(WorldProcessError::FaultNotConfirmed(robot))
@@ -160,11 +169,7 @@ fn carry_out_kill(robot: u32, input: &mut impl BufRead) -> Result<(), WorldProce
 /// Asks the launcher to start `robot`'s process and waits until it is ready to hear the next
 /// tick (`started N`) or could not be started (`failed N`). Returns whether it started.
 fn carry_out_start(robot: u32, input: &mut impl BufRead) -> Result<bool, WorldProcessError> {
-    let mut out = std::io::stdout().lock();
-    writeln!(out, "start {robot}")?;
-    out.flush()?;
-    let line = launcher_reply(input)?;
-    match line.trim() {
+    match ask_launcher(&format!("start {robot}"), input)?.as_str() {
         l if l == format!("started {robot}") => Ok(true),
         l if l == format!("failed {robot}") => Ok(false),
         _ => Err(WorldProcessError::FaultNotConfirmed(robot)),
@@ -212,11 +217,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         Duration::from_secs_f64(plan.connect_timeout_s),
         || TERMINATE.load(Ordering::SeqCst),
     )?;
-    {
-        let mut out = std::io::stdout().lock();
-        writeln!(out, "connected")?;
-        out.flush()?;
-    }
+    tell_launcher("connected")?;
     let obstacles = plan
         .world
         .validate()
@@ -260,10 +261,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         while let Some(s) = starts.next_if(|s| s.tick <= tick) {
             let id = s.robot as usize;
             if carry_out_start(s.robot, &mut stdin)? {
-                let at = (!s.restart)
-                    .then(|| plan.bodies.get(id).map(|b| b.position))
-                    .flatten();
-                sim.start(id, at, s.kind());
+                sim.start(id, s.entry(&plan.bodies), s.kind());
             } else {
                 let t = tick as f64 * plan.world.dt;
                 let e = Event::new(t, "start_failed", Some(s.robot)).with_detail(format!(
@@ -282,9 +280,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
             sim.stop(id, "crashed");
         }
         if tick.is_multiple_of(plan.progress_every.max(1)) {
-            let mut out = std::io::stdout().lock();
-            writeln!(out, "tick {tick}")?;
-            out.flush()?;
+            tell_launcher(&format!("tick {tick}"))?;
         }
     }
     let wall = started.elapsed().as_secs_f64();

@@ -150,17 +150,9 @@ impl StateWriter {
         .map_err(|e| IceoryxError::port(&name, "writer", format!("{e:?}")))?;
         // A life is used once: one whose first state is on the board belonged to an earlier
         // process, whether that process died or ended cleanly.
-        let look = service
-            .reader_builder()
-            .create()
-            .map_err(|e| IceoryxError::port(&name, "reader", format!("{e:?}")))?;
-        let written = |life: usize| {
-            look.entry::<BoardSlot>(&key(life, 1))
-                .map(|e| e.get().is_written())
-                .unwrap_or(true)
-        };
+        let (_look, lives) = read_lives(&service, &name)?;
         let mut last = String::from("no life left");
-        for life in (0..LIVES).filter(|&l| !written(l)) {
+        for life in (0..LIVES).filter(|&l| !lives[l][1].get().is_written()) {
             let entries = (
                 writer.entry::<BoardSlot>(&key(life, 0)),
                 writer.entry::<BoardSlot>(&key(life, 1)),
@@ -199,7 +191,7 @@ impl StateWriter {
 /// One robot's reader of a peer's board.
 pub struct StateReader {
     /// Every life's two entries.
-    lives: Vec<[EntryHandle<ipc::Service, Key, BoardSlot>; 2]>,
+    lives: Vec<LifeEntries>,
     /// The life read now: the newest one whose first state was written.
     life: usize,
     /// That life's two entries as last loaded: an entry is loaded again only when its writer
@@ -220,18 +212,7 @@ impl StateReader {
         max_readers: usize,
     ) -> Result<Self, IceoryxError> {
         let (name, service) = open(node, ns, peer, max_readers)?;
-        let reader = service
-            .reader_builder()
-            .create()
-            .map_err(|e| IceoryxError::port(&name, "reader", format!("{e:?}")))?;
-        let entry = |k: Key| {
-            reader
-                .entry::<BoardSlot>(&k)
-                .map_err(|e| IceoryxError::port(&name, "reader entry", format!("{e:?}")))
-        };
-        let lives = (0..LIVES)
-            .map(|l| Ok([entry(key(l, 0))?, entry(key(l, 1))?]))
-            .collect::<Result<Vec<_>, IceoryxError>>()?;
+        let (reader, lives) = read_lives(&service, &name)?;
         let life = newest_life(&lives, 0);
         let held = load(&lives[life]);
         let seen = held[0].order().max(held[1].order());
@@ -280,8 +261,31 @@ impl StateReader {
     }
 }
 
+/// One life's two entries, as a reader sees them.
+type LifeEntries = [EntryHandle<ipc::Service, Key, BoardSlot>; 2];
+
+/// A reader of board `service` (named `name`) and every life's two entries.
+fn read_lives(
+    service: &BoardService,
+    name: &ServiceName,
+) -> Result<(Reader<ipc::Service, Key>, Vec<LifeEntries>), IceoryxError> {
+    let reader = service
+        .reader_builder()
+        .create()
+        .map_err(|e| IceoryxError::port(name, "reader", format!("{e:?}")))?;
+    let entry = |k: Key| {
+        reader
+            .entry::<BoardSlot>(&k)
+            .map_err(|e| IceoryxError::port(name, "reader entry", format!("{e:?}")))
+    };
+    let lives = (0..LIVES)
+        .map(|l| Ok([entry(key(l, 0))?, entry(key(l, 1))?]))
+        .collect::<Result<Vec<_>, IceoryxError>>()?;
+    Ok((reader, lives))
+}
+
 /// The newest life from `from` on whose first state (sequence 1, the odd entry) is written.
-fn newest_life(lives: &[[EntryHandle<ipc::Service, Key, BoardSlot>; 2]], from: usize) -> usize {
+fn newest_life(lives: &[LifeEntries], from: usize) -> usize {
     let mut life = from;
     while lives
         .get(life + 1)
@@ -292,8 +296,6 @@ fn newest_life(lives: &[[EntryHandle<ipc::Service, Key, BoardSlot>; 2]], from: u
     life
 }
 
-fn load(
-    [even, odd]: &[EntryHandle<ipc::Service, Key, BoardSlot>; 2],
-) -> [BlackboardValue<BoardSlot>; 2] {
+fn load([even, odd]: &LifeEntries) -> [BlackboardValue<BoardSlot>; 2] {
     [even.get(), odd.get()]
 }

@@ -149,35 +149,33 @@ impl RunNamespace {
     /// Removes the resources of every dead node of this run (a process that was killed without
     /// cleaning up). Returns how many dead nodes were removed.
     pub fn cleanup_dead_nodes(&self) -> usize {
-        let mut removed = 0;
-        // A failed listing removes nothing, which the count reports.
-        let _ = Node::<ipc::Service>::list(&self.config, |state| {
-            if let NodeState::Dead(view) = state
-                && view.try_remove_stale_resources().is_ok()
-            {
-                removed += 1;
-            }
-            CallbackProgression::Continue
-        });
-        removed
+        self.remove_dead_nodes_named(|_| true)
     }
 
     /// Removes what the dead node `name` of this run left in the services it had open (its
     /// ports), so that a process starting again under that name can take its place. Called by
     /// a restarted robot for its own earlier process, which was killed between two ticks.
     pub fn remove_dead_node(&self, name: &str) {
-        // A failed listing removes nothing: the caller's next step then fails with its reason.
+        // Nothing removed: the caller's next step then fails with its reason.
+        self.remove_dead_nodes_named(|n| n == Some(name));
+    }
+
+    /// Removes the resources of the dead nodes whose name (if readable) `wanted` accepts.
+    /// Returns how many were removed; a failed listing removes nothing.
+    fn remove_dead_nodes_named(&self, wanted: impl Fn(Option<&str>) -> bool) -> usize {
+        let mut removed = 0;
         let _ = Node::<ipc::Service>::list(&self.config, |state| {
-            if let NodeState::Dead(view) = state
-                && view
-                    .details()
-                    .as_ref()
-                    .is_some_and(|d| d.name().as_str() == name)
-            {
-                let _ = view.try_remove_stale_resources();
+            if let NodeState::Dead(view) = state {
+                let details = view.details();
+                if wanted(details.as_ref().map(|d| d.name().as_str()))
+                    && view.try_remove_stale_resources().is_ok()
+                {
+                    removed += 1;
+                }
             }
             CallbackProgression::Continue
         });
+        removed
     }
 
     /// How many nodes of this run are alive (their processes still hold their monitor lock).

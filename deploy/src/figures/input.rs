@@ -12,8 +12,8 @@ use broker_free_net::geometry::ObstacleShape;
 use corral_world::config::Arena;
 use corral_world::events::Event;
 use corral_world::phases::HomeRegion;
-use serde::Deserialize;
 use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
 
 /// The header line of `trace.csv`.
 const TRACE_HEADER: &str = "t,robot,role,x,y,u_x,u_y,cluster";
@@ -150,7 +150,7 @@ pub struct Summary {
 }
 
 /// `scene.json`: the arena, the obstacles and when to take snapshots.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Scene {
     /// The arena's bounds.
     pub arena: Arena,

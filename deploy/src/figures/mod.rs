@@ -14,6 +14,7 @@ use anyhow::{Context, Result, ensure};
 use plotters::style::{FontStyle, RGBColor, register_font};
 
 use input::Role;
+pub(crate) use input::Scene;
 
 /// The font family every text of the figures is set in.
 const FONT: &str = "sans-serif";
