@@ -5,8 +5,6 @@
 //! reads top to bottom like the paper: hear, cluster (a leader's GRAPE round), choose the law
 //! (formation tracking, containment or the target's path), avoid, saturate, send.
 
-use std::collections::BTreeMap;
-use std::collections::btree_map::Entry;
 use std::sync::Arc;
 
 use broker_free_net::geometry::{Obstacle, ShapeError};
@@ -22,6 +20,7 @@ use crate::avoidance::{obstacle_repulsion, robot_repulsion};
 use crate::config::AgentConfig;
 use crate::formation::slot_index;
 use crate::grape::{ClusteringProblem, GrapeState, LeaderWeights, Partition, UtilityModel};
+use crate::heard::{Heard, HeardStates};
 use crate::laws::{
     AdaptiveCoupling, containment_control, containment_error, formation_error,
     formation_tracking_control, saturate,
@@ -65,21 +64,11 @@ pub enum AgentError {
     },
 }
 
-/// The newest state heard from each peer, by id (ascending, so every sum over them runs in
-/// peer-id order); a state older than the heartbeat timeout counts as not heard ([`fresh`]).
-type HeardStates = BTreeMap<RobotId, Heard>;
-
-/// The newest state heard from one peer.
-#[derive(Clone, Copy)]
-struct Heard {
-    state: StateMsg,
-    at_tick: u64,
-}
-
-/// The state of `id` if it was heard within `timeout` ticks of `tick`.
+/// The state of `id` if it was heard within `timeout` ticks of `tick`: a state older than the
+/// heartbeat timeout counts as not heard.
 fn fresh(heard: &HeardStates, id: RobotId, tick: u64, timeout: u64) -> Option<StateMsg> {
     heard
-        .get(&id)
+        .get(id)
         .filter(|h| tick.saturating_sub(h.at_tick) <= timeout)
         .map(|h| h.state)
 }
@@ -125,14 +114,36 @@ pub struct Agent {
     obstacles: Vec<Obstacle>,
     heard: HeardStates,
     state: RoleState,
+    scratch: Scratch,
 }
 
-/// Every target's position as last heard within the heartbeat timeout, by target index.
-fn heard_targets(config: &AgentConfig, heard: &HeardStates, tick: u64) -> Vec<Option<[f64; 2]>> {
+/// Lists that one tick fills and the next refills, kept so that a tick allocates nothing.
+#[derive(Default)]
+struct Scratch {
+    /// Every target's heard position ([`heard_targets`]).
+    targets: Vec<Option<[f64; 2]>>,
+    /// A leader's cluster members.
+    members: Vec<RobotId>,
+    /// The states a follower senses.
+    sensed: Vec<StateMsg>,
+    /// The robots within the avoidance distance.
+    near: Vec<RobotId>,
+}
+
+/// Fills `out` with every target's position as last heard within the heartbeat timeout, by
+/// target index.
+fn heard_targets(
+    config: &AgentConfig,
+    heard: &HeardStates,
+    tick: u64,
+    out: &mut Vec<Option<[f64; 2]>>,
+) {
     let timeout = timeout_ticks(config);
-    (0..config.team.targets.len())
-        .map(|k| fresh(heard, k as RobotId, tick, timeout).map(|s| s.position))
-        .collect()
+    out.clear();
+    out.extend(
+        (0..config.team.targets.len())
+            .map(|k| fresh(heard, k as RobotId, tick, timeout).map(|s| s.position)),
+    );
 }
 
 /// The heartbeat timeout in ticks.
@@ -205,6 +216,7 @@ impl Agent {
             role,
             obstacles,
             state,
+            scratch: Scratch::default(),
         })
     }
 
@@ -222,10 +234,18 @@ impl Agent {
             RoleState::Target(motion) => motion.velocity(x, self.config.dt),
             RoleState::Leader(leader) => {
                 let config = &self.config;
-                let targets = heard_targets(config, &self.heard, input.tick);
-                leader.cluster(config, input.tick, x, &targets);
-                let (u, xi, h, cluster) =
-                    leader.track(config, t, x, &self.heard, &targets, input.tick);
+                let scratch = &mut self.scratch;
+                heard_targets(config, &self.heard, input.tick, &mut scratch.targets);
+                let targets = &scratch.targets;
+                leader.cluster(config, input.tick, x, targets);
+                let (u, xi, h, cluster) = leader.track(
+                    config,
+                    t,
+                    x,
+                    (&self.heard, targets),
+                    input.tick,
+                    &mut scratch.members,
+                );
                 offset = h;
                 control.error = [xi.x, xi.y];
                 control.coupling = leader.coupling.value();
@@ -246,7 +266,9 @@ impl Agent {
                 u
             }
             RoleState::Follower(follower) => {
-                let (u, varsigma) = follower.contain(&self.config, x, &self.heard, input.tick);
+                let sensed = &mut self.scratch.sensed;
+                let (u, varsigma) =
+                    follower.contain(&self.config, x, &self.heard, input.tick, sensed);
                 control.error = [varsigma.x, varsigma.y];
                 control.coupling = follower.coupling.value();
                 control.cluster = follower.cluster.map_or(NO_CLUSTER, |k| k as i32);
@@ -287,24 +309,16 @@ impl Agent {
         // A stale state counts as absent wherever states are read (they all ask for fresh
         // ones); dropping them is only to bound memory, so it happens once per timeout.
         if input.tick.is_multiple_of(timeout.max(1)) {
-            self.heard.retain(|_, h| !stale(h));
+            self.heard.retain(|h| !stale(h));
         }
         for d in input.heard {
-            let slot = self.heard.entry(d.sender);
-            let newer = |h: &Heard| stale(h) || h.state.tick <= d.payload.state.tick;
             let heard = Heard {
                 state: d.payload.state,
                 at_tick: input.tick,
             };
-            match slot {
-                Entry::Vacant(v) => {
-                    v.insert(heard);
-                }
-                Entry::Occupied(mut o) if newer(o.get()) => {
-                    o.insert(heard);
-                }
-                Entry::Occupied(_) => {}
-            }
+            // A fresh state stamped later than this one stays.
+            let keep_old = |h: &Heard| !stale(h) && h.state.tick > d.payload.state.tick;
+            self.heard.offer(d.sender, heard, keep_old);
             if let (RoleState::Leader(leader), Some(g)) = (&mut self.state, &d.payload.grape) {
                 leader.note_alive(&self.config, d.sender, g);
                 if leader
@@ -319,14 +333,15 @@ impl Agent {
 
     /// Avoid: DAPF repulsion from robots within d_c (eq. 27) and obstacles within d_o (eq. 28),
     /// as the camera sees them. A virtual target does not avoid.
-    fn avoidance(&self, input: &TickInput<'_>, x: Vector2<f64>) -> Vector2<f64> {
+    fn avoidance(&mut self, input: &TickInput<'_>, x: Vector2<f64>) -> Vector2<f64> {
         if self.role == Role::Target {
             return Vector2::zeros();
         }
         let p = &self.config.section.avoidance;
         let loc = input.localization;
         let me = self.config.id;
-        let mut near = Vec::new();
+        let near = &mut self.scratch.near;
+        near.clear();
         input
             .grid
             .for_each_within(&loc.positions, [x.x, x.y], p.d_c, |j| {
@@ -461,29 +476,26 @@ impl LeaderState {
     /// Choose the law: formation tracking of eq. (18) with the error of eq. (15), over the
     /// leaders of this leader's cluster (by its own partition) whose states it has heard and the
     /// cluster's target, or the centroid of its merged targets (Remark 5), if heard. Returns (u, ξ_i, h_i, cluster).
+    /// `members` is scratch space.
     fn track(
         &mut self,
         config: &AgentConfig,
         t: f64,
         x: Vector2<f64>,
-        heard: &HeardStates,
-        targets: &[Option<[f64; 2]>],
+        (heard, targets): (&HeardStates, &[Option<[f64; 2]>]),
         tick: u64,
+        members: &mut Vec<RobotId>,
     ) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>, Option<usize>) {
         let team = &config.team;
         let section = &config.section;
         let Some(k) = self.grape.partition().cluster_of(self.slot) else {
             return (Vector2::zeros(), Vector2::zeros(), Vector2::zeros(), None);
         };
-        let members: Vec<RobotId> = self
-            .grape
-            .partition()
-            .members(k)
-            .map(|s| team.leader_id(s))
-            .collect();
+        members.clear();
+        members.extend(self.grape.partition().members(k).map(|s| team.leader_id(s)));
         let me = team.leader_id(self.slot);
         let formation = team.formation_of(k, &section.formation);
-        let slot = slot_index(me, &members).and_then(|s| formation.slot(s, members.len(), t).ok());
+        let slot = slot_index(me, members).and_then(|s| formation.slot(s, members.len(), t).ok());
         let Some(slot) = slot else {
             return (
                 Vector2::zeros(),
@@ -515,23 +527,28 @@ impl FollowerState {
     /// (Assumption 4). The cluster is kept while any of its leaders is heard; otherwise it is the
     /// cluster of the explorer that found this robot if one of its leaders is heard, else the
     /// nearest heard leader's. A lost robot holds still until an explorer has found it (heard
-    /// within the detection radius). Returns (u, ς_i).
+    /// within the detection radius). Returns (u, ς_i). `sensed` is scratch space.
     fn contain(
         &mut self,
         config: &AgentConfig,
         x: Vector2<f64>,
         heard: &HeardStates,
         tick: u64,
+        sensed: &mut Vec<StateMsg>,
     ) -> (Vector2<f64>, Vector2<f64>) {
         let section = &config.section;
         let timeout = timeout_ticks(config);
         let range2 = section.sensing_range * section.sensing_range;
-        let sensed: Vec<StateMsg> = heard
-            .values()
-            .filter(|h| tick.saturating_sub(h.at_tick) <= timeout)
-            .map(|h| h.state)
-            .filter(|s| s.cluster != NO_CLUSTER && (vec2(s.position) - x).norm_squared() <= range2)
-            .collect();
+        sensed.clear();
+        sensed.extend(
+            heard
+                .values()
+                .filter(|h| tick.saturating_sub(h.at_tick) <= timeout)
+                .map(|h| h.state)
+                .filter(|s| {
+                    s.cluster != NO_CLUSTER && (vec2(s.position) - x).norm_squared() <= range2
+                }),
+        );
         if self.lost && self.found_by.is_none() {
             self.found_by = self.explorer_in_reach(config, x, heard, tick);
             if self.found_by.is_none() {

@@ -11,6 +11,7 @@ pub mod config;
 pub mod formation;
 pub mod gains;
 pub mod grape;
+pub mod heard;
 pub mod laws;
 pub mod mission;
 pub mod process;

@@ -50,6 +50,7 @@ pub enum RunnerError {
 /// Whom a robot subscribes to: a fixed set of publishers, plus — where links depend on distance
 /// (a disk graph among leaders, a follower's sensing range) — the candidates near enough to
 /// matter, subscribed as they come within range plus a margin and dropped once well beyond it.
+/// The ranged subscriptions are brought up to date every [`HEARING_PERIOD`] ticks.
 struct Hearing {
     fixed: Vec<RobotId>,
     ranged: Option<Ranged>,
@@ -57,13 +58,23 @@ struct Hearing {
     current: Vec<RobotId>,
     /// Scratch of [`Hearing::update`], kept so that a tick allocates nothing.
     changed: Vec<RobotId>,
+    /// The tick of the positions of the last update of the ranged subscriptions (0 for the
+    /// start positions a runner begins with); `None` before it.
+    updated_at: Option<u64>,
 }
+
+/// Ticks between two updates of a robot's ranged subscriptions. Looking for peers in range costs
+/// a pass over the team's positions, while the margin that makes an update last this long adds
+/// only a few centimetres to the range (0.22 m at 1 m/s and dt = 10 ms).
+const HEARING_PERIOD: u64 = 10;
 
 struct Ranged {
     /// Who may be heard when near enough.
     candidates: std::ops::Range<RobotId>,
     radius: f64,
-    /// Covers two ticks of relative motion, so a subscription exists one tick before a link can.
+    /// Covers the relative motion of two robots at the actuator limit over
+    /// [`HEARING_PERIOD`] + 1 ticks, so a subscription made at one update exists one tick
+    /// before any link up to the next update can.
     margin: f64,
 }
 
@@ -73,7 +84,7 @@ impl Hearing {
         let id = config.id;
         let p = team.targets.len() as RobotId;
         let leaders = p..p + team.leaders as RobotId;
-        let margin = 4.0 * config.actuator_limit * config.dt + 1e-6;
+        let margin = 2.0 * config.actuator_limit * config.dt * (HEARING_PERIOD + 1) as f64 + 1e-6;
         let (fixed, ranged) = match team.role_of(id) {
             Some(Role::Leader) => {
                 let slot = team.leader_slot(id).unwrap_or(0);
@@ -127,6 +138,7 @@ impl Hearing {
             ranged,
             current: Vec::new(),
             changed: Vec::new(),
+            updated_at: None,
         })
     }
 
@@ -141,7 +153,8 @@ impl Hearing {
         Ok(())
     }
 
-    /// Brings the ranged subscriptions up to date with the camera's positions.
+    /// Brings the ranged subscriptions up to date with the camera's positions `loc`, unless
+    /// they were brought up to date less than [`HEARING_PERIOD`] ticks before `loc.tick`.
     fn update<T: Transport>(
         &mut self,
         me: RobotId,
@@ -150,6 +163,13 @@ impl Hearing {
         transport: &mut T,
     ) -> Result<(), T::Error> {
         let Some(r) = &self.ranged else { return Ok(()) };
+        if self
+            .updated_at
+            .is_some_and(|at| loc.tick < at.saturating_add(HEARING_PERIOD))
+        {
+            return Ok(());
+        }
+        self.updated_at = Some(loc.tick);
         let here = loc.positions[me as usize];
         let (current, near) = (&self.current, &mut self.changed);
         near.clear();
@@ -169,7 +189,7 @@ impl Hearing {
         // beyond reach, so robots that hover at the edge of the range do not churn links,
         // while a packed cluster does not poll peers far outside its sensing range (1.5 ranges
         // cost 20 % more wall time at N = 100 with the followers packed in one hull).
-        let far = 1.15 * r.radius + 3.0 * r.margin;
+        let far = 1.15 * r.radius + r.margin;
         let gone = &mut self.changed;
         gone.clear();
         gone.extend(
@@ -287,7 +307,11 @@ impl<T: Transport> AgentRunner<T> {
         // `held`, which takes over the emptied buffer of the tick before.
         let mut previous = std::mem::replace(&mut self.held, std::mem::take(&mut self.spare));
         let mut arrived = std::mem::take(&mut self.arrived);
-        for packet in previous.drain(..).chain(arrived.drain(..)) {
+        // Held packets passed their checks when they arrived.
+        for packet in previous.drain(..) {
+            self.route(packet, tick);
+        }
+        for packet in arrived.drain(..) {
             self.admit(packet, tick);
         }
         (self.spare, self.arrived) = (previous, arrived);
@@ -308,6 +332,7 @@ impl<T: Transport> AgentRunner<T> {
         Ok(control)
     }
 
+    /// Checks a packet that arrived at `tick` and routes it ([`AgentRunner::route`]).
     fn admit(&mut self, mut packet: Packet, tick: u64) {
         let team = &self.team;
         if team.role_of(self.id) != Some(Role::Leader) {
@@ -329,7 +354,14 @@ impl<T: Transport> AgentRunner<T> {
             self.rejects.from_the_future += 1;
             return;
         }
-        if s.tick == tick {
+        self.route(packet, tick);
+    }
+
+    /// Holds a checked packet stamped with `tick` (or later) to the next tick, and sends an
+    /// earlier one through the graph and the link model.
+    fn route(&mut self, packet: Packet, tick: u64) {
+        let s = &packet.state;
+        if s.tick >= tick {
             self.held.push(packet);
             return;
         }
@@ -371,4 +403,135 @@ impl<T: Transport> AgentRunner<T> {
 /// Whether `p` and `q` are at most `range` apart.
 fn within(p: [f64; 2], q: [f64; 2], range: f64) -> bool {
     (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) <= range * range
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeSet;
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::config::{AgentSection, GrapeWeights, TargetInfo};
+    use crate::mission::MissionRules;
+
+    /// A transport that only remembers whom it is subscribed to.
+    #[derive(Default)]
+    struct Subscriptions(BTreeSet<RobotId>);
+
+    impl Transport for Subscriptions {
+        type Error = std::convert::Infallible;
+        fn publish(&mut self, _: &Packet) -> Result<(), Self::Error> {
+            Ok(())
+        }
+        fn receive(&mut self, _: &mut dyn FnMut(RobotId, Packet)) -> Result<(), Self::Error> {
+            Ok(())
+        }
+        fn subscribe(&mut self, peer: RobotId) -> Result<(), Self::Error> {
+            self.0.insert(peer);
+            Ok(())
+        }
+        fn unsubscribe(&mut self, peer: RobotId) -> Result<(), Self::Error> {
+            self.0.remove(&peer);
+            Ok(())
+        }
+    }
+
+    /// Robot `id` of a team of 1 target, 2 leaders and 3 followers, with `start` positions.
+    fn config(id: RobotId, start: &[[f64; 2]]) -> AgentConfig {
+        let target = TargetInfo {
+            position: start[0],
+            importance: 1.0,
+            formation: None,
+            physical: false,
+        };
+        AgentConfig {
+            id,
+            seed: 1,
+            dt: 0.01,
+            actuator_limit: 1.0,
+            team: Arc::new(Team {
+                targets: vec![target],
+                leaders: 2,
+                followers: 3,
+            }),
+            section: Arc::new(AgentSection::default()),
+            net: Arc::default(),
+            obstacles: Arc::default(),
+            weights: GrapeWeights { w_r: 1.0, w_d: 1.0 },
+            behaviour: None,
+            depart_s: 0.0,
+            mission: MissionRules::default(),
+            start_positions: Arc::new(start.to_vec()),
+        }
+    }
+
+    #[test]
+    fn a_ranged_subscription_exists_a_tick_before_any_link_although_updates_are_periodic() {
+        // Follower 3 holds still at the origin; every other leader and follower comes at it at
+        // the actuator limit from 8 m, passes it and goes on, each along its own line. Its sensing
+        // range is 3 m (the default), so links appear and vanish while updates are 10 ticks
+        // apart. A packet stamped at tick s crosses a link that exists at s (sender at s,
+        // receiver at s - 1); the sender may publish before the receiver's update of tick s, so
+        // the subscription must already stand after the receiver's update of tick s - 1.
+        let me: RobotId = 3;
+        let dirs = [[1.0, 0.0], [0.0, 1.0], [-0.6, 0.8], [0.8, -0.6]];
+        let movers: [RobotId; 4] = [1, 2, 4, 5];
+        let (dt, speed) = (0.01, 1.0);
+        let at = |tick: u64| -> Vec<[f64; 2]> {
+            let mut p = vec![
+                [50.0, 50.0],
+                [0.0; 2],
+                [0.0; 2],
+                [0.0; 2],
+                [0.0; 2],
+                [0.0; 2],
+            ];
+            for (&id, d) in movers.iter().zip(dirs) {
+                // Each starts at a different tick, so the updates meet them at every phase.
+                let travelled = speed * dt * (tick as f64 + 3.0 * id as f64) - 8.0;
+                p[id as usize] = [d[0] * travelled, d[1] * travelled];
+            }
+            p
+        };
+        let start = at(0);
+        let config = config(me, &start);
+        let range = config.section.sensing_range;
+        let mut hearing = Hearing::new(&config).expect("a follower's hearing");
+        let mut transport = Subscriptions::default();
+        let grid = SpatialGrid::scanning();
+        let mut before: BTreeSet<RobotId> = BTreeSet::new();
+        let mut links = 0;
+        for tick in 0..2_000 {
+            let loc = Localization {
+                tick,
+                positions: at(tick),
+                stopped: vec![false; start.len()],
+            };
+            if tick > 0 {
+                let receiver_then = at(tick - 1)[me as usize];
+                for &j in &movers {
+                    if within(loc.positions[j as usize], receiver_then, range) {
+                        links += 1;
+                        assert!(
+                            before.contains(&j),
+                            "tick {tick}: a link from {j} exists, no subscription did"
+                        );
+                    }
+                }
+            }
+            hearing
+                .update(me, &loc, &grid, &mut transport)
+                .expect("infallible");
+            before = transport.0.clone();
+        }
+        assert!(
+            links > 1_000,
+            "the movers were in range for {links} link-ticks"
+        );
+        assert!(
+            transport.0.is_empty(),
+            "all movers are far away at the end: {:?}",
+            transport.0
+        );
+    }
 }

@@ -171,12 +171,14 @@ impl GrapeMsg {
                 got: ages.len(),
             });
         }
-        if let Some(bad) = self
-            .partition
-            .iter()
-            .find(|&&k| k != u16::MAX && k as usize >= targets)
-        {
-            return Err(Malformed::ClusterOutOfRange(*bad as i32));
+        // Void (u16::MAX) wraps to 0 and a target index k to k + 1 <= targets: one branch-free
+        // pass over the whole partition, which the compiler vectorizes; the culprit is looked up
+        // only for a bad message.
+        let limit = targets.min(u16::MAX as usize) as u16;
+        let bad = |k: u16| k.wrapping_add(1) > limit;
+        if self.partition.iter().fold(false, |any, &k| any | bad(k)) {
+            let culprit = self.partition.iter().copied().find(|&k| bad(k));
+            return Err(Malformed::ClusterOutOfRange(culprit.map_or(-1, i32::from)));
         }
         Ok(())
     }

@@ -445,3 +445,62 @@ fn toml_parsing_fills_defaults_and_rejects_unknown_fields() {
         );
     }
 }
+
+/// Every message leaves at the first release at or after its delivery tick, sorted by (sender,
+/// sent tick), for delays either side of how far the inbox books ahead in O(1) (256 ticks) and
+/// for a receiver that releases only every few ticks.
+#[test]
+fn messages_leave_at_their_delivery_tick_for_short_and_long_delays() {
+    // 2.56 s ± 0.3 s at dt 0.01 s: 226..286 ticks; and 0.02 s ± 0.01 s: 1..3 ticks.
+    for (delay_s, half_width_s) in [(2.56, 0.3), (0.02, 0.01)] {
+        for every in [1, 7] {
+            let config = with_delay(delay_s, Jitter::Uniform { half_width_s });
+            let mut inbox = Inbox::new(model(config.clone(), 5, 0.01, 0, 6));
+            let mut oracle = model(config, 5, 0.01, 0, 6);
+            let mut expected = Vec::new();
+            let mut got = Vec::new();
+            let mut last_release = None;
+            for tick in 0..400u64 {
+                if tick < 40 {
+                    for sender in (1..6).rev() {
+                        let Ok(Admission::DeliverAt(at)) = oracle.admit(sender, tick) else {
+                            panic!("no loss configured");
+                        };
+                        expected.push((at, sender, tick));
+                        inbox
+                            .offer(sender, tick, (sender, tick))
+                            .expect("known sender");
+                    }
+                }
+                if tick % every == 0 {
+                    let mut out = Vec::new();
+                    inbox.release(tick, &mut out);
+                    let keys: Vec<(u32, u64)> =
+                        out.iter().map(|d| (d.sender, d.sent_tick)).collect();
+                    let mut sorted = keys.clone();
+                    sorted.sort();
+                    assert_eq!(
+                        keys, sorted,
+                        "tick {tick}: released in (sender, sent) order"
+                    );
+                    got.extend(keys.into_iter().map(|(s, t)| (tick, s, t)));
+                    for &(at, s, t) in expected
+                        .iter()
+                        .filter(|e| e.0 <= tick && last_release.is_none_or(|last| e.0 > last))
+                    {
+                        assert!(
+                            got.contains(&(tick, s, t)),
+                            "({s}, {t}) due at {at}, released at {tick}?"
+                        );
+                    }
+                    last_release = Some(tick);
+                }
+            }
+            assert_eq!(
+                got.len(),
+                expected.len(),
+                "delay {delay_s} s, release every {every}"
+            );
+        }
+    }
+}

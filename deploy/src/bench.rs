@@ -47,6 +47,40 @@ pub struct BenchArgs {
     /// Directory to write bench.json into.
     #[arg(long, default_value = "bench")]
     pub out: PathBuf,
+    /// Which kinds of rows to measure (`processes` also measures its `reference` and `barrier`
+    /// rows of the same sizes).
+    #[arg(long, value_delimiter = ',', default_values_t = BenchKind::ALL)]
+    pub kinds: Vec<BenchKind>,
+    /// Team sizes of the `processes` rows, instead of 10, 50, 100, 200 and 500 (the first two
+    /// with `--quick`).
+    #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u64).range(2..=2_000))]
+    pub sizes: Option<Vec<u64>>,
+}
+
+/// A group of rows of `corral bench`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchKind {
+    /// Lockstep runs through processes beside the in-process reference and the bare barrier.
+    Processes,
+    /// The in-process reference alone, up to 10,000 robots.
+    Reference,
+    /// GRAPE clustering alone.
+    Grape,
+}
+
+impl BenchKind {
+    const ALL: [BenchKind; 3] = [BenchKind::Processes, BenchKind::Reference, BenchKind::Grape];
+}
+
+impl std::fmt::Display for BenchKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let name = match self {
+            BenchKind::Processes => "processes",
+            BenchKind::Reference => "reference",
+            BenchKind::Grape => "grape",
+        };
+        f.write_str(name)
+    }
 }
 
 /// One measurement. Fields that do not apply to a kind are left out of the JSON.
@@ -398,17 +432,21 @@ fn per_tick_ratio(row: &BenchRow, base: &BenchRow) -> Option<f64> {
     Some(base.ticks_per_s? / row.ticks_per_s?)
 }
 
-/// For every size of [`PROCESS_SIZES`] (the first two with `quick`): a `reference`, a
-/// `processes` and a `barrier` row of the same tick count, the `processes` row with its
-/// ratios to the other two. Process runs write into `out`/processes-`n`.
-pub fn process_rows(quick: bool, out: &Path) -> anyhow::Result<Vec<BenchRow>> {
-    let sizes = if quick {
-        &PROCESS_SIZES[..2]
-    } else {
-        &PROCESS_SIZES[..]
+/// For every size of `sizes` (by default [`PROCESS_SIZES`], the first two with `quick`): a
+/// `reference`, a `processes` and a `barrier` row of the same tick count, the `processes` row
+/// with its ratios to the other two. Process runs write into `out`/processes-`n`.
+pub fn process_rows(
+    quick: bool,
+    sizes: Option<&[u64]>,
+    out: &Path,
+) -> anyhow::Result<Vec<BenchRow>> {
+    let sizes: Vec<usize> = match sizes {
+        Some(sizes) => sizes.iter().map(|&n| n as usize).collect(),
+        None if quick => PROCESS_SIZES[..2].to_vec(),
+        None => PROCESS_SIZES.to_vec(),
     };
     let mut rows = Vec::with_capacity(3 * sizes.len());
-    for &n in sizes {
+    for n in sizes {
         let ticks = process_ticks(n, quick);
         let reference =
             reference_row(n, ticks).with_context(|| format!("reference benchmark, {n} robots"))?;
@@ -590,9 +628,17 @@ fn write_rows(rows: &[BenchRow], out: &Path) -> anyhow::Result<()> {
 pub fn run(args: &BenchArgs) -> anyhow::Result<Vec<BenchRow>> {
     // Process rows first: a child's peak RSS from `wait4` counts the pages it was forked with,
     // so they run while this process is still small.
-    let mut rows = process_rows(args.quick, &args.out)?;
-    rows.extend(reference_rows(args.quick)?);
-    rows.extend(grape_rows(args.quick)?);
+    let wants = |kind| args.kinds.contains(&kind);
+    let mut rows = Vec::new();
+    if wants(BenchKind::Processes) {
+        rows.extend(process_rows(args.quick, args.sizes.as_deref(), &args.out)?);
+    }
+    if wants(BenchKind::Reference) {
+        rows.extend(reference_rows(args.quick)?);
+    }
+    if wants(BenchKind::Grape) {
+        rows.extend(grape_rows(args.quick)?);
+    }
     print!("{}", table(&rows));
     write_rows(&rows, &args.out)?;
     Ok(rows)

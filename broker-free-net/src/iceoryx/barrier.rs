@@ -3,13 +3,16 @@
 //!
 //! The world publishes a [`Beat`] and notifies; every peer wakes, reads it, publishes an
 //! [`Answer`] on one reply service shared by all peers and notifies; the world blocks until every
-//! peer answered, then sends the next beat. Peers may be threads or processes.
+//! peer answered, then sends the next beat. Peers may be threads or processes. Both sides block
+//! with the same [`wait_notified`] as the world and the agents of a run, so the barrier differs
+//! from a corral tick only in what a tick carries and computes.
 
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::{Node, PortFactory as _, ServiceName, ZeroCopySend, ipc};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
+use super::wake::wait_notified;
 use super::{IceoryxError, RunNamespace};
 
 /// How long the world waits for all peers to connect.
@@ -143,11 +146,7 @@ pub fn barrier_world(
     let answer_signal = s.answer_signal.service.listener_builder().create();
     let answer_signal =
         answer_signal.map_err(|e| IceoryxError::port(&s.answer_signal.name, "listener", e))?;
-    let wait = |timeout| {
-        answer_signal
-            .timed_wait(|_| {}, timeout)
-            .map_err(|e| IceoryxError::wait(&s.answer_signal.name, e))
-    };
+    let wait = |timeout| wait_notified(&s.answer_signal.name, &answer_signal, timeout);
     let beat = |tick, stop| -> Result<(), IceoryxError> {
         beats
             .send_copy(Beat { tick, stop })
@@ -266,9 +265,7 @@ pub fn barrier_peer(ns: &RunNamespace, id: u32, robots: usize) -> Result<(), Ice
                         waited: idle,
                     });
                 }
-                beat_signal
-                    .timed_wait(|_| {}, PEER_TIMEOUT - idle)
-                    .map_err(|e| IceoryxError::wait(&s.beat_signal.name, e))?;
+                wait_notified(&s.beat_signal.name, &beat_signal, PEER_TIMEOUT - idle)?;
             }
         }
     }

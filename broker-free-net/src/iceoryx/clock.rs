@@ -20,7 +20,7 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -29,6 +29,7 @@ use iceoryx2::prelude::{
 };
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
+use super::wake::wait_notified as wait;
 use super::{IceoryxError, RunNamespace};
 use crate::localization::Localization;
 use crate::message::{ControlMsg, RobotId};
@@ -200,21 +201,6 @@ fn notifier(
         .notifier_builder()
         .create()
         .map_err(|e| IceoryxError::port(name, "notifier", e))
-}
-
-/// Blocks on `listener` until it is notified or `timeout` passed; the notifications are consumed.
-fn wait(
-    name: &ServiceName,
-    listener: &Listener<ipc::Service>,
-    timeout: Duration,
-) -> Result<(), IceoryxError> {
-    match listener.timed_wait(|_| {}, timeout) {
-        Ok(_) => Ok(()),
-        Err(ListenerWaitError::InterruptSignal) => Err(IceoryxError::Interrupted {
-            service: name.to_string(),
-        }),
-        Err(e) => Err(IceoryxError::wait(name, e)),
-    }
 }
 
 /// An agent's controls publisher is named this followed by its id, so the world can tell who is

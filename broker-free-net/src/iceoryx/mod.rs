@@ -8,6 +8,7 @@
 //! | [`board`] | each robot's latest states on a blackboard, for the peers that need no GRAPE message |
 //! | [`clock`] | the world's ticks (localization) and the robots' control replies |
 //! | [`barrier`] | a bare lockstep barrier, the floor the clock's tick cost is measured against |
+//! | [`wake`] | blocking on an event listener in one `poll` |
 //!
 //! Every service is sized explicitly for the run (iceoryx2's defaults allow only a handful of
 //! ports), every blocking wait is a timed wait on an event listener (no spinning), and every
@@ -18,6 +19,7 @@ pub mod board;
 pub mod clock;
 pub mod namespace;
 pub mod peer;
+pub mod wake;
 
 use std::fmt::Display;
 use std::time::Duration;

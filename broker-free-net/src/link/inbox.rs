@@ -1,8 +1,8 @@
 //! A receiver's inbox: admits messages through the link model and releases them when due.
 
 use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 use std::collections::binary_heap::PeekMut;
+use std::collections::{BinaryHeap, VecDeque};
 
 use serde::Serialize;
 
@@ -46,6 +46,13 @@ type QueueKey = (u64, u32, u64, u64);
 /// these small entries, not the messages.
 type Waiting = Reverse<(QueueKey, usize)>;
 
+/// A message of the calendar: (sender, sent tick, offer sequence number, slot).
+type Booked = (u32, u64, u64, usize);
+
+/// How many ticks ahead the calendar reaches. Links delay by a tick or a few, so nearly every
+/// message is booked in O(1); one due later (a delay of seconds) waits in the heap instead.
+const CALENDAR_TICKS: u64 = 256;
+
 /// The messages travelling to one receiver, with the link model that decides their fate.
 ///
 /// What [`Inbox::release`] hands out at a tick depends only on which messages were offered, never
@@ -55,7 +62,15 @@ type Waiting = Reverse<(QueueKey, usize)>;
 pub struct Inbox<T> {
     /// Decides drops and delivery ticks.
     model: LinkModel,
-    /// Admitted messages not yet released, earliest key on top (reversed for the max-heap).
+    /// Admitted messages due within [`CALENDAR_TICKS`] of `calendar_start`, by delivery tick:
+    /// `calendar[i]` holds those due at `calendar_start + i` (and, at `i = 0`, any overdue).
+    calendar: VecDeque<Vec<Booked>>,
+    /// The tick of `calendar[0]`: the one after the last release.
+    calendar_start: u64,
+    /// Emptied days of the calendar, kept for reuse.
+    spare_days: Vec<Vec<Booked>>,
+    /// Admitted messages due later than the calendar reaches, earliest key on top (reversed
+    /// for the max-heap).
     waiting: BinaryHeap<Waiting>,
     /// The waiting messages, each in a slot; free slots are listed in `free`.
     slots: Vec<Option<T>>,
@@ -73,6 +88,9 @@ impl<T> Inbox<T> {
     pub fn new(model: LinkModel) -> Self {
         Self {
             model,
+            calendar: VecDeque::new(),
+            calendar_start: 0,
+            spare_days: Vec::new(),
             waiting: BinaryHeap::new(),
             slots: Vec::new(),
             free: Vec::new(),
@@ -100,7 +118,7 @@ impl<T> Inbox<T> {
         match admission {
             Admission::Dropped => self.counters.dropped += 1,
             Admission::DeliverAt(tick) => {
-                let key = (tick, sender, sent_tick, self.next_seq);
+                let seq = self.next_seq;
                 self.next_seq += 1;
                 let slot = match self.free.pop() {
                     Some(slot) => {
@@ -112,7 +130,18 @@ impl<T> Inbox<T> {
                         self.slots.len() - 1
                     }
                 };
-                self.waiting.push(Reverse((key, slot)));
+                let day = tick.saturating_sub(self.calendar_start);
+                if day < CALENDAR_TICKS {
+                    let day = day as usize;
+                    while self.calendar.len() <= day {
+                        let empty = self.spare_days.pop().unwrap_or_default();
+                        self.calendar.push_back(empty);
+                    }
+                    self.calendar[day].push((sender, sent_tick, seq, slot));
+                } else {
+                    self.waiting
+                        .push(Reverse(((tick, sender, sent_tick, seq), slot)));
+                }
             }
         }
         Ok(admission)
@@ -121,6 +150,15 @@ impl<T> Inbox<T> {
     /// Appends to `out` every waiting message whose delivery tick is <= `now_tick`, sorted by
     /// (sender, sent tick). `out` is not cleared first.
     pub fn release(&mut self, now_tick: u64, out: &mut Vec<Delivered<T>>) {
+        while self.calendar_start <= now_tick {
+            let Some(mut day) = self.calendar.pop_front() else {
+                self.calendar_start = now_tick.saturating_add(1);
+                break;
+            };
+            self.due.append(&mut day);
+            self.spare_days.push(day);
+            self.calendar_start += 1;
+        }
         while let Some(top) = self.waiting.peek_mut() {
             let Reverse(((deliver, sender, sent_tick, seq), slot)) = *top;
             if deliver > now_tick {

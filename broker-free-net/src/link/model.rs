@@ -125,8 +125,8 @@ impl LinkModel {
                 if *bad { loss_bad } else { loss_good }
             }
         };
-        // unit() lies in [0, 1): p = 0 never drops, p = 1 always does.
-        if seeded::unit(&self.keys(Purpose::Loss, sender, sent_tick)) < p_loss {
+        // unit() lies in [0, 1): p = 0 never drops (so its draw is skipped), p = 1 always does.
+        if p_loss > 0.0 && seeded::unit(&self.keys(Purpose::Loss, sender, sent_tick)) < p_loss {
             Ok(Admission::Dropped)
         } else {
             let deliver_at = sent_tick.saturating_add(self.delay_ticks(sender, sent_tick));

@@ -1,0 +1,67 @@
+//! Blocking until an event listener is notified, in two system calls.
+//!
+//! iceoryx2's own `Listener::timed_wait` on its unix-datagram event switches the socket to
+//! blocking mode, sets a receive timeout, receives, then switches it back to non-blocking to
+//! drain what is left: seven system calls per wait (four `fcntl`, a `setsockopt`, two
+//! `recvfrom`). Every robot waits once per tick and the world at least once, so at 500 robots
+//! that is 3,500 system calls per tick. [`wait_notified`] instead blocks in one `poll(2)` on the
+//! listener's file descriptor and then drains with `try_wait`, which keeps the socket
+//! non-blocking: a `poll` and a `recvfrom` per wake-up. The notifications consumed are the same.
+
+use std::fmt::Display;
+use std::time::Duration;
+
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::prelude::{FileDescriptorBased, ipc};
+
+use super::IceoryxError;
+
+/// Blocks until `listener` (of event service `name`) is notified or `timeout` has passed, and
+/// consumes its notifications. Returns early only on a notification, the timeout, or a signal
+/// ([`IceoryxError::Interrupted`]); callers check their own condition and deadline after it.
+pub fn wait_notified(
+    name: &impl Display,
+    listener: &Listener<ipc::Service>,
+    timeout: Duration,
+) -> Result<(), IceoryxError> {
+    // SAFETY: the descriptor is only polled, never closed or read here; the listener owns it
+    // and outlives this call.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut poll = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // Rounded up, so that a wait of less than a millisecond does not return at once.
+    let millis = timeout.as_micros().div_ceil(1000).min(i32::MAX as u128) as i32;
+    // SAFETY: `poll` points to one valid, initialized pollfd for the duration of the call.
+    let ready = unsafe { libc::poll(&mut poll, 1, millis) };
+    if ready < 0 {
+        let error = std::io::Error::last_os_error();
+        return Err(match error.kind() {
+            std::io::ErrorKind::Interrupted => IceoryxError::Interrupted {
+                service: name.to_string(),
+            },
+            _ => IceoryxError::wait(name, error),
+        });
+    }
+    if poll.revents & (libc::POLLERR | libc::POLLNVAL) != 0 {
+        return Err(IceoryxError::wait(
+            name,
+            format!(
+                "the listener's socket reports an error (poll revents {:#x})",
+                poll.revents
+            ),
+        ));
+    }
+    if ready == 0 {
+        return Ok(());
+    }
+    match listener.try_wait(|_| {}) {
+        Ok(_) => Ok(()),
+        Err(ListenerWaitError::InterruptSignal) => Err(IceoryxError::Interrupted {
+            service: name.to_string(),
+        }),
+        Err(e) => Err(IceoryxError::wait(name, e)),
+    }
+}

@@ -1,0 +1,68 @@
+//! Blocking on an event listener with `wait_notified`: it sleeps until a notification or the
+//! timeout, consumes what was notified, and wakes for a notifier in another thread.
+
+mod iceoryx_common;
+
+use std::time::{Duration, Instant};
+
+use broker_free_net::iceoryx::wake::wait_notified;
+use iceoryx_common::TestRun;
+
+#[test]
+fn a_wait_ends_on_a_notification_or_at_its_timeout_and_consumes_the_notifications() {
+    let run = TestRun::new("wake");
+    {
+        let node = run.ns.node("waker").expect("node");
+        let name = run.ns.service_name(&["wake"]).expect("service name");
+        let service = node
+            .service_builder(&name)
+            .event()
+            .open_or_create()
+            .expect("event service");
+        let listener = service.listener_builder().create().expect("listener");
+        let notifier = service.notifier_builder().create().expect("notifier");
+
+        // Nothing notified: the wait lasts its timeout (rounded up to whole milliseconds).
+        let timeout = Duration::from_micros(30_500);
+        let started = Instant::now();
+        wait_notified(&name, &listener, timeout).expect("a quiet wait");
+        assert!(started.elapsed() >= timeout, "{:?}", started.elapsed());
+
+        // Notified before the wait: it returns at once, and the notification is consumed, so
+        // the next wait sleeps again.
+        notifier.notify().expect("notify");
+        notifier.notify().expect("notify again");
+        let started = Instant::now();
+        wait_notified(&name, &listener, Duration::from_secs(10)).expect("a notified wait");
+        assert!(
+            started.elapsed() < Duration::from_secs(5),
+            "woken by the notification"
+        );
+        let started = Instant::now();
+        wait_notified(&name, &listener, Duration::from_millis(20)).expect("a quiet wait");
+        assert!(
+            started.elapsed() >= Duration::from_millis(20),
+            "both were consumed"
+        );
+
+        // Notified by another thread's notifier while blocked (or just before: either way the
+        // wait must end well before its timeout).
+        let ns = run.ns.clone();
+        let other = std::thread::spawn(move || -> Result<(), String> {
+            let node = ns.node("other").map_err(|e| e.to_string())?;
+            let name = ns.service_name(&["wake"]).map_err(|e| e.to_string())?;
+            let service = node.service_builder(&name).event().open();
+            let service = service.map_err(|e| format!("{e:?}"))?;
+            let notifier = service.notifier_builder().create();
+            let notifier = notifier.map_err(|e| format!("{e:?}"))?;
+            std::thread::sleep(Duration::from_millis(50));
+            notifier.notify().map(|_| ()).map_err(|e| format!("{e:?}"))
+        });
+        let started = Instant::now();
+        wait_notified(&name, &listener, Duration::from_secs(10)).expect("woken");
+        let waited = started.elapsed();
+        other.join().expect("notifier thread").expect("notified");
+        assert!(waited < Duration::from_secs(5), "{waited:?}");
+    }
+    run.finish();
+}
