@@ -89,6 +89,9 @@ struct LeaderState {
     wire: Arc<[u16]>,
     /// Which targets this leader has seen merge (Remark 5).
     groups: TargetGroups,
+    /// The partition last found to need no edit for `gone` and `groups` as they were then
+    /// (empty: none yet). While all three stay the same, the O(leaders) check is not repeated.
+    settled: Vec<u16>,
 }
 
 /// Follower state: the containment protocol (eq. 24), and for a lost robot (Section IV) the
@@ -201,6 +204,7 @@ impl Agent {
                     gone: vec![false; team.leaders],
                     wire,
                     groups: TargetGroups::new(team.targets.len()),
+                    settled: Vec::new(),
                 }))
             }
             Role::Follower => RoleState::Follower(FollowerState {
@@ -427,13 +431,17 @@ impl LeaderState {
         targets: &[Option<[f64; 2]>],
     ) {
         let timeout = timeout_ticks(config);
+        let mut changed = false;
         for (slot, at) in self.alive_at.iter().enumerate() {
             let silent = at.is_some_and(|t| tick.saturating_sub(t) > timeout);
-            self.gone[slot] = slot != self.slot && silent;
+            let gone = slot != self.slot && silent;
+            changed |= self.gone[slot] != gone;
+            self.gone[slot] = gone;
         }
         if let Some(distance) = config.mission.merge_distance
             && self.groups.observe(targets, distance)
         {
+            changed = true;
             let team = &config.team;
             let base: Vec<[f64; 2]> = team.targets.iter().map(|t| t.position).collect();
             let importance: Vec<f64> = team.targets.iter().map(|t| t.importance).collect();
@@ -444,9 +452,20 @@ impl LeaderState {
             let k = p.cluster_of(s)?;
             if gone[s] { None } else { Some(groups.root(k)) }
         };
+        if changed {
+            // A snapshot holds only for the gone leaders and groups it was taken with.
+            self.settled.clear();
+        }
         let partition = self.grape.partition();
-        let lingering = (0..self.gone.len())
-            .any(|s| placement(s, partition, &self.gone, &self.groups) != partition.cluster_of(s));
+        let settled = self.settled == partition.as_slice();
+        let lingering = !settled
+            && (0..self.gone.len()).any(|s| {
+                placement(s, partition, &self.gone, &self.groups) != partition.cluster_of(s)
+            });
+        if !settled && !lingering {
+            self.settled.clear();
+            self.settled.extend_from_slice(partition.as_slice());
+        }
         if lingering {
             let (gone, groups) = (self.gone.clone(), self.groups.clone());
             let draw = self.draw(config);

@@ -39,7 +39,8 @@ const WORLD_SILENCE: Duration = Duration::from_secs(60);
 pub fn peer_sizing(team: &Team) -> PeerSizing {
     PeerSizing {
         partition_len: team.leaders,
-        max_subscribers: team.robots() + 4,
+        max_subscribers: team.leaders + 4,
+        max_readers: team.robots() + 4,
         max_publishers: 4,
     }
 }

@@ -42,6 +42,9 @@ pub struct MemoryNetwork {
 struct MemoryQueues {
     /// `subscribers[p]`: who hears publisher `p`.
     subscribers: Vec<Vec<RobotId>>,
+    /// `hears[s]`: whom subscriber `s` hears (the same links, indexed the other way, so that
+    /// forgetting a robot visits only its own links).
+    hears: Vec<Vec<RobotId>>,
     /// `queues[s]`: (publisher, packet) waiting for subscriber `s`.
     queues: Vec<Vec<(RobotId, Packet)>>,
 }
@@ -51,6 +54,7 @@ impl MemoryNetwork {
     pub fn new(robots: usize) -> Self {
         let queues = MemoryQueues {
             subscribers: vec![Vec::new(); robots],
+            hears: vec![Vec::new(); robots],
             queues: vec![Vec::new(); robots],
         };
         MemoryNetwork {
@@ -72,10 +76,17 @@ impl MemoryNetwork {
     /// Drops every subscription of robot `id` and what waits for it (its process ended).
     pub fn forget(&self, id: RobotId) {
         let mut q = self.inner.borrow_mut();
-        for list in &mut q.subscribers {
-            list.retain(|&s| s != id);
+        let MemoryQueues {
+            subscribers,
+            hears,
+            queues,
+        } = &mut *q;
+        if let Some(heard) = hears.get_mut(id as usize) {
+            for p in heard.drain(..) {
+                subscribers[p as usize].retain(|&s| s != id);
+            }
         }
-        if let Some(queue) = q.queues.get_mut(id as usize) {
+        if let Some(queue) = queues.get_mut(id as usize) {
             queue.clear();
         }
     }
@@ -103,6 +114,7 @@ impl Transport for MemoryEndpoint {
         let MemoryQueues {
             subscribers,
             queues,
+            ..
         } = &mut *q;
         if let Some(list) = subscribers.get(self.id as usize) {
             for &s in list {
@@ -128,18 +140,30 @@ impl Transport for MemoryEndpoint {
 
     fn subscribe(&mut self, peer: RobotId) -> Result<(), MemoryError> {
         let mut q = self.network.inner.borrow_mut();
-        if let Some(list) = q.subscribers.get_mut(peer as usize)
-            && !list.contains(&self.id)
+        let MemoryQueues {
+            subscribers, hears, ..
+        } = &mut *q;
+        if let (Some(list), Some(heard)) = (
+            subscribers.get_mut(peer as usize),
+            hears.get_mut(self.id as usize),
+        ) && !list.contains(&self.id)
         {
             list.push(self.id);
+            heard.push(peer);
         }
         Ok(())
     }
 
     fn unsubscribe(&mut self, peer: RobotId) -> Result<(), MemoryError> {
         let mut q = self.network.inner.borrow_mut();
-        if let Some(list) = q.subscribers.get_mut(peer as usize) {
+        let MemoryQueues {
+            subscribers, hears, ..
+        } = &mut *q;
+        if let Some(list) = subscribers.get_mut(peer as usize) {
             list.retain(|&s| s != self.id);
+        }
+        if let Some(heard) = hears.get_mut(self.id as usize) {
+            heard.retain(|&p| p != peer);
         }
         Ok(())
     }
@@ -184,5 +208,46 @@ mod tests {
         got_b.clear();
         b.receive(&mut |_, p| got_b.push(p.state.sender)).unwrap();
         assert!(got_b.is_empty());
+    }
+
+    /// Who receives what robot 0 and robot 1 publish, in that order.
+    fn deliveries(ends: &mut [MemoryEndpoint]) -> Vec<Vec<RobotId>> {
+        ends[0].publish(&packet(0)).unwrap();
+        ends[1].publish(&packet(1)).unwrap();
+        ends.iter_mut()
+            .map(|e| {
+                let mut got = Vec::new();
+                e.receive(&mut |_, p| got.push(p.state.sender)).unwrap();
+                got
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_forgotten_robot_loses_its_links_and_its_queue_and_no_one_else_does() {
+        let net = MemoryNetwork::new(3);
+        let mut ends: Vec<MemoryEndpoint> = (0..3).map(|id| net.endpoint(id)).collect();
+        for (who, peer) in [(1, 0), (2, 0), (2, 1), (0, 1)] {
+            ends[who].subscribe(peer).unwrap();
+        }
+        assert_eq!(deliveries(&mut ends), [vec![1], vec![0], vec![0, 1]]);
+        ends[0].publish(&packet(0)).unwrap();
+        net.forget(2);
+        // Robot 2's waiting packet is gone and it hears no one; 0 and 1 still hear each other.
+        let mut got = Vec::new();
+        ends[2]
+            .receive(&mut |_, p| got.push(p.state.sender))
+            .unwrap();
+        assert!(got.is_empty());
+        ends[1].receive(&mut |_, _| {}).unwrap();
+        assert_eq!(deliveries(&mut ends), [vec![1], vec![0], vec![]]);
+        // A robot started again begins from nothing, and can subscribe again.
+        ends[2] = net.endpoint(2);
+        ends[2].subscribe(1).unwrap();
+        assert_eq!(deliveries(&mut ends), [vec![1], vec![0], vec![1]]);
+        // An endpoint whose id is outside the network is never subscribed (and so never fed).
+        let mut stray = net.endpoint(7);
+        stray.subscribe(0).unwrap();
+        assert_eq!(deliveries(&mut ends), [vec![1], vec![0], vec![1]]);
     }
 }

@@ -15,6 +15,7 @@ use iceoryx_common::TestRun;
 const SIZING: PeerSizing = PeerSizing {
     partition_len: 3,
     max_subscribers: 4,
+    max_readers: 4,
     max_publishers: 4,
 };
 /// Set in the child process: the run it joins before it is killed.

@@ -13,6 +13,7 @@ use iceoryx_common::TestRun;
 const SIZING: PeerSizing = PeerSizing {
     partition_len: 2,
     max_subscribers: 4,
+    max_readers: 4,
     max_publishers: 4,
 };
 

@@ -14,6 +14,7 @@ use iceoryx_common::TestRun;
 const SIZING: PeerSizing = PeerSizing {
     partition_len: 4,
     max_subscribers: 6,
+    max_readers: 6,
     max_publishers: 4,
 };
 

@@ -8,15 +8,17 @@
 //! entry is one lock-free value in shared memory: the writer stores without knowing its readers,
 //! a reader loads a copy.
 //!
-//! A board has two entries per life of its robot, written alternately, each a [`BoardSlot`]:
-//! the state, the life and a sequence number. (A robot started again after a kill begins a new
-//! life on fresh entries: iceoryx2 keeps an entry's write access with the process that took
+//! A board has one entry per life of its robot, a [`BoardSlot`]: the robot's last two states,
+//! the life and the sequence number of the latest. (A robot started again after a kill begins a
+//! new life on a fresh entry: iceoryx2 keeps an entry's write access with the process that took
 //! it, even after that process died.) In lockstep a robot writes once per tick and reads its
 //! peers once per tick, and no robot starts tick k + 1 before every robot has finished tick k,
 //! so between two reads of a reader a peer writes at most twice (its packet of the tick before
-//! and perhaps that of this tick): the two entries always hold everything the reader has not
-//! seen, and every state reaches every reader exactly once. With the realtime clock a reader
-//! hears the newest two states of each peer.
+//! and perhaps that of this tick): the entry's two states always hold everything the reader has
+//! not seen, and every state reaches every reader exactly once. With the realtime clock a
+//! reader hears the newest two states of each peer. One entry rather than two written in turn:
+//! a reader's visit to a peer is one check and one load of one entry, and each visit is a cold
+//! touch of that peer's shared memory.
 
 use iceoryx2::port::reader::{BlackboardValue, EntryHandle, Reader};
 use iceoryx2::port::writer::{EntryHandleMut, Writer, WriterCreateError};
@@ -32,34 +34,39 @@ use crate::message::{RobotId, StateMsg};
 /// `LIVES - 1` restarts.
 pub const LIVES: usize = 8;
 
-/// A board's keys: life `l` writes keys `2l` and `2l + 1`.
+/// A board's keys: life `l` writes key `l`.
 type Key = u8;
-
-fn key(life: usize, parity: usize) -> Key {
-    (2 * life + parity) as Key
-}
 
 /// One entry of a robot's board.
 #[repr(C)]
 #[derive(ZeroCopySend, Clone, Copy, Debug, PartialEq)]
 pub struct BoardSlot {
-    /// The writer's state.
-    pub state: StateMsg,
+    /// The writer's state before the latest (meaningless while `sequence` < 2), and the latest.
+    pub states: [StateMsg; 2],
     /// The writing process's life: 0 for the robot's first process, 1 after one restart, ….
     pub life: u64,
-    /// How many states this life has written, this one included; 0: never written.
+    /// How many states this life has written, the latest included; 0: never written.
     pub sequence: u64,
 }
 
 impl BoardSlot {
     /// What a board holds before its robot writes.
     const EMPTY: BoardSlot = BoardSlot {
-        state: StateMsg::ZEROED,
+        states: [StateMsg::ZEROED; 2],
         life: 0,
         sequence: 0,
     };
 
-    /// The order in which the states of one board were written.
+    /// The states held, each with the order in which the board's states were written
+    /// ((life, sequence)), oldest first.
+    fn written(&self) -> impl Iterator<Item = ((u64, u64), StateMsg)> + '_ {
+        let previous =
+            (self.sequence >= 2).then(|| ((self.life, self.sequence - 1), self.states[0]));
+        let latest = (self.sequence >= 1).then(|| ((self.life, self.sequence), self.states[1]));
+        previous.into_iter().chain(latest)
+    }
+
+    /// The order of the latest state.
     fn order(&self) -> (u64, u64) {
         (self.life, self.sequence)
     }
@@ -96,7 +103,7 @@ fn open(
             ) => {}
             Err(e) => return Err(IceoryxError::service(&name, format!("{e:?}"))),
         }
-        let created = (0..2 * LIVES)
+        let created = (0..LIVES)
             .fold(
                 node.service_builder(&name)
                     .blackboard_creator::<Key>()
@@ -121,9 +128,11 @@ fn open(
 
 /// A robot's end of its own board.
 pub struct StateWriter {
-    slots: [EntryHandleMut<ipc::Service, Key, BoardSlot>; 2],
+    entry: EntryHandleMut<ipc::Service, Key, BoardSlot>,
     life: u64,
     sequence: u64,
+    /// The state written last.
+    latest: StateMsg,
     /// Kept for as long as the entry handles: the board's one writer port.
     _writer: Writer<ipc::Service, Key>,
 }
@@ -152,21 +161,18 @@ impl StateWriter {
         // process, whether that process died or ended cleanly.
         let (_look, lives) = read_lives(&service, &name)?;
         let mut last = String::from("no life left");
-        for life in (0..LIVES).filter(|&l| !lives[l][1].get().is_written()) {
-            let entries = (
-                writer.entry::<BoardSlot>(&key(life, 0)),
-                writer.entry::<BoardSlot>(&key(life, 1)),
-            );
-            match entries {
-                (Ok(even), Ok(odd)) => {
+        for life in (0..LIVES).filter(|&l| !lives[l].get().is_written()) {
+            match writer.entry::<BoardSlot>(&(life as Key)) {
+                Ok(entry) => {
                     return Ok(StateWriter {
-                        slots: [even, odd],
+                        entry,
                         life: life as u64,
                         sequence: 0,
+                        latest: StateMsg::ZEROED,
                         _writer: writer,
                     });
                 }
-                (Err(e), _) | (_, Err(e)) => last = format!("{e:?}"),
+                Err(e) => last = format!("{e:?}"),
             }
         }
         Err(IceoryxError::port(
@@ -176,27 +182,28 @@ impl StateWriter {
         ))
     }
 
-    /// Writes `state` over the older of this life's two entries.
+    /// Writes `state` as the latest, keeping the one before it beside it.
     pub fn write(&mut self, state: &StateMsg) {
         self.sequence += 1;
         let slot = BoardSlot {
-            state: *state,
+            states: [self.latest, *state],
             life: self.life,
             sequence: self.sequence,
         };
-        self.slots[(self.sequence % 2) as usize].update_with_copy(slot);
+        self.entry.update_with_copy(slot);
+        self.latest = *state;
     }
 }
 
 /// One robot's reader of a peer's board.
 pub struct StateReader {
-    /// Every life's two entries.
-    lives: Vec<LifeEntries>,
+    /// Every life's entry.
+    lives: Vec<LifeEntry>,
     /// The life read now: the newest one whose first state was written.
     life: usize,
-    /// That life's two entries as last loaded: an entry is loaded again only when its writer
-    /// has changed it since (one atomic load to tell).
-    held: [BlackboardValue<BoardSlot>; 2],
+    /// That life's entry as last loaded: it is loaded again only when its writer has changed it
+    /// since (one atomic load to tell).
+    held: BlackboardValue<BoardSlot>,
     /// The order of the newest state handed on (or present when the reader was made).
     seen: (u64, u64),
     _reader: Reader<ipc::Service, Key>,
@@ -214,8 +221,8 @@ impl StateReader {
         let (name, service) = open(node, ns, peer, max_readers)?;
         let (reader, lives) = read_lives(&service, &name)?;
         let life = newest_life(&lives, 0);
-        let held = load(&lives[life]);
-        let seen = held[0].order().max(held[1].order());
+        let held = lives[life].get();
+        let seen = held.order();
         Ok(StateReader {
             lives,
             life,
@@ -228,11 +235,9 @@ impl StateReader {
     /// Hands on every state written since the last call, oldest first. A peer that wrote
     /// nothing new may have started a new life (a restart): then its new life is read.
     pub fn receive(&mut self, mut sink: impl FnMut(StateMsg)) {
-        let [even, odd] = &self.lives[self.life];
-        for (entry, held) in [even, odd].into_iter().zip(&mut self.held) {
-            if !entry.is_up_to_date(held) {
-                *held = entry.get();
-            }
+        let entry = &self.lives[self.life];
+        if !entry.is_up_to_date(&self.held) {
+            self.held = entry.get();
         }
         if self.hand_on(&mut sink) {
             return;
@@ -240,20 +245,19 @@ impl StateReader {
         let newest = newest_life(&self.lives, self.life);
         if newest != self.life {
             self.life = newest;
-            self.held = load(&self.lives[newest]);
+            self.held = self.lives[newest].get();
             self.hand_on(&mut sink);
         }
     }
 
     /// Hands on the held states newer than the last one handed on; returns whether any was.
     fn hand_on(&mut self, sink: &mut impl FnMut(StateMsg)) -> bool {
-        let mut slots = [*self.held[0], *self.held[1]];
-        slots.sort_by_key(BoardSlot::order);
+        let slot = *self.held;
         let mut any = false;
-        for slot in slots {
-            if slot.order() > self.seen {
-                self.seen = slot.order();
-                sink(slot.state);
+        for (order, state) in slot.written() {
+            if order > self.seen {
+                self.seen = order;
+                sink(state);
                 any = true;
             }
         }
@@ -261,14 +265,14 @@ impl StateReader {
     }
 }
 
-/// One life's two entries, as a reader sees them.
-type LifeEntries = [EntryHandle<ipc::Service, Key, BoardSlot>; 2];
+/// One life's entry, as a reader sees it.
+type LifeEntry = EntryHandle<ipc::Service, Key, BoardSlot>;
 
-/// A reader of board `service` (named `name`) and every life's two entries.
+/// A reader of board `service` (named `name`) and every life's entry.
 fn read_lives(
     service: &BoardService,
     name: &ServiceName,
-) -> Result<(Reader<ipc::Service, Key>, Vec<LifeEntries>), IceoryxError> {
+) -> Result<(Reader<ipc::Service, Key>, Vec<LifeEntry>), IceoryxError> {
     let reader = service
         .reader_builder()
         .create()
@@ -279,23 +283,16 @@ fn read_lives(
             .map_err(|e| IceoryxError::port(name, "reader entry", format!("{e:?}")))
     };
     let lives = (0..LIVES)
-        .map(|l| Ok([entry(key(l, 0))?, entry(key(l, 1))?]))
+        .map(|l| entry(l as Key))
         .collect::<Result<Vec<_>, IceoryxError>>()?;
     Ok((reader, lives))
 }
 
-/// The newest life from `from` on whose first state (sequence 1, the odd entry) is written.
-fn newest_life(lives: &[LifeEntries], from: usize) -> usize {
+/// The newest life from `from` on whose first state is written.
+fn newest_life(lives: &[LifeEntry], from: usize) -> usize {
     let mut life = from;
-    while lives
-        .get(life + 1)
-        .is_some_and(|[_, odd]| odd.get().is_written())
-    {
+    while lives.get(life + 1).is_some_and(|e| e.get().is_written()) {
         life += 1;
     }
     life
-}
-
-fn load([even, odd]: &LifeEntries) -> [BlackboardValue<BoardSlot>; 2] {
-    [even.get(), odd.get()]
 }

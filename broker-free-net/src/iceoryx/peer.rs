@@ -110,8 +110,12 @@ impl PacketHeader {
 pub struct PeerSizing {
     /// The partition length (leader slots); a publisher cannot send a longer partition.
     pub partition_len: usize,
-    /// How many robots may subscribe to one robot: the run's robot count plus a few spare.
+    /// How many robots may subscribe to one robot's publish-subscribe service: those that hear
+    /// its whole packets plus a few spare. Publishing visits every subscriber slot, so this is
+    /// kept to who can subscribe (a run's leaders), not the whole team.
     pub max_subscribers: usize,
+    /// How many robots may read one robot's state board: the run's robot count plus a few spare.
+    pub max_readers: usize,
     /// How many publishers one robot's service allows: 1 plus spare for test peers (use 4).
     pub max_publishers: usize,
 }
@@ -160,7 +164,7 @@ impl<'n> PeerLinks<'n> {
         sizing: PeerSizing,
     ) -> Result<Self, IceoryxError> {
         let (name, service) = open(node, ns, me, sizing)?;
-        let board = StateWriter::new(node, ns, me, sizing.max_subscribers)?;
+        let board = StateWriter::new(node, ns, me, sizing.max_readers)?;
         let publisher = service
             .publisher_builder()
             .initial_max_slice_len((2 * sizing.partition_len).max(1))
@@ -261,7 +265,7 @@ impl Transport for PeerLinks<'_> {
                 self.node,
                 self.ns,
                 peer,
-                self.sizing.max_subscribers,
+                self.sizing.max_readers,
             )?))
         };
         self.links.insert(peer, link);
