@@ -5,7 +5,7 @@ mod iceoryx_common;
 
 use std::time::{Duration, Instant};
 
-use broker_free_net::iceoryx::wake::wait_notified;
+use broker_free_net::iceoryx::wake::{EVENT_ID_MAX, wait_notified};
 use iceoryx_common::TestRun;
 
 #[test]
@@ -17,6 +17,7 @@ fn a_wait_ends_on_a_notification_or_at_its_timeout_and_consumes_the_notification
         let service = node
             .service_builder(&name)
             .event()
+            .event_id_max_value(EVENT_ID_MAX)
             .open_or_create()
             .expect("event service");
         let listener = service.listener_builder().create().expect("listener");

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::{Node, PortFactory as _, ServiceName, ZeroCopySend, ipc};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use super::wake::wait_notified;
+use super::wake::{EVENT_ID_MAX, wait_notified};
 use super::{IceoryxError, RunNamespace};
 
 /// How long the world waits for all peers to connect.
@@ -101,6 +101,7 @@ fn open(
         let service = node
             .service_builder(&name)
             .event()
+            .event_id_max_value(EVENT_ID_MAX)
             .max_listeners(listeners)
             .max_notifiers(notifiers)
             .max_nodes(nodes)

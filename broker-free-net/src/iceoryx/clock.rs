@@ -29,7 +29,7 @@ use iceoryx2::prelude::{
 };
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use super::wake::wait_notified as wait;
+use super::wake::{EVENT_ID_MAX, wait_notified as wait};
 use super::{IceoryxError, RunNamespace};
 use crate::localization::Localization;
 use crate::message::{ControlMsg, RobotId};
@@ -167,6 +167,7 @@ impl ClockServices {
         let event = |name: &ServiceName, listeners, notifiers| {
             node.service_builder(name)
                 .event()
+                .event_id_max_value(EVENT_ID_MAX)
                 .max_listeners(listeners)
                 .max_notifiers(notifiers)
                 .max_nodes(nodes)
@@ -487,12 +488,14 @@ impl AgentPorts {
         loc: &mut Localization,
         timeout: Duration,
     ) -> Result<TickWait, IceoryxError> {
-        let deadline = Instant::now() + timeout;
+        // The clock is read only once there is nothing to read: one read per tick, not two.
+        let mut deadline = None;
         loop {
             if let Some(outcome) = self.read_newest(loc)? {
                 return Ok(outcome);
             }
             let now = Instant::now();
+            let deadline = *deadline.get_or_insert(now + timeout);
             if now >= deadline {
                 return Ok(TickWait::TimedOut);
             }
@@ -504,18 +507,15 @@ impl AgentPorts {
         }
     }
 
-    /// Drains the localization and fills `loc` from the newest sample if it is a new tick or a
-    /// stop.
+    /// Takes the localization waiting, if any, and fills `loc` from it if it is a new tick or a
+    /// stop. The subscriber's buffer holds one sample, overwritten by a newer one, so one
+    /// receive gets the newest.
     fn read_newest(&mut self, loc: &mut Localization) -> Result<Option<TickWait>, IceoryxError> {
-        let mut newest = None;
-        while let Some(sample) = self
+        let Some(sample) = self
             .localization
             .receive()
             .map_err(|e| IceoryxError::receive(&self.names.localization, e))?
-        {
-            newest = Some(sample);
-        }
-        let Some(sample) = newest else {
+        else {
             return Ok(None);
         };
         let header = *sample.user_header();

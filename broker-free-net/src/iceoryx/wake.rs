@@ -16,6 +16,12 @@ use iceoryx2::prelude::{FileDescriptorBased, ipc};
 
 use super::IceoryxError;
 
+/// The largest event id of every event service of a run: all notify with the default id 0.
+/// iceoryx2 keeps one counter per possible id in the listener's shared memory (256 by default)
+/// and a listener swaps every one of them back to zero whenever it drains: 256 atomic swaps over
+/// 32 cache lines per wake-up, 4 % of all CPU at N = 500, against one with this setting.
+pub const EVENT_ID_MAX: usize = 0;
+
 /// Blocks until `listener` (of event service `name`) is notified or `timeout` has passed, and
 /// consumes its notifications. Returns early only on a notification, the timeout, or a signal
 /// ([`IceoryxError::Interrupted`]); callers check their own condition and deadline after it.
