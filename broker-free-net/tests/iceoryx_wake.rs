@@ -67,3 +67,46 @@ fn a_wait_ends_on_a_notification_or_at_its_timeout_and_consumes_the_notification
     }
     run.finish();
 }
+
+/// The state a drain racing a notifier can leave behind: the listener's shared state says
+/// "notified" but its socket is empty (the drain took the datagram before the notifier marked
+/// the state). Made here by taking the datagram straight off the socket. Notifiers write no
+/// datagram while the state says "notified", so a wait that only polled the socket would sleep
+/// through this notification and every later one; `wait_notified` must not.
+#[test]
+fn a_notified_listener_with_an_empty_socket_still_wakes() {
+    use iceoryx2::prelude::FileDescriptorBased;
+
+    let run = TestRun::new("wake-stolen");
+    {
+        let node = run.ns.node("listener").expect("node");
+        let name = run.ns.service_name(&["stolen"]).expect("service name");
+        let service = node
+            .service_builder(&name)
+            .event()
+            .event_id_max_value(EVENT_ID_MAX)
+            .open_or_create()
+            .expect("event service");
+        let listener = service.listener_builder().create().expect("listener");
+        let notifier = service.notifier_builder().create().expect("notifier");
+        let fd = unsafe { listener.file_descriptor().native_handle() };
+        let steal = || {
+            let mut byte = [0u8; 64];
+            // SAFETY: a non-blocking read of at most 64 bytes into a 64-byte buffer.
+            unsafe { libc::recv(fd, byte.as_mut_ptr().cast(), byte.len(), libc::MSG_DONTWAIT) }
+        };
+        notifier.notify().expect("notify");
+        assert!(steal() > 0, "the notification's datagram was on the socket");
+        for round in 0..3 {
+            let started = Instant::now();
+            wait_notified(&name, &listener, Duration::from_secs(3)).expect("wait");
+            assert!(
+                started.elapsed() < Duration::from_secs(1),
+                "round {round}: slept {:?} through a notification",
+                started.elapsed()
+            );
+            notifier.notify().expect("notify again");
+        }
+    }
+    run.finish();
+}

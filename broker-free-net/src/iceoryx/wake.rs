@@ -1,12 +1,20 @@
-//! Blocking until an event listener is notified, in two system calls.
+//! Blocking until an event listener is notified, with fewer system calls than iceoryx2's own.
 //!
-//! iceoryx2's own `Listener::timed_wait` on its unix-datagram event switches the socket to
+//! iceoryx2's `Listener::timed_wait` on its unix-datagram event switches the socket to
 //! blocking mode, sets a receive timeout, receives, then switches it back to non-blocking to
 //! drain what is left: seven system calls per wait (four `fcntl`, a `setsockopt`, two
 //! `recvfrom`). Every robot waits once per tick and the world at least once, so at 500 robots
-//! that is 3,500 system calls per tick. [`wait_notified`] instead blocks in one `poll(2)` on the
-//! listener's file descriptor and then drains with `try_wait`, which keeps the socket
-//! non-blocking: a `poll` and a `recvfrom` per wake-up. The notifications consumed are the same.
+//! that is 3,500 system calls per tick. [`wait_notified`] instead drains with `try_wait`, which
+//! keeps the socket non-blocking, and only if that found nothing blocks in one `poll(2)` on the
+//! listener's file descriptor and drains again: four or five system calls, none of them
+//! `fcntl` or `setsockopt`. The notifications consumed are the same.
+//!
+//! The drain before the `poll` is what makes it safe. A notifier writes to the socket only when
+//! the listener's shared state says idle, and marks the state notified after writing; a drain
+//! running at that moment can take the datagram before the mark is set, which leaves the state
+//! notified with an empty socket. Later notifiers then see "notified" and write nothing, so a
+//! bare `poll` would sleep through them; a drain resets the state, and finds their events,
+//! first.
 
 use std::fmt::Display;
 use std::time::Duration;
@@ -30,6 +38,9 @@ pub fn wait_notified(
     listener: &Listener<ipc::Service>,
     timeout: Duration,
 ) -> Result<(), IceoryxError> {
+    if drain(name, listener)? > 0 {
+        return Ok(());
+    }
     // SAFETY: the descriptor is only polled, never closed or read here; the listener owns it
     // and outlives this call.
     let fd = unsafe { listener.file_descriptor().native_handle() };
@@ -60,14 +71,18 @@ pub fn wait_notified(
             ),
         ));
     }
-    if ready == 0 {
-        return Ok(());
+    if ready > 0 {
+        drain(name, listener)?;
     }
-    match listener.try_wait(|_| {}) {
-        Ok(_) => Ok(()),
-        Err(ListenerWaitError::InterruptSignal) => Err(IceoryxError::Interrupted {
+    Ok(())
+}
+
+/// Consumes what was notified to `listener` without blocking; returns how many notifications.
+fn drain(name: &impl Display, listener: &Listener<ipc::Service>) -> Result<u64, IceoryxError> {
+    listener.try_wait(|_| {}).map_err(|e| match e {
+        ListenerWaitError::InterruptSignal => IceoryxError::Interrupted {
             service: name.to_string(),
-        }),
-        Err(e) => Err(IceoryxError::wait(name, e)),
-    }
+        },
+        e => IceoryxError::wait(name, e),
+    })
 }
