@@ -52,8 +52,8 @@ pub struct BenchArgs {
     #[arg(long, value_delimiter = ',', default_values_t = BenchKind::ALL)]
     pub kinds: Vec<BenchKind>,
     /// Team sizes of the `processes` rows, instead of 10, 50, 100, 200 and 500 (the first two
-    /// with `--quick`).
-    #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u64).range(2..=2_000))]
+    /// with `--quick`): 4 (a target and three leaders) to 2,000 robots.
+    #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u64).range(4..=2_000))]
     pub sizes: Option<Vec<u64>>,
 }
 
@@ -148,7 +148,7 @@ const DENSITY: f64 = 0.25;
 
 /// The `reference` benchmark's team for `n` robots: about n/100 targets (at least one) on a
 /// grid, about 20% leaders (at least 3) and the rest followers, placed uniformly at random in a
-/// square arena of n / [`DENSITY`] m², for `ticks` ticks of dt = 0.01 s with avoidance on.
+/// square arena of n / `DENSITY` m², for `ticks` ticks of dt = 0.01 s with avoidance on.
 ///
 /// The leaders' graph is the Harary graph H_{2,L} (a ring): connected, as GRAPE needs, with
 /// two neighbours per leader at every N, so a leader's messaging cost does not grow with N. A
@@ -276,7 +276,7 @@ pub fn reference_row(n: usize, ticks: u64) -> anyhow::Result<BenchRow> {
     })
 }
 
-/// The `reference` rows: every size of [`REFERENCE_SIZES`], with its quick tick count if `quick`.
+/// The `reference` rows: every size of `REFERENCE_SIZES`, with its quick tick count if `quick`.
 pub fn reference_rows(quick: bool) -> anyhow::Result<Vec<BenchRow>> {
     REFERENCE_SIZES
         .iter()
@@ -432,7 +432,7 @@ fn per_tick_ratio(row: &BenchRow, base: &BenchRow) -> Option<f64> {
     Some(base.ticks_per_s? / row.ticks_per_s?)
 }
 
-/// For every size of `sizes` (by default [`PROCESS_SIZES`], the first two with `quick`): a
+/// For every size of `sizes` (by default `PROCESS_SIZES`, the first two with `quick`): a
 /// `reference`, a `processes` and a `barrier` row of the same tick count, the `processes` row
 /// with its ratios to the other two. Process runs write into `out`/processes-`n`.
 pub fn process_rows(
@@ -673,6 +673,36 @@ mod tests {
         // A row at 100 ticks/s spends 4x the wall time per tick of a base at 400 ticks/s.
         assert_eq!(per_tick_ratio(&rate(100.0), &rate(400.0)), Some(4.0));
         assert_eq!(per_tick_ratio(&BenchRow::default(), &rate(400.0)), None);
+    }
+
+    #[test]
+    fn kinds_and_sizes_parse_and_impossible_sizes_are_refused() {
+        use clap::Parser;
+        use clap::error::ErrorKind::{InvalidValue, ValueValidation};
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            bench: BenchArgs,
+        }
+        let parse = |args: &[&str]| {
+            Cli::try_parse_from(std::iter::once("bench").chain(args.iter().copied()))
+                .map(|c| c.bench)
+        };
+        let all = parse(&[]).expect("defaults");
+        assert_eq!(all.kinds, BenchKind::ALL);
+        assert_eq!(all.sizes, None);
+        let some = parse(&["--kinds", "processes,grape", "--sizes", "4,500"]).expect("valid");
+        assert_eq!(some.kinds, [BenchKind::Processes, BenchKind::Grape]);
+        assert_eq!(some.sizes, Some(vec![4, 500]));
+        for (bad, kind) in [
+            (&["--sizes", "3"][..], ValueValidation),
+            (&["--sizes", "2001"], ValueValidation),
+            (&["--sizes", "ten"], ValueValidation),
+            (&["--kinds", "barrier"], InvalidValue),
+        ] {
+            let error = parse(bad).expect_err("refused");
+            assert_eq!(error.kind(), kind, "{bad:?}");
+        }
     }
 
     #[test]

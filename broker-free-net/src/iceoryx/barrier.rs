@@ -1,8 +1,8 @@
 //! A bare iceoryx2 lockstep barrier: the floor against which the cost of a corral tick is
 //! measured. Nothing of corral's runs on top, only a tick number going out and an id coming back.
 //!
-//! The world publishes a [`Beat`] and notifies; every peer wakes, reads it, publishes an
-//! [`Answer`] on one reply service shared by all peers and notifies; the world blocks until every
+//! The world publishes a `Beat` and notifies; every peer wakes, reads it, publishes an
+//! `Answer` on one reply service shared by all peers and notifies; the world blocks until every
 //! peer answered, then sends the next beat. Peers may be threads or processes. Both sides block
 //! with the same [`wait_notified`] as the world and the agents of a run, so the barrier differs
 //! from a corral tick only in what a tick carries and computes.
