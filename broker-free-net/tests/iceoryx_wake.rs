@@ -7,6 +7,30 @@ use std::time::{Duration, Instant};
 
 use broker_free_net::iceoryx::wake::{EVENT_ID_MAX, wait_notified};
 use iceoryx_common::TestRun;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::{Node, ServiceName, ipc};
+use iceoryx2::service::port_factory::event::PortFactory;
+
+/// Event service `name` as a run makes it, with a listener and a notifier on it.
+fn event(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+) -> (
+    PortFactory<ipc::Service>,
+    Listener<ipc::Service>,
+    Notifier<ipc::Service>,
+) {
+    let service = node
+        .service_builder(name)
+        .event()
+        .event_id_max_value(EVENT_ID_MAX)
+        .open_or_create()
+        .expect("event service");
+    let listener = service.listener_builder().create().expect("listener");
+    let notifier = service.notifier_builder().create().expect("notifier");
+    (service, listener, notifier)
+}
 
 #[test]
 fn a_wait_ends_on_a_notification_or_at_its_timeout_and_consumes_the_notifications() {
@@ -14,14 +38,7 @@ fn a_wait_ends_on_a_notification_or_at_its_timeout_and_consumes_the_notification
     {
         let node = run.ns.node("waker").expect("node");
         let name = run.ns.service_name(&["wake"]).expect("service name");
-        let service = node
-            .service_builder(&name)
-            .event()
-            .event_id_max_value(EVENT_ID_MAX)
-            .open_or_create()
-            .expect("event service");
-        let listener = service.listener_builder().create().expect("listener");
-        let notifier = service.notifier_builder().create().expect("notifier");
+        let (_service, listener, notifier) = event(&node, &name);
 
         // Nothing notified: the wait lasts its timeout (rounded up to whole milliseconds).
         let timeout = Duration::from_micros(30_500);
@@ -81,14 +98,7 @@ fn a_notified_listener_with_an_empty_socket_still_wakes() {
     {
         let node = run.ns.node("listener").expect("node");
         let name = run.ns.service_name(&["stolen"]).expect("service name");
-        let service = node
-            .service_builder(&name)
-            .event()
-            .event_id_max_value(EVENT_ID_MAX)
-            .open_or_create()
-            .expect("event service");
-        let listener = service.listener_builder().create().expect("listener");
-        let notifier = service.notifier_builder().create().expect("notifier");
+        let (_service, listener, notifier) = event(&node, &name);
         let fd = unsafe { listener.file_descriptor().native_handle() };
         let steal = || {
             let mut byte = [0u8; 64];

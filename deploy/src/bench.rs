@@ -72,14 +72,13 @@ impl BenchKind {
     const ALL: [BenchKind; 3] = [BenchKind::Processes, BenchKind::Reference, BenchKind::Grape];
 }
 
+/// The name on the command line (clap's, so that it is spelled in one place).
 impl std::fmt::Display for BenchKind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let name = match self {
-            BenchKind::Processes => "processes",
-            BenchKind::Reference => "reference",
-            BenchKind::Grape => "grape",
-        };
-        f.write_str(name)
+        match clap::ValueEnum::to_possible_value(self) {
+            Some(value) => f.write_str(value.get_name()),
+            None => Ok(()),
+        }
     }
 }
 
