@@ -79,6 +79,30 @@ fn every_state_reaches_a_reader_once_in_write_order() {
         let mut again = StateWriter::new(&node, ns, 0, MAX_READERS).unwrap();
         again.write(&state(0, 0));
         assert_eq!(ticks(&mut early), vec![0]);
+        again.write(&state(0, 1));
+        again.write(&state(0, 2));
+        assert_eq!(ticks(&mut early), vec![1, 2]);
+        // A reader made during the second life starts on it and hears only what comes after.
+        let mut second = StateReader::new(&other, ns, 0, MAX_READERS).unwrap();
+        assert_eq!(ticks(&mut second), Vec::<u64>::new());
+        again.write(&state(0, 3));
+        assert_eq!(ticks(&mut second), vec![3]);
+        // A third process, and a fourth after one that wrote nothing (its life is taken
+        // again), while `early` does not read: it first finishes the second life, then moves
+        // on to the newest written one.
+        drop(again);
+        let mut third = StateWriter::new(&node, ns, 0, MAX_READERS).unwrap();
+        third.write(&state(0, 0));
+        drop(third);
+        drop(StateWriter::new(&node, ns, 0, MAX_READERS).unwrap());
+        let mut fourth = StateWriter::new(&node, ns, 0, MAX_READERS).unwrap();
+        fourth.write(&state(0, 10));
+        assert_eq!(ticks(&mut early), vec![3]);
+        assert_eq!(ticks(&mut early), vec![10]);
+        assert_eq!(ticks(&mut second), vec![10]);
+        fourth.write(&state(0, 11));
+        assert_eq!(ticks(&mut early), vec![11]);
+        assert_eq!(ticks(&mut second), vec![11]);
     }
     run.finish();
 }

@@ -196,17 +196,23 @@ impl StateWriter {
 }
 
 /// One robot's reader of a peer's board.
+///
+/// Laid out for the tick's walk over a robot's peers: the entry of the life read now is held
+/// inline, so a visit loads the reader and then the peer's shared memory, with no box or vector
+/// of entries in between (those two extra cold loads were half the cost of reading a board at
+/// N = 500).
 pub struct StateReader {
-    /// Every life's entry.
-    lives: Vec<LifeEntry>,
-    /// The life read now: the newest one whose first state was written.
-    life: usize,
-    /// That life's entry as last loaded: it is loaded again only when its writer has changed it
-    /// since (one atomic load to tell).
+    /// The entry of the life read now: the newest one whose first state was written.
+    current: LifeEntry,
+    /// The entries of the lives after it, the next one last: a restart writes the next life.
+    later: Vec<LifeEntry>,
+    /// The current life's entry as last loaded: it is loaded again only when its writer has
+    /// changed it since (one atomic load to tell).
     held: BlackboardValue<BoardSlot>,
     /// The order of the newest state handed on (or present when the reader was made).
     seen: (u64, u64),
-    _reader: Reader<ipc::Service, Key>,
+    /// Kept for as long as the entry handles; never touched by a tick.
+    _reader: Box<Reader<ipc::Service, Key>>,
 }
 
 impl StateReader {
@@ -219,33 +225,33 @@ impl StateReader {
         max_readers: usize,
     ) -> Result<Self, IceoryxError> {
         let (name, service) = open(node, ns, peer, max_readers)?;
-        let (reader, lives) = read_lives(&service, &name)?;
-        let life = newest_life(&lives, 0);
-        let held = lives[life].get();
-        let seen = held.order();
+        let (reader, mut later) = read_lives(&service, &name)?;
+        later.reverse();
+        let mut current = later
+            .pop()
+            .ok_or_else(|| IceoryxError::port(&name, "reader entry", "the board has no entries"))?;
+        advance(&mut current, &mut later);
+        let held = current.get();
         Ok(StateReader {
-            lives,
-            life,
+            current,
+            later,
+            seen: held.order(),
             held,
-            seen,
-            _reader: reader,
+            _reader: Box::new(reader),
         })
     }
 
     /// Hands on every state written since the last call, oldest first. A peer that wrote
     /// nothing new may have started a new life (a restart): then its new life is read.
     pub fn receive(&mut self, mut sink: impl FnMut(StateMsg)) {
-        let entry = &self.lives[self.life];
-        if !entry.is_up_to_date(&self.held) {
-            self.held = entry.get();
+        if !self.current.is_up_to_date(&self.held) {
+            self.held = self.current.get();
         }
         if self.hand_on(&mut sink) {
             return;
         }
-        let newest = newest_life(&self.lives, self.life);
-        if newest != self.life {
-            self.life = newest;
-            self.held = self.lives[newest].get();
+        if advance(&mut self.current, &mut self.later) {
+            self.held = self.current.get();
             self.hand_on(&mut sink);
         }
     }
@@ -263,6 +269,17 @@ impl StateReader {
         }
         any
     }
+}
+
+/// Moves `current` on to the newest of the `later` lives (the next one last) whose first state
+/// is written; returns whether it moved.
+fn advance(current: &mut LifeEntry, later: &mut Vec<LifeEntry>) -> bool {
+    let mut moved = false;
+    while let Some(next) = later.pop_if(|e| e.get().is_written()) {
+        *current = next;
+        moved = true;
+    }
+    moved
 }
 
 /// One life's entry, as a reader sees it.
@@ -286,13 +303,4 @@ fn read_lives(
         .map(|l| entry(l as Key))
         .collect::<Result<Vec<_>, IceoryxError>>()?;
     Ok((reader, lives))
-}
-
-/// The newest life from `from` on whose first state is written.
-fn newest_life(lives: &[LifeEntry], from: usize) -> usize {
-    let mut life = from;
-    while lives.get(life + 1).is_some_and(|e| e.get().is_written()) {
-        life += 1;
-    }
-    life
 }

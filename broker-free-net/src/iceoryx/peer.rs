@@ -15,7 +15,6 @@
 //! Nothing a peer sends is trusted here: a header with garbage fields and a slice of any length
 //! are handed on as they came; [`StateMsg::check`] and [`GrapeMsg::check`] reject them.
 
-use std::collections::BTreeMap;
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -123,13 +122,15 @@ pub struct PeerSizing {
 type PeerService = PortFactory<ipc::Service, [u16], PacketHeader>;
 type PeerSubscriber = Subscriber<ipc::Service, [u16], PacketHeader>;
 
-/// How a robot hears one peer (both kinds boxed: a subscriber and a board reader are hundreds
-/// of bytes, and the map of links is walked every tick).
+/// How a robot hears one peer. The links are walked every tick, and most are board readers
+/// (every link of a follower): a reader sits inline, so visiting it touches the link's own
+/// place in the vector and then the peer's shared memory; a subscriber, hundreds of bytes that
+/// a tick reaches through iceoryx2's own pointers anyway, is boxed.
 enum Link {
     /// Whole packets over the peer's publish-subscribe service.
     Whole(Box<(ServiceName, PeerSubscriber)>),
     /// The peer's states on its board.
-    State(Box<StateReader>),
+    State(StateReader),
 }
 
 /// One robot's end of the iceoryx2 peer network: its publisher, its board, and a link per peer
@@ -144,8 +145,8 @@ pub struct PeerLinks<'n> {
     me: RobotId,
     /// The peers heard whole; every other peer is heard on its board.
     whole: Range<RobotId>,
-    /// Links by peer id, so that receiving visits peers in ascending order.
-    links: BTreeMap<RobotId, Link>,
+    /// Links sorted by peer id, so that receiving visits peers in ascending order.
+    links: Vec<(RobotId, Link)>,
 }
 
 impl<'n> PeerLinks<'n> {
@@ -179,7 +180,7 @@ impl<'n> PeerLinks<'n> {
             board,
             me,
             whole,
-            links: BTreeMap::new(),
+            links: Vec::new(),
         };
         for &peer in hears {
             links.subscribe(peer)?;
@@ -189,7 +190,12 @@ impl<'n> PeerLinks<'n> {
 
     /// Whether this robot hears `peer`.
     pub fn is_subscribed(&self, peer: RobotId) -> bool {
-        self.links.contains_key(&peer)
+        self.find(peer).is_ok()
+    }
+
+    /// Where `peer`'s link is in `links`, or where it would go.
+    fn find(&self, peer: RobotId) -> Result<usize, usize> {
+        self.links.binary_search_by_key(&peer, |&(id, _)| id)
     }
 }
 
@@ -249,9 +255,9 @@ impl Transport for PeerLinks<'_> {
     /// Starts hearing `peer`: subscribes to its service or opens a reader of its board. Packets
     /// `peer` sent before are not delivered.
     fn subscribe(&mut self, peer: RobotId) -> Result<(), IceoryxError> {
-        if self.links.contains_key(&peer) {
+        let Err(at) = self.find(peer) else {
             return Ok(());
-        }
+        };
         let link = if self.whole.contains(&peer) {
             let (name, service) = open(self.node, self.ns, peer, self.sizing)?;
             let subscriber = service
@@ -261,26 +267,29 @@ impl Transport for PeerLinks<'_> {
                 .map_err(|e| IceoryxError::port(&name, "subscriber", e))?;
             Link::Whole(Box::new((name, subscriber)))
         } else {
-            Link::State(Box::new(StateReader::new(
+            Link::State(StateReader::new(
                 self.node,
                 self.ns,
                 peer,
                 self.sizing.max_readers,
-            )?))
+            )?)
         };
-        self.links.insert(peer, link);
+        self.links.insert(at, (peer, link));
         Ok(())
     }
 
     /// Stops hearing `peer`; its packets not yet received are lost.
     fn unsubscribe(&mut self, peer: RobotId) -> Result<(), IceoryxError> {
-        self.links.remove(&peer);
+        if let Ok(at) = self.find(peer) {
+            self.links.remove(at);
+        }
         Ok(())
     }
 
     /// Drains every link, peers in ascending id order, each peer's packets in send order.
     fn receive(&mut self, sink: &mut dyn FnMut(RobotId, Packet)) -> Result<(), IceoryxError> {
-        for (&peer, link) in &mut self.links {
+        for (peer, link) in &mut self.links {
+            let peer = *peer;
             match link {
                 Link::Whole(whole) => {
                     let (name, subscriber) = &**whole;
