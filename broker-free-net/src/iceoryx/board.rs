@@ -258,11 +258,11 @@ impl StateReader {
 
     /// Hands on the held states newer than the last one handed on; returns whether any was.
     fn hand_on(&mut self, sink: &mut impl FnMut(StateMsg)) -> bool {
-        let slot = *self.held;
+        let StateReader { held, seen, .. } = self;
         let mut any = false;
-        for (order, state) in slot.written() {
-            if order > self.seen {
-                self.seen = order;
+        for (order, state) in held.written() {
+            if order > *seen {
+                *seen = order;
                 sink(state);
                 any = true;
             }
