@@ -1,6 +1,7 @@
 //! The newest state a robot heard from each peer.
 
-use broker_free_net::message::{RobotId, StateMsg};
+use broker_free_net::by_id::ById;
+use broker_free_net::message::StateMsg;
 
 /// The newest state heard from one peer, and the tick it was heard at.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -12,48 +13,13 @@ pub struct Heard {
 }
 
 /// The newest state heard from each peer, in ascending peer id (so every sum over them runs in
-/// peer-id order). A sorted vector rather than a map: a robot hears a few dozen peers, looks
-/// them up every tick and walks them all, and only rarely hears a new one.
-#[derive(Clone, Debug, Default)]
-pub struct HeardStates {
-    entries: Vec<(RobotId, Heard)>,
-}
-
-impl HeardStates {
-    /// Heard nothing yet.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// What was heard from `id`.
-    pub fn get(&self, id: RobotId) -> Option<&Heard> {
-        let at = self.entries.binary_search_by_key(&id, |e| e.0).ok()?;
-        Some(&self.entries[at].1)
-    }
-
-    /// Keeps `heard` as `id`'s state unless `keep_old` says what was heard before stays.
-    pub fn offer(&mut self, id: RobotId, heard: Heard, keep_old: impl FnOnce(&Heard) -> bool) {
-        match self.entries.binary_search_by_key(&id, |e| e.0) {
-            Ok(at) if keep_old(&self.entries[at].1) => {}
-            Ok(at) => self.entries[at].1 = heard,
-            Err(at) => self.entries.insert(at, (id, heard)),
-        }
-    }
-
-    /// Forgets every peer whose state `keep` rejects.
-    pub fn retain(&mut self, mut keep: impl FnMut(&Heard) -> bool) {
-        self.entries.retain(|(_, h)| keep(h));
-    }
-
-    /// Every peer's state, in ascending peer id.
-    pub fn values(&self) -> impl Iterator<Item = &Heard> {
-        self.entries.iter().map(|(_, h)| h)
-    }
-}
+/// peer-id order).
+pub type HeardStates = ById<Heard>;
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use broker_free_net::message::RobotId;
 
     fn heard(sender: RobotId, tick: u64) -> Heard {
         Heard {

@@ -4,6 +4,7 @@
 //! model applied on the receiving side (delay, jitter, loss, topology and its switching) and the
 //! obstacle shapes that world and agents share.
 
+pub mod by_id;
 pub mod geometry;
 pub mod graph;
 pub mod iceoryx;

@@ -25,6 +25,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
 use super::board::{StateReader, StateWriter};
 use super::{IceoryxError, RunNamespace};
+use crate::by_id::ById;
 use crate::message::{AGE_UNKNOWN, GrapeHeader, GrapeMsg, Packet, RobotId, StateMsg};
 use crate::transport::Transport;
 
@@ -145,8 +146,8 @@ pub struct PeerLinks<'n> {
     me: RobotId,
     /// The peers heard whole; every other peer is heard on its board.
     whole: Range<RobotId>,
-    /// Links sorted by peer id, so that receiving visits peers in ascending order.
-    links: Vec<(RobotId, Link)>,
+    /// Links by peer id, so that receiving visits peers in ascending order.
+    links: ById<Link>,
 }
 
 impl<'n> PeerLinks<'n> {
@@ -180,7 +181,7 @@ impl<'n> PeerLinks<'n> {
             board,
             me,
             whole,
-            links: Vec::new(),
+            links: ById::new(),
         };
         for &peer in hears {
             links.subscribe(peer)?;
@@ -190,12 +191,7 @@ impl<'n> PeerLinks<'n> {
 
     /// Whether this robot hears `peer`.
     pub fn is_subscribed(&self, peer: RobotId) -> bool {
-        self.find(peer).is_ok()
-    }
-
-    /// Where `peer`'s link is in `links`, or where it would go.
-    fn find(&self, peer: RobotId) -> Result<usize, usize> {
-        self.links.binary_search_by_key(&peer, |&(id, _)| id)
+        self.links.contains(peer)
     }
 }
 
@@ -255,41 +251,32 @@ impl Transport for PeerLinks<'_> {
     /// Starts hearing `peer`: subscribes to its service or opens a reader of its board. Packets
     /// `peer` sent before are not delivered.
     fn subscribe(&mut self, peer: RobotId) -> Result<(), IceoryxError> {
-        let Err(at) = self.find(peer) else {
-            return Ok(());
-        };
-        let link = if self.whole.contains(&peer) {
-            let (name, service) = open(self.node, self.ns, peer, self.sizing)?;
-            let subscriber = service
-                .subscriber_builder()
-                .buffer_size(BUFFER)
-                .create()
-                .map_err(|e| IceoryxError::port(&name, "subscriber", e))?;
-            Link::Whole(Box::new((name, subscriber)))
-        } else {
-            Link::State(StateReader::new(
-                self.node,
-                self.ns,
-                peer,
-                self.sizing.max_readers,
-            )?)
-        };
-        self.links.insert(at, (peer, link));
-        Ok(())
+        let (node, ns, sizing) = (self.node, self.ns, self.sizing);
+        let whole = self.whole.contains(&peer);
+        self.links.try_insert_with(peer, || {
+            Ok(if whole {
+                let (name, service) = open(node, ns, peer, sizing)?;
+                let subscriber = service
+                    .subscriber_builder()
+                    .buffer_size(BUFFER)
+                    .create()
+                    .map_err(|e| IceoryxError::port(&name, "subscriber", e))?;
+                Link::Whole(Box::new((name, subscriber)))
+            } else {
+                Link::State(StateReader::new(node, ns, peer, sizing.max_readers)?)
+            })
+        })
     }
 
     /// Stops hearing `peer`; its packets not yet received are lost.
     fn unsubscribe(&mut self, peer: RobotId) -> Result<(), IceoryxError> {
-        if let Ok(at) = self.find(peer) {
-            self.links.remove(at);
-        }
+        self.links.remove(peer);
         Ok(())
     }
 
     /// Drains every link, peers in ascending id order, each peer's packets in send order.
     fn receive(&mut self, sink: &mut dyn FnMut(RobotId, Packet)) -> Result<(), IceoryxError> {
-        for (peer, link) in &mut self.links {
-            let peer = *peer;
+        for (peer, link) in self.links.iter_mut() {
             match link {
                 Link::Whole(whole) => {
                     let (name, subscriber) = &**whole;
