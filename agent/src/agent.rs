@@ -315,6 +315,8 @@ impl Agent {
         if input.tick.is_multiple_of(timeout.max(1)) {
             self.heard.retain(|h| !stale(h));
         }
+        // Packets come sorted by sender, as the states are kept.
+        let mut states = self.heard.ascending();
         for d in input.heard {
             let heard = Heard {
                 state: d.payload.state,
@@ -322,7 +324,7 @@ impl Agent {
             };
             // A fresh state stamped later than this one stays.
             let keep_old = |h: &Heard| !stale(h) && h.state.tick > d.payload.state.tick;
-            self.heard.offer(d.sender, heard, keep_old);
+            states.offer(d.sender, heard, keep_old);
             if let (RoleState::Leader(leader), Some(g)) = (&mut self.state, &d.payload.grape) {
                 leader.note_alive(&self.config, d.sender, g);
                 if leader

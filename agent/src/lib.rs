@@ -15,5 +15,6 @@ pub mod heard;
 pub mod laws;
 pub mod mission;
 pub mod process;
+pub mod reception;
 pub mod runner;
 pub mod target_motion;

@@ -1,34 +1,20 @@
 //! Drives one [`Agent`] over any [`Transport`]: receive, check, link model, tick, publish.
 //!
-//! The runner is where the network meets the controller: it rejects and counts malformed
-//! packets, applies the communication graph in force at each packet's send tick (leaders:
-//! the scheduled graph; followers: the sensing disk, Assumption 4), runs the receiver's link
-//! model, and hands the agent exactly the packets due at its tick. Packets stamped with the
-//! current tick are held to the next one, so the order in which robots run within a tick never
-//! changes what any of them hears.
+//! The runner is where the network meets the controller: it keeps the robot subscribed to the
+//! peers it may hear, hands what the transport brings to the robot's [`Reception`] (checks,
+//! graph, link model), and gives the agent exactly the packets due at its tick.
 
 use std::collections::BTreeSet;
 
-use broker_free_net::graph::{CompiledSchedule, GraphError, GraphSpec};
-use broker_free_net::link::{Delivered, Inbox, LinkConfigError, LinkModel};
+use broker_free_net::graph::{GraphError, GraphSpec};
+use broker_free_net::link::{LinkConfigError, LinkModel};
 use broker_free_net::localization::{Localization, SpatialGrid};
-use broker_free_net::message::{ControlMsg, Packet, RobotId, Role};
+use broker_free_net::message::{ControlMsg, RobotId, Role};
 use broker_free_net::transport::Transport;
 
 use crate::agent::{Agent, AgentError, TickInput};
-use crate::config::{AgentConfig, Team};
-
-/// Packets a robot refused before the link model.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-struct RejectCounters {
-    /// Failed [`broker_free_net::message::StateMsg::check`] or
-    /// [`broker_free_net::message::GrapeMsg::check`], or claimed a role the sender does not have.
-    malformed: u64,
-    /// Stamped with a tick that has not happened yet.
-    from_the_future: u64,
-    /// Sent over a link that the graph did not have at the send tick.
-    no_link: u64,
-}
+use crate::config::AgentConfig;
+use crate::reception::Reception;
 
 /// Why a runner cannot start.
 #[derive(Debug, thiserror::Error)]
@@ -216,24 +202,9 @@ impl Hearing {
 pub struct AgentRunner<T: Transport> {
     agent: Agent,
     transport: T,
-    inbox: Inbox<Packet>,
-    schedule: CompiledSchedule,
+    reception: Reception,
     hearing: Hearing,
-    team: std::sync::Arc<Team>,
     id: RobotId,
-    sensing_range: f64,
-    /// How far an explorer's broadcast reaches a lost follower, if followers are lost.
-    detection_radius: Option<f64>,
-    /// Packets stamped with the current tick, offered at the next one.
-    held: Vec<Packet>,
-    /// This tick's packets as they came from the transport.
-    arrived: Vec<Packet>,
-    /// The buffer `held` will take over at the next tick (no tick allocates).
-    spare: Vec<Packet>,
-    delivered: Vec<Delivered<Packet>>,
-    /// This robot's position at the previous tick (the disk graph is evaluated at send time).
-    previous_position: [f64; 2],
-    rejects: RejectCounters,
 }
 
 impl<T: Transport> AgentRunner<T> {
@@ -265,27 +236,13 @@ impl<T: Transport> AgentRunner<T> {
             .subscribe_fixed(&mut transport)
             .and_then(|()| hearing.update(config.id, &start, &grid, &mut transport))
             .map_err(|e| RunnerError::Transport(e.to_string()))?;
-        let previous_position = start
-            .positions
-            .get(config.id as usize)
-            .copied()
-            .unwrap_or([f64::NAN; 2]);
+        let reception = Reception::new(&config, schedule, model);
         Ok(AgentRunner {
             hearing,
-            team: config.team.clone(),
             id: config.id,
-            sensing_range: config.section.sensing_range,
-            detection_radius: config.mission.detection_radius,
             agent: Agent::new(config)?,
             transport,
-            inbox: Inbox::new(model),
-            schedule,
-            held: Vec::new(),
-            arrived: Vec::new(),
-            spare: Vec::new(),
-            delivered: Vec::new(),
-            previous_position,
-            rejects: RejectCounters::default(),
+            reception,
         })
     }
 
@@ -294,117 +251,24 @@ impl<T: Transport> AgentRunner<T> {
         let tick = loc.tick;
         self.hearing
             .update(self.id, loc, grid, &mut self.transport)?;
-        let arrived = &mut self.arrived;
-        let mut impostors = 0;
-        self.transport.receive(&mut |from, p| {
-            // A packet that claims another sender than the channel it came through is forged.
-            if p.state.sender == from {
-                arrived.push(p);
-            } else {
-                impostors += 1;
-            }
-        })?;
-        self.rejects.malformed += impostors;
-        // Last tick's held packets first, then this tick's arrivals; admitting refills
-        // `held`, which takes over the emptied buffer of the tick before.
-        let mut previous = std::mem::replace(&mut self.held, std::mem::take(&mut self.spare));
-        let mut arrived = std::mem::take(&mut self.arrived);
-        // Held packets passed their checks when they arrived.
-        for packet in previous.drain(..) {
-            self.route(packet, tick);
-        }
-        for packet in arrived.drain(..) {
-            self.admit(packet, tick);
-        }
-        (self.spare, self.arrived) = (previous, arrived);
-        self.delivered.clear();
-        self.inbox.release(tick, &mut self.delivered);
-        let out = self.agent.tick(&TickInput {
-            tick,
-            localization: loc,
-            grid,
-            heard: &self.delivered,
+        let reception = &mut self.reception;
+        reception.begin(tick);
+        self.transport
+            .receive(&mut |from, packet| reception.admit(from, packet, tick))?;
+        let agent = &mut self.agent;
+        let out = reception.release(tick, loc.positions[self.id as usize], |heard| {
+            agent.tick(&TickInput {
+                tick,
+                localization: loc,
+                grid,
+                heard,
+            })
         });
-        self.previous_position = loc.positions[self.id as usize];
         self.transport.publish(&out.packet)?;
-        let (c, r) = (self.inbox.counters(), self.rejects);
         let mut control = out.control;
-        control.link_counts = [c.offered, c.delivered, c.dropped];
-        control.reject_counts = [r.malformed, r.from_the_future, r.no_link];
+        (control.link_counts, control.reject_counts) = self.reception.counts();
         Ok(control)
     }
-
-    /// Checks a packet that arrived at `tick` and routes it ([`AgentRunner::route`]).
-    fn admit(&mut self, mut packet: Packet, tick: u64) {
-        let team = &self.team;
-        if team.role_of(self.id) != Some(Role::Leader) {
-            // Only leaders take part in GRAPE: the others need the sender's state alone.
-            packet.grape = None;
-        }
-        let (robots, targets) = (team.robots(), team.targets.len());
-        let s = &packet.state;
-        let valid = s.check(robots, targets).is_ok()
-            && team.role_of(s.sender).map(|r| r as u8) == Some(s.role)
-            && packet.grape.as_ref().is_none_or(|g| {
-                g.check(robots, team.leaders, targets).is_ok() && g.header.sender == s.sender
-            });
-        if !valid {
-            self.rejects.malformed += 1;
-            return;
-        }
-        if s.tick > tick {
-            self.rejects.from_the_future += 1;
-            return;
-        }
-        self.route(packet, tick);
-    }
-
-    /// Holds a checked packet stamped with `tick` (or later) to the next tick, and sends an
-    /// earlier one through the graph and the link model.
-    fn route(&mut self, packet: Packet, tick: u64) {
-        let s = &packet.state;
-        if s.tick >= tick {
-            self.held.push(packet);
-            return;
-        }
-        if !self.link_exists(&packet) {
-            self.rejects.no_link += 1;
-            return;
-        }
-        let (sender, sent) = (s.sender, s.tick);
-        if self.inbox.offer(sender, sent, packet).is_err() {
-            self.rejects.malformed += 1;
-        }
-    }
-
-    fn link_exists(&self, packet: &Packet) -> bool {
-        let s = &packet.state;
-        let team = &self.team;
-        match (team.role_of(s.sender), team.role_of(self.id)) {
-            (Some(Role::Target), Some(Role::Leader)) => true,
-            (Some(Role::Leader), Some(Role::Leader)) => {
-                let (Some(a), Some(b)) = (team.leader_slot(s.sender), team.leader_slot(self.id))
-                else {
-                    return false;
-                };
-                self.schedule
-                    .graph_at(s.tick)
-                    .connects(a, b, s.position, self.previous_position)
-            }
-            (Some(Role::Leader | Role::Follower), Some(Role::Follower)) => {
-                within(s.position, self.previous_position, self.sensing_range)
-            }
-            (Some(Role::Target), Some(Role::Follower)) => self
-                .detection_radius
-                .is_some_and(|r| within(s.position, self.previous_position, r)),
-            _ => false,
-        }
-    }
-}
-
-/// Whether `p` and `q` are at most `range` apart.
-fn within(p: [f64; 2], q: [f64; 2], range: f64) -> bool {
-    (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) <= range * range
 }
 
 #[cfg(test)]
@@ -413,8 +277,10 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
-    use crate::config::{AgentSection, GrapeWeights, TargetInfo};
+    use crate::config::{AgentSection, GrapeWeights, TargetInfo, Team};
     use crate::mission::MissionRules;
+    use crate::reception::within;
+    use broker_free_net::message::Packet;
 
     /// A transport that only remembers whom it is subscribed to.
     #[derive(Default)]

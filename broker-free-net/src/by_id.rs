@@ -44,11 +44,28 @@ impl<T> ById<T> {
 
     /// Keeps `value` as `id`'s unless `keep_old` says the value held before stays.
     pub fn offer(&mut self, id: RobotId, value: T, keep_old: impl FnOnce(&T) -> bool) {
-        match self.find(id) {
+        let found = self.find(id);
+        self.settle(found, id, value, keep_old);
+    }
+
+    /// [`ById::offer`] at `found`, where `id` is or would go.
+    fn settle(
+        &mut self,
+        found: Result<usize, usize>,
+        id: RobotId,
+        value: T,
+        keep_old: impl FnOnce(&T) -> bool,
+    ) {
+        match found {
             Ok(at) if keep_old(&self.entries[at].1) => {}
             Ok(at) => self.entries[at].1 = value,
             Err(at) => self.entries.insert(at, (id, value)),
         }
+    }
+
+    /// Offers values in ascending id: see [`Ascending`].
+    pub fn ascending(&mut self) -> Ascending<'_, T> {
+        Ascending { map: self, at: 0 }
     }
 
     /// Gives `id` the value `make` returns if it has none yet; `make` is not called otherwise.
@@ -86,6 +103,34 @@ impl<T> ById<T> {
     }
 }
 
+/// Offers to a [`ById`] in ascending id: each id's place is found by walking on from the last
+/// one's instead of by a binary search, so a batch sorted by id costs one sequential pass over
+/// the map (a robot's heard states, for the packets of a tick, which come sorted by sender).
+pub struct Ascending<'a, T> {
+    map: &'a mut ById<T>,
+    /// Where the last id offered is or went.
+    at: usize,
+}
+
+impl<T> Ascending<'_, T> {
+    /// [`ById::offer`]. An id below the last one offered is still placed right, by a walk from
+    /// the start.
+    pub fn offer(&mut self, id: RobotId, value: T, keep_old: impl FnOnce(&T) -> bool) {
+        let entries = &self.map.entries;
+        if self.at > 0 && entries.get(self.at - 1).is_none_or(|e| e.0 > id) {
+            self.at = 0;
+        }
+        while entries.get(self.at).is_some_and(|e| e.0 < id) {
+            self.at += 1;
+        }
+        let found = match entries.get(self.at) {
+            Some(e) if e.0 == id => Ok(self.at),
+            _ => Err(self.at),
+        };
+        self.map.settle(found, id, value, keep_old);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -106,5 +151,39 @@ mod tests {
         map.remove(9);
         assert_eq!(map.values().copied().collect::<Vec<_>>(), ["a", "e"]);
         assert_eq!(map.get(5), Some(&"e"));
+    }
+
+    #[test]
+    fn ascending_offers_end_as_single_offers_do_also_out_of_order() {
+        // (id, value) batches: ids ascending with repeats, new ids among known ones, then a
+        // batch that goes back below its last id.
+        let batches: [&[(RobotId, u32)]; 3] = [
+            &[(2, 1), (4, 1), (4, 2), (9, 1)],
+            &[(1, 3), (4, 0), (5, 3), (9, 3), (12, 3)],
+            &[(5, 4), (3, 4), (3, 2), (12, 9), (0, 4)],
+        ];
+        // The value held stays if it is larger than the one offered.
+        let keep_old = |offered: u32| move |old: &u32| *old > offered;
+        let (mut single, mut walked) = (ById::new(), ById::new());
+        for batch in batches {
+            let mut ascending = walked.ascending();
+            for &(id, v) in batch {
+                single.offer(id, v, keep_old(v));
+                ascending.offer(id, v, keep_old(v));
+            }
+        }
+        let all = |m: &mut ById<u32>| m.iter_mut().map(|(id, v)| (id, *v)).collect::<Vec<_>>();
+        let expected = [
+            (0, 4),
+            (1, 3),
+            (2, 1),
+            (3, 4),
+            (4, 2),
+            (5, 4),
+            (9, 3),
+            (12, 9),
+        ];
+        assert_eq!(all(&mut single), expected);
+        assert_eq!(all(&mut walked), expected);
     }
 }

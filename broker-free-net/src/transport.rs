@@ -9,6 +9,7 @@
 //! ([`crate::link`]), applied after [`Transport::receive`].
 
 use std::cell::RefCell;
+use std::collections::VecDeque;
 use std::rc::Rc;
 
 use crate::message::{Packet, RobotId};
@@ -32,7 +33,14 @@ pub trait Transport {
     fn unsubscribe(&mut self, peer: RobotId) -> Result<(), Self::Error>;
 }
 
-/// The in-memory back end: per-subscriber queues shared by all endpoints of one process.
+/// The in-memory back end: each publisher's packets kept once, in its own outbox, until every
+/// subscriber has read them. A publish writes one packet whatever the number of subscribers, and
+/// a subscriber reads its publishers' outboxes, which many subscribers share, instead of a queue
+/// of copies of its own.
+///
+/// The network delivers in rounds, as a lockstep tick does: what is published becomes receivable
+/// at the next [`MemoryNetwork::deliver`]. The reference ends every tick with one, so no robot
+/// hears within a tick what another sent in it, whatever order they run in.
 #[derive(Clone, Default)]
 pub struct MemoryNetwork {
     inner: Rc<RefCell<MemoryQueues>>,
@@ -40,22 +48,71 @@ pub struct MemoryNetwork {
 
 #[derive(Default)]
 struct MemoryQueues {
-    /// `subscribers[p]`: who hears publisher `p`.
-    subscribers: Vec<Vec<RobotId>>,
-    /// `hears[s]`: whom subscriber `s` hears (the same links, indexed the other way, so that
-    /// forgetting a robot visits only its own links).
-    hears: Vec<Vec<RobotId>>,
-    /// `queues[s]`: (publisher, packet) waiting for subscriber `s`.
-    queues: Vec<Vec<(RobotId, Packet)>>,
+    /// `outboxes[p]`: what publisher `p` sent that some subscriber has not read yet.
+    outboxes: Vec<Outbox>,
+    /// `hears[s]`: whom subscriber `s` hears, ascending, each with the sequence number of the
+    /// next packet of that publisher it will read.
+    hears: Vec<Vec<(RobotId, u64)>>,
+    /// The current round: packets published in it are not receivable yet.
+    round: u64,
+}
+
+/// One publisher's packets that are still to be read.
+#[derive(Default)]
+struct Outbox {
+    /// Sequence number of the first packet in `packets`.
+    first: u64,
+    /// Each packet with the number of its subscribers that have not read it yet, and the round
+    /// it was published in.
+    packets: VecDeque<Unread>,
+    /// Number of current subscribers.
+    subscribers: usize,
+}
+
+impl Outbox {
+    /// Sequence number the next packet published will have.
+    fn end(&self) -> u64 {
+        self.first + self.packets.len() as u64
+    }
+
+    /// Marks the packets from sequence number `from` on, up to the first one of round `until`,
+    /// as read by one subscriber, handing each to `read`; forgets those that every subscriber
+    /// has now read. Returns the sequence number of the first packet not read.
+    fn read_from(&mut self, from: u64, until: u64, mut read: impl FnMut(&Packet)) -> u64 {
+        let skip = from.saturating_sub(self.first) as usize;
+        let mut next = from.max(self.first);
+        for unread in self.packets.iter_mut().skip(skip) {
+            if unread.round >= until {
+                break;
+            }
+            read(&unread.packet);
+            unread.readers = unread.readers.saturating_sub(1);
+            next += 1;
+        }
+        while self.packets.front().is_some_and(|u| u.readers == 0) {
+            self.packets.pop_front();
+            self.first += 1;
+        }
+        next
+    }
+}
+
+/// A packet in an outbox.
+struct Unread {
+    packet: Packet,
+    /// Subscribers that have not read it yet.
+    readers: usize,
+    /// The round it was published in.
+    round: u64,
 }
 
 impl MemoryNetwork {
     /// A network for robots `0..robots`, with no subscriptions yet.
     pub fn new(robots: usize) -> Self {
         let queues = MemoryQueues {
-            subscribers: vec![Vec::new(); robots],
+            outboxes: (0..robots).map(|_| Outbox::default()).collect(),
             hears: vec![Vec::new(); robots],
-            queues: vec![Vec::new(); robots],
+            round: 0,
         };
         MemoryNetwork {
             inner: Rc::new(RefCell::new(queues)),
@@ -69,36 +126,38 @@ impl MemoryNetwork {
         MemoryEndpoint {
             id,
             network: self.clone(),
-            taken: Vec::new(),
         }
+    }
+
+    /// Ends the current round: everything published so far becomes receivable.
+    pub fn deliver(&self) {
+        self.inner.borrow_mut().round += 1;
     }
 
     /// Drops every subscription of robot `id` and what waits for it (its process ended).
     pub fn forget(&self, id: RobotId) {
         let mut q = self.inner.borrow_mut();
         let MemoryQueues {
-            subscribers,
-            hears,
-            queues,
+            outboxes, hears, ..
         } = &mut *q;
         if let Some(heard) = hears.get_mut(id as usize) {
-            for p in heard.drain(..) {
-                subscribers[p as usize].retain(|&s| s != id);
+            for (p, next) in heard.drain(..) {
+                leave(&mut outboxes[p as usize], next);
             }
         }
-        if let Some(queue) = queues.get_mut(id as usize) {
-            queue.clear();
-        }
     }
+}
+
+/// One subscriber whose next unread packet is `next` stops hearing `outbox`.
+fn leave(outbox: &mut Outbox, next: u64) {
+    outbox.read_from(next, u64::MAX, |_| {});
+    outbox.subscribers -= 1;
 }
 
 /// One robot's endpoint of a [`MemoryNetwork`].
 pub struct MemoryEndpoint {
     id: RobotId,
     network: MemoryNetwork,
-    /// The queue taken by the last [`Transport::receive`], swapped back in empty by the next,
-    /// so that neither vector is reallocated tick after tick.
-    taken: Vec<(RobotId, Packet)>,
 }
 
 /// The in-memory back end cannot fail.
@@ -111,45 +170,51 @@ impl Transport for MemoryEndpoint {
 
     fn publish(&mut self, packet: &Packet) -> Result<(), MemoryError> {
         let mut q = self.network.inner.borrow_mut();
-        let MemoryQueues {
-            subscribers,
-            queues,
-            ..
-        } = &mut *q;
-        if let Some(list) = subscribers.get(self.id as usize) {
-            for &s in list {
-                queues[s as usize].push((self.id, packet.clone()));
-            }
+        let round = q.round;
+        if let Some(outbox) = q.outboxes.get_mut(self.id as usize)
+            && outbox.subscribers > 0
+        {
+            outbox.packets.push_back(Unread {
+                packet: packet.clone(),
+                readers: outbox.subscribers,
+                round,
+            });
         }
         Ok(())
     }
 
+    /// Hands on the packets published before the current round, in publisher order (each
+    /// publisher's in the order it sent them). `sink` must not use this network: the network is
+    /// borrowed while it runs.
     fn receive(&mut self, sink: &mut dyn FnMut(RobotId, Packet)) -> Result<(), MemoryError> {
-        if let Some(queue) = self
-            .network
-            .inner
-            .borrow_mut()
-            .queues
-            .get_mut(self.id as usize)
-        {
-            std::mem::swap(queue, &mut self.taken);
+        let mut q = self.network.inner.borrow_mut();
+        let MemoryQueues {
+            outboxes,
+            hears,
+            round,
+        } = &mut *q;
+        if let Some(heard) = hears.get_mut(self.id as usize) {
+            for (p, next) in heard.iter_mut() {
+                let outbox = &mut outboxes[*p as usize];
+                *next = outbox.read_from(*next, *round, |packet| sink(*p, packet.clone()));
+            }
         }
-        self.taken.drain(..).for_each(|(from, p)| sink(from, p));
         Ok(())
     }
 
     fn subscribe(&mut self, peer: RobotId) -> Result<(), MemoryError> {
         let mut q = self.network.inner.borrow_mut();
         let MemoryQueues {
-            subscribers, hears, ..
+            outboxes, hears, ..
         } = &mut *q;
-        if let (Some(list), Some(heard)) = (
-            subscribers.get_mut(peer as usize),
+        if let (Some(outbox), Some(heard)) = (
+            outboxes.get_mut(peer as usize),
             hears.get_mut(self.id as usize),
-        ) && !list.contains(&self.id)
+        ) && let Err(at) = heard.binary_search_by_key(&peer, |&(p, _)| p)
         {
-            list.push(self.id);
-            heard.push(peer);
+            // A new subscriber hears what is published from now on.
+            heard.insert(at, (peer, outbox.end()));
+            outbox.subscribers += 1;
         }
         Ok(())
     }
@@ -157,13 +222,13 @@ impl Transport for MemoryEndpoint {
     fn unsubscribe(&mut self, peer: RobotId) -> Result<(), MemoryError> {
         let mut q = self.network.inner.borrow_mut();
         let MemoryQueues {
-            subscribers, hears, ..
+            outboxes, hears, ..
         } = &mut *q;
-        if let Some(list) = subscribers.get_mut(peer as usize) {
-            list.retain(|&s| s != self.id);
-        }
-        if let Some(heard) = hears.get_mut(self.id as usize) {
-            heard.retain(|&p| p != peer);
+        if let Some(heard) = hears.get_mut(self.id as usize)
+            && let Ok(at) = heard.binary_search_by_key(&peer, |&(p, _)| p)
+        {
+            let (_, next) = heard.remove(at);
+            leave(&mut outboxes[peer as usize], next);
         }
         Ok(())
     }
@@ -188,8 +253,15 @@ mod tests {
         Packet { state, grape: None }
     }
 
+    /// The senders of what `end` receives now.
+    fn received(end: &mut MemoryEndpoint) -> Vec<RobotId> {
+        let mut got = Vec::new();
+        end.receive(&mut |_, p| got.push(p.state.sender)).unwrap();
+        got
+    }
+
     #[test]
-    fn only_subscribers_receive() {
+    fn only_subscribers_receive_and_only_after_the_round_ends() {
         let net = MemoryNetwork::new(3);
         let mut a = net.endpoint(0);
         let mut b = net.endpoint(1);
@@ -197,30 +269,49 @@ mod tests {
         b.subscribe(0).unwrap();
         c.subscribe(1).unwrap();
         a.publish(&packet(0)).unwrap();
-        let mut got_b = Vec::new();
-        b.receive(&mut |_, p| got_b.push(p.state.sender)).unwrap();
-        let mut got_c = Vec::new();
-        c.receive(&mut |_, p| got_c.push(p.state.sender)).unwrap();
-        assert_eq!(got_b, vec![0]);
-        assert!(got_c.is_empty());
-        b.unsubscribe(0).unwrap();
+        assert!(
+            received(&mut b).is_empty(),
+            "published in the current round"
+        );
+        net.deliver();
+        assert_eq!(received(&mut b), [0]);
+        assert!(received(&mut b).is_empty(), "read once");
+        assert!(received(&mut c).is_empty());
         a.publish(&packet(0)).unwrap();
-        got_b.clear();
-        b.receive(&mut |_, p| got_b.push(p.state.sender)).unwrap();
-        assert!(got_b.is_empty());
+        b.unsubscribe(0).unwrap();
+        net.deliver();
+        assert!(received(&mut b).is_empty());
     }
 
-    /// Who receives what robot 0 and robot 1 publish, in that order.
-    fn deliveries(ends: &mut [MemoryEndpoint]) -> Vec<Vec<RobotId>> {
+    #[test]
+    fn an_outbox_keeps_a_packet_only_until_every_subscriber_has_read_it() {
+        let net = MemoryNetwork::new(3);
+        let mut ends: Vec<MemoryEndpoint> = (0..3).map(|id| net.endpoint(id)).collect();
+        ends[1].subscribe(0).unwrap();
+        ends[2].subscribe(0).unwrap();
+        let waiting = || net.inner.borrow().outboxes[0].packets.len();
+        for round in 0..1_000 {
+            ends[0].publish(&packet(0)).unwrap();
+            net.deliver();
+            assert_eq!(received(&mut ends[1]), [0]);
+            assert_eq!(waiting(), 1, "round {round}: robot 2 has not read it");
+            assert_eq!(received(&mut ends[2]), [0]);
+            assert_eq!(waiting(), 0, "round {round}");
+        }
+        // A subscriber that leaves no longer holds back what it did not read.
+        ends[0].publish(&packet(0)).unwrap();
+        net.deliver();
+        ends[2].unsubscribe(0).unwrap();
+        assert_eq!(received(&mut ends[1]), [0]);
+        assert_eq!(waiting(), 0);
+    }
+
+    /// Who receives what robot 0 and robot 1 publish, in that order, in one round.
+    fn deliveries(net: &MemoryNetwork, ends: &mut [MemoryEndpoint]) -> Vec<Vec<RobotId>> {
         ends[0].publish(&packet(0)).unwrap();
         ends[1].publish(&packet(1)).unwrap();
-        ends.iter_mut()
-            .map(|e| {
-                let mut got = Vec::new();
-                e.receive(&mut |_, p| got.push(p.state.sender)).unwrap();
-                got
-            })
-            .collect()
+        net.deliver();
+        ends.iter_mut().map(received).collect()
     }
 
     #[test]
@@ -230,24 +321,21 @@ mod tests {
         for (who, peer) in [(1, 0), (2, 0), (2, 1), (0, 1)] {
             ends[who].subscribe(peer).unwrap();
         }
-        assert_eq!(deliveries(&mut ends), [vec![1], vec![0], vec![0, 1]]);
+        assert_eq!(deliveries(&net, &mut ends), [vec![1], vec![0], vec![0, 1]]);
         ends[0].publish(&packet(0)).unwrap();
+        net.deliver();
         net.forget(2);
         // Robot 2's waiting packet is gone and it hears no one; 0 and 1 still hear each other.
-        let mut got = Vec::new();
-        ends[2]
-            .receive(&mut |_, p| got.push(p.state.sender))
-            .unwrap();
-        assert!(got.is_empty());
-        ends[1].receive(&mut |_, _| {}).unwrap();
-        assert_eq!(deliveries(&mut ends), [vec![1], vec![0], vec![]]);
+        assert!(received(&mut ends[2]).is_empty());
+        assert_eq!(received(&mut ends[1]), [0]);
+        assert_eq!(deliveries(&net, &mut ends), [vec![1], vec![0], vec![]]);
         // A robot started again begins from nothing, and can subscribe again.
         ends[2] = net.endpoint(2);
         ends[2].subscribe(1).unwrap();
-        assert_eq!(deliveries(&mut ends), [vec![1], vec![0], vec![1]]);
+        assert_eq!(deliveries(&net, &mut ends), [vec![1], vec![0], vec![1]]);
         // An endpoint whose id is outside the network is never subscribed (and so never fed).
         let mut stray = net.endpoint(7);
         stray.subscribe(0).unwrap();
-        assert_eq!(deliveries(&mut ends), [vec![1], vec![0], vec![1]]);
+        assert_eq!(deliveries(&net, &mut ends), [vec![1], vec![0], vec![1]]);
     }
 }

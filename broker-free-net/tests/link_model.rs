@@ -232,7 +232,6 @@ fn run_inbox(shuffle_seed: u64) -> Vec<Batch> {
     let mut order = SplitMix(shuffle_seed);
     let mut senders: Vec<u32> = (1..8).collect();
     let mut seen = Vec::new();
-    let mut out = Vec::new();
     for tick in 0..80 {
         if tick < 60 {
             order.shuffle(&mut senders);
@@ -242,9 +241,7 @@ fn run_inbox(shuffle_seed: u64) -> Vec<Batch> {
                     .expect("known sender");
             }
         }
-        out.clear();
-        inbox.release(tick, &mut out);
-        seen.push((tick, out.clone()));
+        seen.push((tick, inbox.release(tick, <[_]>::to_vec)));
     }
     let counters = inbox.counters();
     assert_eq!(counters.offered, 7 * 60);
@@ -274,6 +271,11 @@ fn release_order_does_not_depend_on_offer_order() {
     );
 }
 
+/// The payloads of a release, in order.
+fn payloads<T: Copy>(due: &[Delivered<T>]) -> Vec<T> {
+    due.iter().map(|d| d.payload).collect()
+}
+
 #[test]
 fn messages_of_one_sender_with_the_same_tick_keep_their_offer_order() {
     let mut inbox = Inbox::new(model(with_delay(0.02, Jitter::None {}), 1, 0.01, 0, 3));
@@ -281,11 +283,25 @@ fn messages_of_one_sender_with_the_same_tick_keep_their_offer_order() {
         inbox.offer(2, 5, payload).expect("known sender");
     }
     inbox.offer(1, 5, "other").expect("known sender");
-    let mut out = Vec::new();
-    inbox.release(6, &mut out);
-    assert!(out.is_empty(), "0.02 s at dt 0.01 s is two ticks");
-    inbox.release(7, &mut out);
-    let payloads: Vec<_> = out.iter().map(|d| d.payload).collect();
+    assert!(
+        inbox.release(6, <[_]>::is_empty),
+        "0.02 s at dt 0.01 s is two ticks"
+    );
+    let payloads = inbox.release(7, payloads);
+    assert_eq!(payloads, ["other", "first", "second"]);
+}
+
+#[test]
+fn offer_order_holds_between_a_message_waiting_beyond_the_calendar_and_a_later_one() {
+    // 2.56 s at dt 0.01 s is 256 ticks, just beyond the inbox's calendar when offered at once;
+    // the same (sender, sent tick) offered again ten ticks later falls inside it.
+    let mut inbox = Inbox::new(model(with_delay(2.56, Jitter::None {}), 1, 0.01, 0, 3));
+    inbox.offer(2, 5, "first").expect("known sender");
+    assert!(inbox.release(10, <[_]>::is_empty));
+    inbox.offer(2, 5, "second").expect("known sender");
+    inbox.offer(1, 5, "other").expect("known sender");
+    assert!(inbox.release(260, <[_]>::is_empty));
+    let payloads = inbox.release(261, payloads);
     assert_eq!(payloads, ["other", "first", "second"]);
 }
 
@@ -350,7 +366,7 @@ fn counters_add_up_over_receivers() {
                 inbox.offer(sender, tick, ()).expect("known sender");
             }
         }
-        inbox.release(101, &mut out);
+        inbox.release(101, |due| out.extend_from_slice(due));
         let c = inbox.counters();
         assert_eq!((c.offered, c.delivered + c.dropped), (300, 300));
         total.add(c);
@@ -473,10 +489,9 @@ fn messages_leave_at_their_delivery_tick_for_short_and_long_delays() {
                     }
                 }
                 if tick % every == 0 {
-                    let mut out = Vec::new();
-                    inbox.release(tick, &mut out);
-                    let keys: Vec<(u32, u64)> =
-                        out.iter().map(|d| (d.sender, d.sent_tick)).collect();
+                    let keys: Vec<(u32, u64)> = inbox.release(tick, |due| {
+                        due.iter().map(|d| (d.sender, d.sent_tick)).collect()
+                    });
                     let mut sorted = keys.clone();
                     sorted.sort();
                     assert_eq!(

@@ -70,6 +70,8 @@ impl corral_world::simulation::Robots for InProcessTeam {
                 answers[id] = Some(runner.step(loc, &self.grid)?);
             }
         }
+        // What the robots sent this tick reaches its receivers at the next.
+        self.network.deliver();
         Ok(())
     }
 }

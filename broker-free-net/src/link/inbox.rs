@@ -39,15 +39,13 @@ impl LinkCounters {
     }
 }
 
-/// Order of a waiting message: (deliver tick, sender, sent tick, offer sequence number).
+/// Order of a message due beyond the calendar: (deliver tick, sender, sent tick, offer sequence
+/// number).
 type QueueKey = (u64, u32, u64, u64);
 
-/// A waiting message's key and the slot of [`Inbox::slots`] that holds it: the heap moves
-/// these small entries, not the messages.
+/// A message due beyond the calendar: its key and the slot of [`Inbox::slots`] that holds it, so
+/// the heap moves these small entries, not the messages.
 type Waiting = Reverse<(QueueKey, usize)>;
-
-/// A message of the calendar: (sender, sent tick, offer sequence number, slot).
-type Booked = (u32, u64, u64, usize);
 
 /// How many ticks ahead the calendar reaches. Links delay by a tick or a few, so nearly every
 /// message is booked in O(1); one due later (a delay of seconds) waits in the heap instead.
@@ -58,26 +56,28 @@ const CALENDAR_TICKS: u64 = 256;
 /// What [`Inbox::release`] hands out at a tick depends only on which messages were offered, never
 /// on the order of offers from different senders: released messages come sorted by
 /// (sender, sent tick), and messages of one sender with the same sent tick keep their offer order.
-/// In steady state neither offering nor releasing allocates.
+/// In steady state neither offering nor releasing allocates, and a message due within the
+/// calendar is moved once, when it is offered: it is released where it waited.
 pub struct Inbox<T> {
     /// Decides drops and delivery ticks.
     model: LinkModel,
-    /// Admitted messages due within [`CALENDAR_TICKS`] of `calendar_start`, by delivery tick:
-    /// `calendar[i]` holds those due at `calendar_start + i` (and, at `i = 0`, any overdue).
-    calendar: VecDeque<Vec<Booked>>,
+    /// Admitted messages due within [`CALENDAR_TICKS`] of `calendar_start`, by delivery tick and
+    /// in offer order: `calendar[i]` holds those due at `calendar_start + i`.
+    calendar: VecDeque<Vec<Delivered<T>>>,
     /// The tick of `calendar[0]`: the one after the last release.
     calendar_start: u64,
     /// Emptied days of the calendar, kept for reuse.
-    spare_days: Vec<Vec<Booked>>,
+    spare_days: Vec<Vec<Delivered<T>>>,
     /// Admitted messages due later than the calendar reaches, earliest key on top (reversed
     /// for the max-heap).
     waiting: BinaryHeap<Waiting>,
-    /// The waiting messages, each in a slot; free slots are listed in `free`.
+    /// The messages of `waiting`, each in a slot; free slots are listed in `free`.
     slots: Vec<Option<T>>,
     free: Vec<usize>,
-    /// Buffer for the keys and slots due at one release, reused across ticks.
-    due: Vec<(u32, u64, u64, usize)>,
-    /// Sequence number of the next offer (breaks ties between equal (sender, sent tick)).
+    /// What [`Inbox::release`] is handing out (empty between two calls).
+    released: Vec<Delivered<T>>,
+    /// Sequence number of the next offer (breaks ties between equal (sender, sent tick) in
+    /// `waiting`).
     next_seq: u64,
     /// Packet counts so far.
     counters: LinkCounters,
@@ -94,7 +94,7 @@ impl<T> Inbox<T> {
             waiting: BinaryHeap::new(),
             slots: Vec::new(),
             free: Vec::new(),
-            due: Vec::new(),
+            released: Vec::new(),
             next_seq: 0,
             counters: LinkCounters::default(),
         }
@@ -118,18 +118,6 @@ impl<T> Inbox<T> {
         match admission {
             Admission::Dropped => self.counters.dropped += 1,
             Admission::DeliverAt(tick) => {
-                let seq = self.next_seq;
-                self.next_seq += 1;
-                let slot = match self.free.pop() {
-                    Some(slot) => {
-                        self.slots[slot] = Some(payload);
-                        slot
-                    }
-                    None => {
-                        self.slots.push(Some(payload));
-                        self.slots.len() - 1
-                    }
-                };
                 let day = tick.saturating_sub(self.calendar_start);
                 if day < CALENDAR_TICKS {
                     let day = day as usize;
@@ -137,8 +125,24 @@ impl<T> Inbox<T> {
                         let empty = self.spare_days.pop().unwrap_or_default();
                         self.calendar.push_back(empty);
                     }
-                    self.calendar[day].push((sender, sent_tick, seq, slot));
+                    self.calendar[day].push(Delivered {
+                        sender,
+                        sent_tick,
+                        payload,
+                    });
                 } else {
+                    let slot = match self.free.pop() {
+                        Some(slot) => {
+                            self.slots[slot] = Some(payload);
+                            slot
+                        }
+                        None => {
+                            self.slots.push(Some(payload));
+                            self.slots.len() - 1
+                        }
+                    };
+                    let seq = self.next_seq;
+                    self.next_seq += 1;
                     self.waiting
                         .push(Reverse(((tick, sender, sent_tick, seq), slot)));
                 }
@@ -147,41 +151,49 @@ impl<T> Inbox<T> {
         Ok(admission)
     }
 
-    /// Appends to `out` every waiting message whose delivery tick is <= `now_tick`, sorted by
-    /// (sender, sent tick). `out` is not cleared first.
-    pub fn release(&mut self, now_tick: u64, out: &mut Vec<Delivered<T>>) {
-        while self.calendar_start <= now_tick {
-            let Some(mut day) = self.calendar.pop_front() else {
-                self.calendar_start = now_tick.saturating_add(1);
-                break;
-            };
-            self.due.append(&mut day);
-            self.spare_days.push(day);
-            self.calendar_start += 1;
-        }
+    /// Lends `read` the messages whose delivery tick is <= `now_tick` and that no earlier call
+    /// released, sorted by (sender, sent tick), then drops them (while they are still in cache).
+    pub fn release<R>(&mut self, now_tick: u64, read: impl FnOnce(&[Delivered<T>]) -> R) -> R {
+        // For one (sender, sent tick) the link draws one delivery tick, and every message of the
+        // heap due at a tick was offered before any of the calendar's due then: heap first, then
+        // the days in order, keeps offer order within each (sender, sent tick) for the stable sort.
         while let Some(top) = self.waiting.peek_mut() {
-            let Reverse(((deliver, sender, sent_tick, seq), slot)) = *top;
+            let Reverse(((deliver, sender, sent_tick, _), slot)) = *top;
             if deliver > now_tick {
                 break;
             }
             PeekMut::pop(top);
-            self.due.push((sender, sent_tick, seq, slot));
-        }
-        // Keys are unique (seq), so an unstable sort is deterministic.
-        self.due
-            .sort_unstable_by_key(|&(sender, sent_tick, seq, _)| (sender, sent_tick, seq));
-        self.counters.delivered += self.due.len() as u64;
-        for (sender, sent_tick, _, slot) in self.due.drain(..) {
             self.free.push(slot);
-            // Every queued slot holds its message until it is released here.
+            // Every slot in the heap holds its message until it is released here.
             if let Some(payload) = self.slots[slot].take() {
-                out.push(Delivered {
+                self.released.push(Delivered {
                     sender,
                     sent_tick,
                     payload,
                 });
             }
         }
+        while self.calendar_start <= now_tick {
+            let Some(mut day) = self.calendar.pop_front() else {
+                self.calendar_start = now_tick.saturating_add(1);
+                break;
+            };
+            if self.released.is_empty() {
+                std::mem::swap(&mut self.released, &mut day);
+            } else {
+                self.released.append(&mut day);
+            }
+            self.spare_days.push(day);
+            self.calendar_start += 1;
+        }
+        let key = |d: &Delivered<T>| (d.sender, d.sent_tick);
+        if !self.released.is_sorted_by_key(key) {
+            self.released.sort_by_key(key);
+        }
+        self.counters.delivered += self.released.len() as u64;
+        let result = read(&self.released);
+        self.released.clear();
+        result
     }
 
     /// Packet counts so far.

@@ -42,6 +42,8 @@ pub struct LinkModel {
     /// Gilbert–Elliott state of the link from each sender (index = sender id): `true` while bad.
     /// Its length is the number of robots, so it also bounds the valid sender ids.
     bad: Vec<bool>,
+    /// The delay in ticks of every packet, when there is no jitter.
+    fixed_delay_ticks: Option<u64>,
 }
 
 impl LinkModel {
@@ -57,13 +59,18 @@ impl LinkModel {
     ) -> Result<Self, LinkConfigError> {
         config.validate()?;
         check_tick(dt_s)?;
-        Ok(Self {
+        let mut model = Self {
             config,
             seed,
             dt_s,
             receiver,
             bad: vec![false; n_robots],
-        })
+            fixed_delay_ticks: None,
+        };
+        if matches!(model.config.jitter, Jitter::None {}) {
+            model.fixed_delay_ticks = Some(model.delay_ticks(0, 0));
+        }
+        Ok(model)
     }
 
     /// Id of the robot this model serves.
@@ -129,7 +136,10 @@ impl LinkModel {
         if p_loss > 0.0 && seeded::unit(&self.keys(Purpose::Loss, sender, sent_tick)) < p_loss {
             Ok(Admission::Dropped)
         } else {
-            let deliver_at = sent_tick.saturating_add(self.delay_ticks(sender, sent_tick));
+            let delay = self
+                .fixed_delay_ticks
+                .unwrap_or_else(|| self.delay_ticks(sender, sent_tick));
+            let deliver_at = sent_tick.saturating_add(delay);
             Ok(Admission::DeliverAt(deliver_at))
         }
     }

@@ -1,0 +1,173 @@
+//! A robot's side of every link: what it accepts of the packets its transport brings.
+//!
+//! Each packet is checked (a malformed one, or one claiming another sender than its channel, is
+//! rejected and counted), held to the next tick if stamped with the current one (so the order in
+//! which robots run within a tick never changes what any of them hears), then sent through the
+//! communication graph in force at its send tick (leaders: the scheduled graph; followers: the
+//! sensing disk, Assumption 4) and the receiver's link model, which keeps it until it is due.
+
+use std::sync::Arc;
+
+use broker_free_net::graph::CompiledSchedule;
+use broker_free_net::link::{Delivered, Inbox, LinkModel};
+use broker_free_net::message::{Packet, RobotId, Role};
+
+use crate::config::{AgentConfig, Team};
+
+/// Packets a robot refused before the link model.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RejectCounters {
+    /// Failed [`broker_free_net::message::StateMsg::check`] or
+    /// [`broker_free_net::message::GrapeMsg::check`], claimed a role the sender does not have,
+    /// or came through another sender's channel.
+    pub malformed: u64,
+    /// Stamped with a tick that has not happened yet.
+    pub from_the_future: u64,
+    /// Sent over a link that the graph did not have at the send tick.
+    pub no_link: u64,
+}
+
+/// The receiving end of one robot's links.
+pub struct Reception {
+    team: Arc<Team>,
+    id: RobotId,
+    schedule: CompiledSchedule,
+    sensing_range: f64,
+    /// How far an explorer's broadcast reaches a lost follower, if followers are lost.
+    detection_radius: Option<f64>,
+    inbox: Inbox<Packet>,
+    /// Checked packets stamped with the current tick, routed at the next one.
+    held: Vec<Packet>,
+    /// The packets held at the tick before, being routed now (kept so no tick allocates).
+    holding_over: Vec<Packet>,
+    /// This robot's position at the previous tick (the disk graph is evaluated at send time).
+    previous_position: [f64; 2],
+    rejects: RejectCounters,
+}
+
+impl Reception {
+    /// The reception of robot `config.id` at its start position, whose packets go through
+    /// `schedule` (the leaders' graphs) and then `model`.
+    pub fn new(config: &AgentConfig, schedule: CompiledSchedule, model: LinkModel) -> Self {
+        let position = config.start_positions.get(config.id as usize);
+        Reception {
+            team: config.team.clone(),
+            id: config.id,
+            schedule,
+            sensing_range: config.section.sensing_range,
+            detection_radius: config.mission.detection_radius,
+            inbox: Inbox::new(model),
+            held: Vec::new(),
+            holding_over: Vec::new(),
+            previous_position: position.copied().unwrap_or([f64::NAN; 2]),
+            rejects: RejectCounters::default(),
+        }
+    }
+
+    /// Starts tick `tick`: routes the packets held at the tick before.
+    pub fn begin(&mut self, tick: u64) {
+        std::mem::swap(&mut self.held, &mut self.holding_over);
+        let mut previous = std::mem::take(&mut self.holding_over);
+        // Held packets passed their checks when they arrived.
+        for packet in previous.drain(..) {
+            self.route(packet, tick);
+        }
+        self.holding_over = previous;
+    }
+
+    /// Checks a packet that came through `from`'s channel at `tick` and routes it.
+    pub fn admit(&mut self, from: RobotId, mut packet: Packet, tick: u64) {
+        let team = &self.team;
+        if team.role_of(self.id) != Some(Role::Leader) {
+            // Only leaders take part in GRAPE: the others need the sender's state alone.
+            packet.grape = None;
+        }
+        let (robots, targets) = (team.robots(), team.targets.len());
+        let s = &packet.state;
+        // A packet that claims another sender than the channel it came through is forged.
+        let valid = s.sender == from
+            && s.check(robots, targets).is_ok()
+            && team.role_of(s.sender).map(|r| r as u8) == Some(s.role)
+            && packet.grape.as_ref().is_none_or(|g| {
+                g.check(robots, team.leaders, targets).is_ok() && g.header.sender == s.sender
+            });
+        if !valid {
+            self.rejects.malformed += 1;
+            return;
+        }
+        if s.tick > tick {
+            self.rejects.from_the_future += 1;
+            return;
+        }
+        self.route(packet, tick);
+    }
+
+    /// Ends tick `tick`: notes where this robot is, for the links of the packets it will receive
+    /// next, and lends `read` the packets due now (see [`Inbox::release`]).
+    pub fn release<R>(
+        &mut self,
+        tick: u64,
+        position: [f64; 2],
+        read: impl FnOnce(&[Delivered<Packet>]) -> R,
+    ) -> R {
+        self.previous_position = position;
+        self.inbox.release(tick, read)
+    }
+
+    /// (offered, delivered, dropped) of the link model and (malformed, from the future, no
+    /// link) of the checks, so far.
+    pub fn counts(&self) -> ([u64; 3], [u64; 3]) {
+        let (c, r) = (self.inbox.counters(), self.rejects);
+        (
+            [c.offered, c.delivered, c.dropped],
+            [r.malformed, r.from_the_future, r.no_link],
+        )
+    }
+
+    /// Holds a checked packet stamped with `tick` (or later) to the next tick, and sends an
+    /// earlier one through the graph and the link model.
+    fn route(&mut self, packet: Packet, tick: u64) {
+        let s = &packet.state;
+        if s.tick >= tick {
+            self.held.push(packet);
+            return;
+        }
+        if !self.link_exists(&packet) {
+            self.rejects.no_link += 1;
+            return;
+        }
+        let (sender, sent) = (s.sender, s.tick);
+        if self.inbox.offer(sender, sent, packet).is_err() {
+            self.rejects.malformed += 1;
+        }
+    }
+
+    fn link_exists(&self, packet: &Packet) -> bool {
+        let s = &packet.state;
+        let team = &self.team;
+        match (team.role_of(s.sender), team.role_of(self.id)) {
+            (Some(Role::Target), Some(Role::Leader)) => true,
+            (Some(Role::Leader), Some(Role::Leader)) => {
+                let (Some(a), Some(b)) = (team.leader_slot(s.sender), team.leader_slot(self.id))
+                else {
+                    return false;
+                };
+                self.schedule
+                    .graph_at(s.tick)
+                    .connects(a, b, s.position, self.previous_position)
+            }
+            (Some(Role::Leader | Role::Follower), Some(Role::Follower)) => {
+                within(s.position, self.previous_position, self.sensing_range)
+            }
+            (Some(Role::Target), Some(Role::Follower)) => self
+                .detection_radius
+                .is_some_and(|r| within(s.position, self.previous_position, r)),
+            _ => false,
+        }
+    }
+}
+
+/// Whether `p` and `q` are at most `range` apart.
+pub(crate) fn within(p: [f64; 2], q: [f64; 2], range: f64) -> bool {
+    (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) <= range * range
+}
