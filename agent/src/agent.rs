@@ -257,7 +257,7 @@ impl Agent {
                 control.evolution = leader.grape.evolution();
                 control.stamp = leader.grape.stamp();
                 control.merges = leader.groups.merges().min(u8::MAX as usize) as u8;
-                grape = Some(GrapeMsg {
+                grape = Some(Arc::new(GrapeMsg {
                     header: GrapeHeader {
                         sender: config.id,
                         evolution: leader.grape.evolution(),
@@ -266,7 +266,7 @@ impl Agent {
                     },
                     partition: leader.wire.clone(),
                     liveness: leader.liveness(config, input.tick),
-                });
+                }));
                 u
             }
             RoleState::Follower(follower) => {

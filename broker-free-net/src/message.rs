@@ -189,8 +189,9 @@ impl GrapeMsg {
 pub struct Packet {
     /// The sender's state.
     pub state: StateMsg,
-    /// A leader's GRAPE message.
-    pub grape: Option<GrapeMsg>,
+    /// A leader's GRAPE message, shared: where packets are queued and copied, a packet is a
+    /// state and a pointer, and a broadcast to many receivers in one process copies the pointer.
+    pub grape: Option<Arc<GrapeMsg>>,
 }
 
 /// A robot's answer to the world for one tick: its control input and its diagnostics.

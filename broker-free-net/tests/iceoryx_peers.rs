@@ -42,12 +42,12 @@ fn leader_packet(sender: RobotId, tick: u64) -> Packet {
     let partition: Arc<[u16]> = Arc::from(vec![sender as u16, 1, u16::MAX, tick as u16]);
     Packet {
         state: state(sender, tick),
-        grape: Some(GrapeMsg {
+        grape: Some(Arc::new(GrapeMsg {
             header,
             partition,
             // Odd senders also gossip liveness ages, so both wire layouts are exercised.
             liveness: (sender % 2 == 1).then(|| Arc::from(vec![0u16, 5, u16::MAX, tick as u16])),
-        }),
+        })),
     }
 }
 

@@ -92,11 +92,11 @@ impl PacketHeader {
                 slice.len()
             };
             let (partition, ages) = slice.split_at(split);
-            GrapeMsg {
+            Arc::new(GrapeMsg {
                 header: self.grape,
                 partition: Arc::from(partition),
                 liveness: (self.has_liveness != 0).then(|| Arc::from(ages)),
-            }
+            })
         });
         Packet {
             state: self.state,
