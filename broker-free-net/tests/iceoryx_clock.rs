@@ -6,7 +6,9 @@ mod iceoryx_common;
 
 use std::time::{Duration, Instant};
 
-use broker_free_net::iceoryx::clock::{AgentPorts, TickHeader, TickWait, WorldPorts};
+use broker_free_net::iceoryx::clock::{
+    AgentPorts, CONTROL_SHARD, TickHeader, TickWait, WorldPorts,
+};
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::Localization;
 use broker_free_net::message::{ControlMsg, RobotId, Role};
@@ -250,6 +252,56 @@ fn replies_are_filtered_by_tick_and_sender() {
         agent.reply(&answer(1, 6)).unwrap();
         assert_eq!(world.collect_available(&mut latest).unwrap().stored, 1);
         assert_eq!(latest[1], Some(answer(1, 6)));
+    }
+    run.finish();
+}
+
+#[test]
+fn replies_travel_through_their_senders_shard_only() {
+    // 70 robots: shards 0..32, 32..64 and 64..70; one agent in each.
+    let robots = 2 * CONTROL_SHARD + 6;
+    let members: [RobotId; 3] = [5, 40, 69];
+    let run = TestRun::new("shards");
+    let ns = &run.ns;
+    {
+        let node = ns.node("world").unwrap();
+        let mut world = WorldPorts::new(&node, ns, robots).unwrap();
+        let nodes: Vec<_> = members
+            .iter()
+            .map(|me| ns.node(&format!("agent-{me}")).unwrap())
+            .collect();
+        let agents: Vec<AgentPorts> = members
+            .iter()
+            .zip(&nodes)
+            .map(|(&me, node)| AgentPorts::new(node, ns, me, robots).unwrap())
+            .collect();
+        world
+            .wait_for_agents(members.len(), Duration::from_secs(5), || false)
+            .unwrap();
+        assert_eq!(world.connected_agents(), members);
+
+        let mut awaited = vec![false; robots];
+        for &me in &members {
+            awaited[me as usize] = true;
+        }
+        // Agent 40 also answers, first, for robot 69, who is in a shard drained after its own:
+        // refused, and robot 69's own answer is the one kept.
+        let forged = ControlMsg {
+            control: [-1.0, -1.0],
+            ..answer(69, 3)
+        };
+        agents[1].reply(&forged).unwrap();
+        for (agent, &me) in agents.iter().zip(&members) {
+            agent.reply(&answer(me, 3)).unwrap();
+        }
+        let mut answers = vec![None; robots];
+        let deadline = Instant::now() + TICK_DEADLINE;
+        let got = world.collect(3, &awaited, deadline, &mut answers).unwrap();
+        assert_eq!((got.answered, got.dropped), (3, 1));
+        assert!(got.late.is_empty());
+        for &me in &members {
+            assert_eq!(answers[me as usize], Some(answer(me, 3)));
+        }
     }
     run.finish();
 }

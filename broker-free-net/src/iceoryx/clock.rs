@@ -1,13 +1,18 @@
 //! The tick channel between the world and the robots.
 //!
-//! Four services, each sized for the run's robot count:
+//! These services, each sized for the run's robot count:
 //!
 //! | service | pattern | who sends → who receives |
 //! | --- | --- | --- |
 //! | `world/localization` | publish-subscribe, `[BodyState]` + [`TickHeader`] | world → every agent |
 //! | `world/tick` | event | world → every agent |
-//! | `world/controls` | publish-subscribe, [`ControlMsg`] | every agent → world |
+//! | `world/controls/<s>` | publish-subscribe, [`ControlMsg`] | the agents of shard s → world |
 //! | `world/reply` | event | every agent → world |
+//!
+//! The controls go through one service per [`CONTROL_SHARD`] robots (shard s: robots
+//! `s·CONTROL_SHARD ..`), because iceoryx2's subscriber looks through its publishers' connections
+//! from the first one on every receive: one service for all N agents made draining a tick's N
+//! replies cost about N²/2 connection checks, shards about N·CONTROL_SHARD/2.
 //!
 //! Lockstep: the world publishes tick k and notifies ([`WorldPorts::publish_tick`]); every agent
 //! wakes ([`AgentPorts::wait_tick`]), computes and answers ([`AgentPorts::reply`]); the world
@@ -38,6 +43,13 @@ use crate::message::{ControlMsg, RobotId};
 const SPARE: usize = 4;
 /// Replies a world's subscriber keeps per agent; in lockstep one per tick is outstanding.
 const CONTROL_BUFFER: usize = 8;
+/// Robots per controls service (see the module's documentation).
+pub const CONTROL_SHARD: usize = 32;
+
+/// How many controls shards a run of `robots` robots has.
+fn control_shard_count(robots: usize) -> usize {
+    robots.div_ceil(CONTROL_SHARD).max(1)
+}
 
 /// One body's entry in the localization: what the overhead camera reports.
 #[repr(C)]
@@ -103,21 +115,57 @@ pub enum TickWait {
 type LocalizationService = publish_subscribe::PortFactory<ipc::Service, [BodyState], TickHeader>;
 type ControlService = publish_subscribe::PortFactory<ipc::Service, ControlMsg, ()>;
 
-/// The names of the four services.
+/// The names of the services every side opens.
 #[derive(Clone, Copy)]
 struct Names {
     localization: ServiceName,
     tick: ServiceName,
-    controls: ServiceName,
     reply: ServiceName,
 }
 
-/// The four services of a run, opened or created with the same sizing on every side.
+/// One controls service: the replies of the robots `robots`.
+struct ControlShard {
+    name: ServiceName,
+    robots: std::ops::Range<usize>,
+    service: ControlService,
+}
+
+impl ControlShard {
+    /// Opens or creates shard `index` of a run of `robots` robots, sized for its robots (the
+    /// same on every side).
+    fn open(
+        node: &Node<ipc::Service>,
+        ns: &RunNamespace,
+        index: usize,
+        robots: usize,
+    ) -> Result<ControlShard, IceoryxError> {
+        let robots = (index * CONTROL_SHARD).min(robots)..((index + 1) * CONTROL_SHARD).min(robots);
+        let name = ns.service_name(&["world", "controls", &index.to_string()])?;
+        let service = node
+            .service_builder(&name)
+            .publish_subscribe::<ControlMsg>()
+            .max_publishers(robots.len() + SPARE)
+            .max_subscribers(1 + SPARE)
+            .max_nodes(robots.len() + 1 + 2 * SPARE)
+            .subscriber_max_buffer_size(CONTROL_BUFFER)
+            .subscriber_max_borrowed_samples(1)
+            .enable_safe_overflow(true)
+            .history_size(0)
+            .open_or_create()
+            .map_err(|e| IceoryxError::service(&name, e))?;
+        Ok(ControlShard {
+            name,
+            robots,
+            service,
+        })
+    }
+}
+
+/// The services of a run every side opens, with the same sizing on every side.
 struct ClockServices {
     names: Names,
     localization: LocalizationService,
     tick: event::PortFactory<ipc::Service>,
-    controls: ControlService,
     reply: event::PortFactory<ipc::Service>,
 }
 
@@ -132,7 +180,6 @@ impl ClockServices {
         let names = Names {
             localization: name("localization")?,
             tick: name("tick")?,
-            controls: name("controls")?,
             reply: name("reply")?,
         };
 
@@ -151,19 +198,6 @@ impl ClockServices {
             .open_or_create()
             .map_err(|e| IceoryxError::service(&names.localization, e))?;
 
-        let controls = node
-            .service_builder(&names.controls)
-            .publish_subscribe::<ControlMsg>()
-            .max_publishers(robots + SPARE)
-            .max_subscribers(1 + SPARE)
-            .max_nodes(nodes)
-            .subscriber_max_buffer_size(CONTROL_BUFFER)
-            .subscriber_max_borrowed_samples(1)
-            .enable_safe_overflow(true)
-            .history_size(0)
-            .open_or_create()
-            .map_err(|e| IceoryxError::service(&names.controls, e))?;
-
         let event = |name: &ServiceName, listeners, notifiers| {
             node.service_builder(name)
                 .event()
@@ -179,7 +213,6 @@ impl ClockServices {
             reply: event(&names.reply, 1 + SPARE, robots + SPARE)?,
             names,
             localization,
-            controls,
         })
     }
 }
@@ -217,8 +250,8 @@ pub struct WorldPorts {
     names: Names,
     localization: Publisher<ipc::Service, [BodyState], TickHeader>,
     tick: Notifier<ipc::Service>,
-    controls_service: ControlService,
-    controls: Subscriber<ipc::Service, ControlMsg, ()>,
+    /// Every controls shard with the world's subscriber to it.
+    controls: Vec<(ControlShard, Subscriber<ipc::Service, ControlMsg, ()>)>,
     reply: Listener<ipc::Service>,
 }
 
@@ -238,18 +271,23 @@ impl WorldPorts {
             .initial_max_slice_len(robots.max(1))
             .create()
             .map_err(|e| IceoryxError::port(&names.localization, "publisher", e))?;
-        let controls = services
-            .controls
-            .subscriber_builder()
-            .buffer_size(CONTROL_BUFFER)
-            .create()
-            .map_err(|e| IceoryxError::port(&names.controls, "subscriber", e))?;
+        let controls = (0..control_shard_count(robots))
+            .map(|index| {
+                let shard = ControlShard::open(node, ns, index, robots)?;
+                let subscriber = shard
+                    .service
+                    .subscriber_builder()
+                    .buffer_size(CONTROL_BUFFER)
+                    .create()
+                    .map_err(|e| IceoryxError::port(&shard.name, "subscriber", e))?;
+                Ok((shard, subscriber))
+            })
+            .collect::<Result<Vec<_>, IceoryxError>>()?;
         Ok(WorldPorts {
             robots,
             names,
             localization,
             tick: notifier(&names.tick, &services.tick)?,
-            controls_service: services.controls,
             controls,
             reply: listener(&names.reply, &services.reply)?,
         })
@@ -302,9 +340,8 @@ impl WorldPorts {
     /// The ids of the agents whose controls publishers are connected, ascending.
     pub fn connected_agents(&self) -> Vec<RobotId> {
         let mut ids = Vec::new();
-        self.controls_service
-            .dynamic_config()
-            .list_publishers(|details| {
+        for (shard, _) in &self.controls {
+            shard.service.dynamic_config().list_publishers(|details| {
                 let id = details
                     .publisher_name
                     .as_str()
@@ -314,6 +351,7 @@ impl WorldPorts {
                 }
                 CallbackProgression::Continue
             });
+        }
         ids.sort_unstable();
         ids
     }
@@ -409,21 +447,24 @@ impl WorldPorts {
         Ok(Drained { stored, dropped })
     }
 
-    /// Receives every pending reply and offers it to `accept`; counts (accepted, refused).
+    /// Receives every pending reply and offers it to `accept`; counts (accepted, refused). A
+    /// reply that came through another shard than its sender's is refused without an offer.
     fn drain(
         &self,
         mut accept: impl FnMut(ControlMsg) -> bool,
     ) -> Result<(usize, usize), IceoryxError> {
         let (mut accepted, mut refused) = (0, 0);
-        while let Some(sample) = self
-            .controls
-            .receive()
-            .map_err(|e| IceoryxError::receive(&self.names.controls, e))?
-        {
-            if accept(*sample.payload()) {
-                accepted += 1;
-            } else {
-                refused += 1;
+        for (shard, subscriber) in &self.controls {
+            while let Some(sample) = subscriber
+                .receive()
+                .map_err(|e| IceoryxError::receive(&shard.name, e))?
+            {
+                let msg = *sample.payload();
+                if shard.robots.contains(&(msg.sender as usize)) && accept(msg) {
+                    accepted += 1;
+                } else {
+                    refused += 1;
+                }
             }
         }
         Ok((accepted, refused))
@@ -433,6 +474,8 @@ impl WorldPorts {
 /// One robot's end of the tick channel.
 pub struct AgentPorts {
     names: Names,
+    /// The name of this robot's controls shard.
+    controls_name: ServiceName,
     localization: Subscriber<ipc::Service, [BodyState], TickHeader>,
     tick: Listener<ipc::Service>,
     controls: Publisher<ipc::Service, ControlMsg, ()>,
@@ -460,19 +503,23 @@ impl AgentPorts {
             .map_err(|e| IceoryxError::port(&names.localization, "subscriber", e))?;
         let tick = listener(&names.tick, &services.tick)?;
         let reply = notifier(&names.reply, &services.reply)?;
+        // A robot outside the run sends through the last shard, where the world refuses it.
+        let index = (me as usize / CONTROL_SHARD).min(control_shard_count(robots) - 1);
+        let shard = ControlShard::open(node, ns, index, robots)?;
         let port_name = PortName::new(&format!("{AGENT_PORT_PREFIX}{me}"))
-            .map_err(|e| IceoryxError::port(&names.controls, "publisher", e))?;
-        let controls = services
-            .controls
+            .map_err(|e| IceoryxError::port(&shard.name, "publisher", e))?;
+        let controls = shard
+            .service
             .publisher_builder()
             .name(&port_name)
             .create()
-            .map_err(|e| IceoryxError::port(&names.controls, "publisher", e))?;
+            .map_err(|e| IceoryxError::port(&shard.name, "publisher", e))?;
         reply
             .notify()
             .map_err(|e| IceoryxError::send(&names.reply, e))?;
         Ok(AgentPorts {
             names,
+            controls_name: shard.name,
             localization,
             tick,
             controls,
@@ -539,7 +586,7 @@ impl AgentPorts {
 
     /// Sends `msg` to the world and wakes it.
     pub fn reply(&self, msg: &ControlMsg) -> Result<(), IceoryxError> {
-        let name = &self.names.controls;
+        let name = &self.controls_name;
         let sample = self
             .controls
             .loan_uninit()
