@@ -198,3 +198,34 @@ pub struct AgentConfig {
     /// a robot subscribes to the peers near it before anyone publishes.
     pub start_positions: Arc<Vec<[f64; 2]>>,
 }
+
+/// Robot `id` of a team of 1 target, 2 leaders and 3 followers (ids 0, 1–2, 3–5) with `start`
+/// positions and default settings: the smallest team with every role, for unit tests.
+#[cfg(test)]
+pub(crate) fn small_team_config(id: RobotId, start: &[[f64; 2]]) -> AgentConfig {
+    let target = TargetInfo {
+        position: start[0],
+        importance: 1.0,
+        formation: None,
+        physical: false,
+    };
+    AgentConfig {
+        id,
+        seed: 1,
+        dt: 0.01,
+        actuator_limit: 1.0,
+        team: Arc::new(Team {
+            targets: vec![target],
+            leaders: 2,
+            followers: 3,
+        }),
+        section: Arc::new(AgentSection::default()),
+        net: Arc::default(),
+        obstacles: Arc::default(),
+        weights: GrapeWeights { w_r: 1.0, w_d: 1.0 },
+        behaviour: None,
+        depart_s: 0.0,
+        mission: MissionRules::default(),
+        start_positions: Arc::new(start.to_vec()),
+    }
+}

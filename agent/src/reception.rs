@@ -66,8 +66,9 @@ impl Reception {
 
     /// Starts tick `tick`: routes the packets held at the tick before.
     pub fn begin(&mut self, tick: u64) {
-        std::mem::swap(&mut self.held, &mut self.holding_over);
-        let mut previous = std::mem::take(&mut self.holding_over);
+        // `held` takes over the buffer emptied at the tick before.
+        let spare = std::mem::take(&mut self.holding_over);
+        let mut previous = std::mem::replace(&mut self.held, spare);
         // Held packets passed their checks when they arrived.
         for packet in previous.drain(..) {
             self.route(packet, tick);
@@ -170,4 +171,72 @@ impl Reception {
 /// Whether `p` and `q` are at most `range` apart.
 pub(crate) fn within(p: [f64; 2], q: [f64; 2], range: f64) -> bool {
     (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) <= range * range
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::small_team_config;
+    use broker_free_net::message::StateMsg;
+
+    /// Robot `sender`'s packet stamped `tick`, at `position`, with its true role.
+    fn packet(sender: RobotId, tick: u64, position: [f64; 2]) -> Packet {
+        let role = if sender <= 2 {
+            Role::Leader
+        } else {
+            Role::Follower
+        };
+        let state = StateMsg {
+            sender,
+            role: role as u8,
+            cluster: -1,
+            tick,
+            position,
+            ..StateMsg::ZEROED
+        };
+        Packet { state, grape: None }
+    }
+
+    /// The (sender, sent tick) of what `reception` releases at `tick`.
+    fn released(reception: &mut Reception, tick: u64) -> Vec<(RobotId, u64)> {
+        reception.release(tick, [0.0; 2], |due| {
+            due.iter().map(|d| (d.sender, d.sent_tick)).collect()
+        })
+    }
+
+    #[test]
+    fn a_follower_accepts_what_is_due_holds_the_current_tick_and_counts_the_rest() {
+        // Follower 3 at the origin with the default 3 m sensing range and ideal links (one tick
+        // of delay).
+        let start = [
+            [9.0, 9.0],
+            [1.0, 0.0],
+            [0.0, 1.0],
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [50.0, 0.0],
+        ];
+        let config = small_team_config(3, &start);
+        let schedule = config.net.topology().compile(2, config.dt).unwrap();
+        let model = LinkModel::new(config.net.link.clone(), 1, config.dt, 3, 6).unwrap();
+        let mut reception = Reception::new(&config, schedule, model);
+
+        reception.begin(5);
+        reception.admit(1, packet(1, 4, [1.0, 0.0]), 5); // due now
+        reception.admit(4, packet(4, 5, [2.0, 0.0]), 5); // stamped now: held to tick 6
+        reception.admit(2, packet(4, 4, [0.0, 1.0]), 5); // through 2's channel, claims 4
+        reception.admit(5, packet(5, 4, [50.0, 0.0]), 5); // beyond the sensing range
+        reception.admit(2, packet(2, 9, [0.0, 1.0]), 5); // from the future
+        reception.admit(2, packet(2, 4, [f64::NAN, 1.0]), 5); // a non-finite position
+        let mut wrong_role = packet(4, 4, [2.0, 0.0]);
+        wrong_role.state.role = Role::Leader as u8;
+        reception.admit(4, wrong_role, 5); // claims a role robot 4 does not have
+        assert_eq!(released(&mut reception, 5), [(1, 4)]);
+
+        reception.begin(6);
+        assert_eq!(released(&mut reception, 6), [(4, 5)]);
+        let (links, rejects) = reception.counts();
+        assert_eq!(links, [2, 2, 0], "(offered, delivered, dropped)");
+        assert_eq!(rejects, [3, 1, 1], "(malformed, from the future, no link)");
+    }
 }

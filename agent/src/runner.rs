@@ -274,11 +274,9 @@ impl<T: Transport> AgentRunner<T> {
 #[cfg(test)]
 mod tests {
     use std::collections::BTreeSet;
-    use std::sync::Arc;
 
     use super::*;
-    use crate::config::{AgentSection, GrapeWeights, TargetInfo, Team};
-    use crate::mission::MissionRules;
+    use crate::config::small_team_config as config;
     use crate::reception::within;
     use broker_free_net::message::Packet;
 
@@ -301,35 +299,6 @@ mod tests {
         fn unsubscribe(&mut self, peer: RobotId) -> Result<(), Self::Error> {
             self.0.remove(&peer);
             Ok(())
-        }
-    }
-
-    /// Robot `id` of a team of 1 target, 2 leaders and 3 followers, with `start` positions.
-    fn config(id: RobotId, start: &[[f64; 2]]) -> AgentConfig {
-        let target = TargetInfo {
-            position: start[0],
-            importance: 1.0,
-            formation: None,
-            physical: false,
-        };
-        AgentConfig {
-            id,
-            seed: 1,
-            dt: 0.01,
-            actuator_limit: 1.0,
-            team: Arc::new(Team {
-                targets: vec![target],
-                leaders: 2,
-                followers: 3,
-            }),
-            section: Arc::new(AgentSection::default()),
-            net: Arc::default(),
-            obstacles: Arc::default(),
-            weights: GrapeWeights { w_r: 1.0, w_d: 1.0 },
-            behaviour: None,
-            depart_s: 0.0,
-            mission: MissionRules::default(),
-            start_positions: Arc::new(start.to_vec()),
         }
     }
 
