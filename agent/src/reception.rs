@@ -30,7 +30,9 @@ pub struct RejectCounters {
 /// The receiving end of one robot's links.
 pub struct Reception {
     team: Arc<Team>,
-    id: RobotId,
+    /// This robot's role and, for a leader, its GRAPE slot.
+    role: Option<Role>,
+    slot: Option<usize>,
     schedule: CompiledSchedule,
     sensing_range: f64,
     /// How far an explorer's broadcast reaches a lost follower, if followers are lost.
@@ -52,7 +54,8 @@ impl Reception {
         let position = config.start_positions.get(config.id as usize);
         Reception {
             team: config.team.clone(),
-            id: config.id,
+            role: config.team.role_of(config.id),
+            slot: config.team.leader_slot(config.id),
             schedule,
             sensing_range: config.section.sensing_range,
             detection_radius: config.mission.detection_radius,
@@ -79,7 +82,7 @@ impl Reception {
     /// Checks a packet that came through `from`'s channel at `tick` and routes it.
     pub fn admit(&mut self, from: RobotId, mut packet: Packet, tick: u64) {
         let team = &self.team;
-        if team.role_of(self.id) != Some(Role::Leader) {
+        if self.role != Some(Role::Leader) {
             // Only leaders take part in GRAPE: the others need the sender's state alone.
             packet.grape = None;
         }
@@ -146,11 +149,10 @@ impl Reception {
     fn link_exists(&self, packet: &Packet) -> bool {
         let s = &packet.state;
         let team = &self.team;
-        match (team.role_of(s.sender), team.role_of(self.id)) {
+        match (team.role_of(s.sender), self.role) {
             (Some(Role::Target), Some(Role::Leader)) => true,
             (Some(Role::Leader), Some(Role::Leader)) => {
-                let (Some(a), Some(b)) = (team.leader_slot(s.sender), team.leader_slot(self.id))
-                else {
+                let (Some(a), Some(b)) = (team.leader_slot(s.sender), self.slot) else {
                     return false;
                 };
                 self.schedule

@@ -42,7 +42,7 @@ pub struct LinkModel {
     /// Gilbert–Elliott state of the link from each sender (index = sender id): `true` while bad.
     /// Its length is the number of robots, so it also bounds the valid sender ids.
     bad: Vec<bool>,
-    /// The delay in ticks of every packet, when there is no jitter.
+    /// The delay in ticks of every packet, when there is no jitter (computed once).
     fixed_delay_ticks: Option<u64>,
 }
 
@@ -68,7 +68,7 @@ impl LinkModel {
             fixed_delay_ticks: None,
         };
         if matches!(model.config.jitter, Jitter::None {}) {
-            model.fixed_delay_ticks = Some(model.delay_ticks(0, 0));
+            model.fixed_delay_ticks = Some(ticks_of(model.delay_s(0, 0), dt_s));
         }
         Ok(model)
     }
@@ -103,8 +103,8 @@ impl LinkModel {
 
     /// Delay of a packet in ticks: max(1, round(delay / dt)).
     fn delay_ticks(&self, sender: u32, sent_tick: u64) -> u64 {
-        // The cast saturates for absurdly long delays; the delay is finite and >= 0.
-        ((self.delay_s(sender, sent_tick) / self.dt_s).round() as u64).max(1)
+        self.fixed_delay_ticks
+            .unwrap_or_else(|| ticks_of(self.delay_s(sender, sent_tick), self.dt_s))
     }
 
     /// Decides the fate of the packet `sender` stamped at `sent_tick`, stepping the link's
@@ -136,11 +136,14 @@ impl LinkModel {
         if p_loss > 0.0 && seeded::unit(&self.keys(Purpose::Loss, sender, sent_tick)) < p_loss {
             Ok(Admission::Dropped)
         } else {
-            let delay = self
-                .fixed_delay_ticks
-                .unwrap_or_else(|| self.delay_ticks(sender, sent_tick));
-            let deliver_at = sent_tick.saturating_add(delay);
+            let deliver_at = sent_tick.saturating_add(self.delay_ticks(sender, sent_tick));
             Ok(Admission::DeliverAt(deliver_at))
         }
     }
+}
+
+/// A delay of `delay_s` seconds in ticks of `dt_s`: max(1, round(delay / dt)).
+fn ticks_of(delay_s: f64, dt_s: f64) -> u64 {
+    // The cast saturates for absurdly long delays; the delay is finite and >= 0.
+    ((delay_s / dt_s).round() as u64).max(1)
 }
