@@ -5,8 +5,10 @@ mod iceoryx_common;
 use broker_free_net::iceoryx::barrier::{barrier_peer, barrier_world};
 use iceoryx_common::TestRun;
 
-const PEERS: usize = 4;
-const TICKS: u64 = 500;
+/// More than one answers shard, the last one partly filled: the world completes a tick only
+/// when every peer's answer came through its shard.
+const PEERS: usize = 40;
+const TICKS: u64 = 200;
 
 #[test]
 fn barrier_world_drives_its_peers() {
@@ -29,5 +31,18 @@ fn barrier_world_drives_its_peers() {
     );
     assert!(stats.ticks_per_s > 0.0 && stats.ticks_per_s.is_finite());
     assert!(stats.startup_s >= 0.0);
+    run.finish();
+}
+
+#[test]
+fn a_peer_beyond_the_barrier_is_refused() {
+    let run = TestRun::new("barrier-beyond");
+    let refused = barrier_peer(&run.ns, PEERS as u32, PEERS);
+    assert!(
+        refused.is_err_and(|e| e
+            .to_string()
+            .contains(&format!("peer {PEERS} of a barrier of {PEERS}"))),
+        "a peer id outside the barrier must be refused before it opens a shard"
+    );
     run.finish();
 }

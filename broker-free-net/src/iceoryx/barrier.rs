@@ -2,16 +2,20 @@
 //! measured. Nothing of corral's runs on top, only a tick number going out and an id coming back.
 //!
 //! The world publishes a `Beat` and notifies; every peer wakes, reads it, publishes an
-//! `Answer` on one reply service shared by all peers and notifies; the world blocks until every
-//! peer answered, then sends the next beat. Peers may be threads or processes. Both sides block
-//! with the same [`wait_notified`] as the world and the agents of a run, so the barrier differs
-//! from a corral tick only in what a tick carries and computes.
+//! `Answer` and notifies; the world blocks until every peer answered, then sends the next beat.
+//! Peers may be threads or processes. Both sides block with the same [`wait_notified`] as the
+//! world and the agents of a run, and the answers go through one service per
+//! [`CONTROL_SHARD`] peers as a run's replies do (one service for all N peers would cost the
+//! world's receiving about N²/2 connection checks a tick, a cost of iceoryx2's subscriber, not of
+//! the machine), so the barrier differs from a corral tick only in what a tick carries and
+//! computes.
 
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::{Node, PortFactory as _, ServiceName, ZeroCopySend, ipc};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
+use super::clock::{CONTROL_SHARD, control_shard_count};
 use super::wake::{EVENT_ID_MAX, wait_notified};
 use super::{IceoryxError, RunNamespace};
 
@@ -56,10 +60,11 @@ struct Named<T> {
     service: T,
 }
 
+type AnswerService = publish_subscribe::PortFactory<ipc::Service, Answer, ()>;
+
 struct BarrierServices {
     beats: Named<publish_subscribe::PortFactory<ipc::Service, Beat, ()>>,
     beat_signal: Named<event::PortFactory<ipc::Service>>,
-    answers: Named<publish_subscribe::PortFactory<ipc::Service, Answer, ()>>,
     answer_signal: Named<event::PortFactory<ipc::Service>>,
 }
 
@@ -84,18 +89,6 @@ fn open(
         .history_size(0)
         .open_or_create()
         .map_err(|e| IceoryxError::service(&beats_name, e))?;
-    let answers_name = name("answers")?;
-    let answers = node
-        .service_builder(&answers_name)
-        .publish_subscribe::<Answer>()
-        .max_publishers(peers)
-        .max_subscribers(1)
-        .max_nodes(nodes)
-        .subscriber_max_buffer_size(4)
-        .enable_safe_overflow(true)
-        .history_size(0)
-        .open_or_create()
-        .map_err(|e| IceoryxError::service(&answers_name, e))?;
     let event = |part, listeners, notifiers| -> Result<_, IceoryxError> {
         let name = name(part)?;
         let service = node
@@ -115,12 +108,34 @@ fn open(
             service: beats,
         },
         beat_signal: event("beat-signal", peers, 1)?,
-        answers: Named {
-            name: answers_name,
-            service: answers,
-        },
         answer_signal: event("answer-signal", 1, peers)?,
     })
+}
+
+/// Opens or creates the answers service of the peers of shard `index` (of [`CONTROL_SHARD`]
+/// peers each) of a barrier of `robots` peers: the world opens every shard, a peer its own.
+fn open_answers(
+    node: &Node<ipc::Service>,
+    ns: &RunNamespace,
+    robots: usize,
+    index: usize,
+) -> Result<Named<AnswerService>, IceoryxError> {
+    let name = ns.service_name(&["barrier", "answers", &index.to_string()])?;
+    let in_shard = robots
+        .saturating_sub(index * CONTROL_SHARD)
+        .clamp(1, CONTROL_SHARD);
+    let service = node
+        .service_builder(&name)
+        .publish_subscribe::<Answer>()
+        .max_publishers(in_shard)
+        .max_subscribers(1)
+        .max_nodes(in_shard + 1)
+        .subscriber_max_buffer_size(4)
+        .enable_safe_overflow(true)
+        .history_size(0)
+        .open_or_create()
+        .map_err(|e| IceoryxError::service(&name, e))?;
+    Ok(Named { name, service })
 }
 
 /// Runs the world's side for `robots` peers and `ticks` ticks, then tells the peers to stop.
@@ -137,13 +152,16 @@ pub fn barrier_world(
     let beat_signal = s.beat_signal.service.notifier_builder().create();
     let beat_signal =
         beat_signal.map_err(|e| IceoryxError::port(&s.beat_signal.name, "notifier", e))?;
-    let answers = s
-        .answers
-        .service
-        .subscriber_builder()
-        .buffer_size(4)
-        .create();
-    let answers = answers.map_err(|e| IceoryxError::port(&s.answers.name, "subscriber", e))?;
+    let shards = (0..control_shard_count(robots))
+        .map(|index| open_answers(&node, ns, robots, index))
+        .collect::<Result<Vec<_>, IceoryxError>>()?;
+    let answers = shards
+        .iter()
+        .map(|a| {
+            let subscriber = a.service.subscriber_builder().buffer_size(4).create();
+            subscriber.map_err(|e| IceoryxError::port(&a.name, "subscriber", e))
+        })
+        .collect::<Result<Vec<_>, IceoryxError>>()?;
     let answer_signal = s.answer_signal.service.listener_builder().create();
     let answer_signal =
         answer_signal.map_err(|e| IceoryxError::port(&s.answer_signal.name, "listener", e))?;
@@ -160,7 +178,12 @@ pub fn barrier_world(
 
     // Every peer creates its answer publisher last and then notifies once.
     let startup_deadline = start + STARTUP_TIMEOUT;
-    while s.answers.service.dynamic_config().number_of_publishers() < robots {
+    let connected = || {
+        (shards.iter())
+            .map(|a| a.service.dynamic_config().number_of_publishers())
+            .sum::<usize>()
+    };
+    while connected() < robots {
         let now = Instant::now();
         if now >= startup_deadline {
             return Err(IceoryxError::Timeout {
@@ -179,17 +202,19 @@ pub fn barrier_world(
         let deadline = Instant::now() + TICK_TIMEOUT;
         let mut answered = 0;
         loop {
-            while let Some(sample) = answers
-                .receive()
-                .map_err(|e| IceoryxError::receive(&s.answers.name, e))?
-            {
-                let Answer { id, tick: t } = *sample.payload();
-                match answered_tick.get_mut(id as usize) {
-                    Some(last) if t == tick && *last != tick => {
-                        *last = tick;
-                        answered += 1;
+            for (subscriber, a) in answers.iter().zip(&shards) {
+                while let Some(sample) = subscriber
+                    .receive()
+                    .map_err(|e| IceoryxError::receive(&a.name, e))?
+                {
+                    let Answer { id, tick: t } = *sample.payload();
+                    match answered_tick.get_mut(id as usize) {
+                        Some(last) if t == tick && *last != tick => {
+                            *last = tick;
+                            answered += 1;
+                        }
+                        _ => {}
                     }
-                    _ => {}
                 }
             }
             if answered == robots {
@@ -225,8 +250,13 @@ pub fn barrier_peer(ns: &RunNamespace, id: u32, robots: usize) -> Result<(), Ice
     let answer_signal = s.answer_signal.service.notifier_builder().create();
     let answer_signal =
         answer_signal.map_err(|e| IceoryxError::port(&s.answer_signal.name, "notifier", e))?;
-    let answers = s.answers.service.publisher_builder().create();
-    let answers = answers.map_err(|e| IceoryxError::port(&s.answers.name, "publisher", e))?;
+    if id as usize >= robots {
+        let reason = format!("peer {id} of a barrier of {robots}");
+        return Err(IceoryxError::port(&s.beats.name, "answers", reason));
+    }
+    let shard = open_answers(&node, ns, robots, id as usize / CONTROL_SHARD)?;
+    let answers = shard.service.publisher_builder().create();
+    let answers = answers.map_err(|e| IceoryxError::port(&shard.name, "publisher", e))?;
     let signal = || {
         answer_signal
             .notify()
@@ -253,7 +283,7 @@ pub fn barrier_peer(ns: &RunNamespace, id: u32, robots: usize) -> Result<(), Ice
                 };
                 answers
                     .send_copy(answer)
-                    .map_err(|e| IceoryxError::send(&s.answers.name, e))?;
+                    .map_err(|e| IceoryxError::send(&shard.name, e))?;
                 signal()?;
                 last = Some(beat.tick);
                 idle_since = Instant::now();

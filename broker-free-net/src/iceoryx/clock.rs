@@ -47,7 +47,7 @@ const CONTROL_BUFFER: usize = 8;
 pub const CONTROL_SHARD: usize = 32;
 
 /// How many controls shards a run of `robots` robots has.
-fn control_shard_count(robots: usize) -> usize {
+pub(super) fn control_shard_count(robots: usize) -> usize {
     robots.div_ceil(CONTROL_SHARD).max(1)
 }
 
