@@ -179,7 +179,7 @@ impl Agent {
                 config
                     .behaviour
                     .clone()
-                    .unwrap_or(crate::target_motion::TargetBehaviour::Static),
+                    .unwrap_or(crate::target_motion::TargetBehaviour::Static {}),
             )),
             Role::Leader => {
                 let slot = team

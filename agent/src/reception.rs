@@ -93,7 +93,11 @@ impl Reception {
             && s.check(robots, targets).is_ok()
             && team.role_of(s.sender).map(|r| r as u8) == Some(s.role)
             && packet.grape.as_ref().is_none_or(|g| {
-                g.check(robots, team.leaders, targets).is_ok() && g.header.sender == s.sender
+                // A sender stamps its state and its GRAPE message with the same tick: a GRAPE
+                // tick of its own would let one packet claim liveness far into the future.
+                g.check(robots, team.leaders, targets).is_ok()
+                    && g.header.sender == s.sender
+                    && g.header.tick == s.tick
             });
         if !valid {
             self.rejects.malformed += 1;
@@ -199,6 +203,15 @@ mod tests {
         Packet { state, grape: None }
     }
 
+    /// Robot `id`'s reception in the smallest all-roles team started at `start`, with ideal
+    /// links (one tick of delay).
+    fn reception_of(id: RobotId, start: &[[f64; 2]]) -> Reception {
+        let config = small_team_config(id, start);
+        let schedule = config.net.topology().compile(2, config.dt).unwrap();
+        let model = LinkModel::new(config.net.link.clone(), 1, config.dt, id, 6).unwrap();
+        Reception::new(&config, schedule, model)
+    }
+
     /// The (sender, sent tick) of what `reception` releases at `tick`.
     fn released(reception: &mut Reception, tick: u64) -> Vec<(RobotId, u64)> {
         reception.release(tick, [0.0; 2], |due| {
@@ -218,10 +231,7 @@ mod tests {
             [2.0, 0.0],
             [50.0, 0.0],
         ];
-        let config = small_team_config(3, &start);
-        let schedule = config.net.topology().compile(2, config.dt).unwrap();
-        let model = LinkModel::new(config.net.link.clone(), 1, config.dt, 3, 6).unwrap();
-        let mut reception = Reception::new(&config, schedule, model);
+        let mut reception = reception_of(3, &start);
 
         reception.begin(5);
         reception.admit(1, packet(1, 4, [1.0, 0.0]), 5); // due now
@@ -240,5 +250,39 @@ mod tests {
         let (links, rejects) = reception.counts();
         assert_eq!(links, [2, 2, 0], "(offered, delivered, dropped)");
         assert_eq!(rejects, [3, 1, 1], "(malformed, from the future, no link)");
+    }
+
+    #[test]
+    fn a_leader_refuses_a_grape_message_stamped_with_another_tick_than_its_state() {
+        // Leader 1 hears leader 2; a GRAPE tick beyond the state's would keep 2 "alive" forever.
+        let start = [
+            [9.0, 9.0],
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [0.0, 5.0],
+            [5.0, 0.0],
+            [5.0, 5.0],
+        ];
+        let mut reception = reception_of(1, &start);
+        let with_grape = |grape_tick: u64| {
+            let mut p = packet(2, 4, [1.0, 0.0]);
+            p.grape = Some(std::sync::Arc::new(broker_free_net::message::GrapeMsg {
+                header: broker_free_net::message::GrapeHeader {
+                    sender: 2,
+                    evolution: 1,
+                    stamp: 0.5,
+                    tick: grape_tick,
+                },
+                partition: std::sync::Arc::from([0u16, 0u16].as_slice()),
+                liveness: None,
+            }));
+            p
+        };
+        reception.begin(5);
+        reception.admit(2, with_grape(4), 5);
+        reception.admit(2, with_grape(u64::MAX), 5);
+        assert_eq!(released(&mut reception, 5), [(2, 4)]);
+        let (_, rejects) = reception.counts();
+        assert_eq!(rejects, [1, 0, 0], "(malformed, from the future, no link)");
     }
 }

@@ -8,13 +8,16 @@ use serde::{Deserialize, Serialize};
 
 use crate::laws::{saturate, unit_or_zero};
 
+/// The most lanes a lawnmower search may have (a million lanes at 0.1 m cover 100 km).
+pub const MAX_LANES: usize = 1_000_000;
+
 /// A target's path, as written in a target's `behaviour`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TargetBehaviour {
-    /// The target stays where it is (`kind = "static"`; serde cannot reject stray fields next
-    /// to a unit variant's tag, so any are ignored).
-    Static,
+    /// The target stays where it is (`kind = "static"`). A variant without fields rather than a
+    /// unit variant, so that a stray field next to the tag is rejected like everywhere else.
+    Static {},
     /// Straight lines through `points` in order at `speed`; with `repeat`, back to the first
     /// point after the last, forever.
     Waypoints {
@@ -84,6 +87,12 @@ pub enum TargetMotionError {
         /// σ, the targets' speed bound.
         bound: f64,
     },
+    /// A lawnmower rectangle that would take more lanes than a run can sweep.
+    #[error("lane_spacing must give at most {MAX_LANES} lanes across the rectangle, got {lanes}")]
+    TooManyLanes {
+        /// The rectangle's height over the lane spacing.
+        lanes: f64,
+    },
     /// A waypoint path without points.
     #[error("points must list at least one waypoint")]
     NoWaypoints,
@@ -117,7 +126,7 @@ impl TargetBehaviour {
             }
         };
         let speed = match self {
-            TargetBehaviour::Static => return Ok(()),
+            TargetBehaviour::Static {} => return Ok(()),
             TargetBehaviour::Waypoints { points, speed, .. } => {
                 if points.is_empty() {
                     return Err(TargetMotionError::NoWaypoints);
@@ -150,6 +159,10 @@ impl TargetBehaviour {
                     });
                 }
                 positive("lane_spacing", *lane_spacing)?;
+                let lanes = (max[1] - min[1]) / lane_spacing;
+                if !lanes.is_finite() || lanes > MAX_LANES as f64 {
+                    return Err(TargetMotionError::TooManyLanes { lanes });
+                }
                 *speed
             }
         };
@@ -199,7 +212,7 @@ impl TargetMotion {
             return Vector2::zeros();
         }
         match &self.behaviour {
-            TargetBehaviour::Static => Vector2::zeros(),
+            TargetBehaviour::Static {} => Vector2::zeros(),
             TargetBehaviour::Circle {
                 center,
                 radius,
@@ -411,7 +424,24 @@ mod tests {
             r#"{"kind": "circle", "center": [0, 0], "radius": 1, "speed": 0.1, "lanes": 2}"#;
         let err = serde_json::from_str::<TargetBehaviour>(extra).unwrap_err();
         assert!(err.to_string().contains("lanes"), "{err}");
-        assert_eq!(TargetBehaviour::Static.validate(0.0), Ok(()));
+        assert_eq!(TargetBehaviour::Static {}.validate(0.0), Ok(()));
+        let stray = r#"{"kind": "static", "speed": 5.0}"#;
+        let err = serde_json::from_str::<TargetBehaviour>(stray).unwrap_err();
+        assert!(err.to_string().contains("speed"), "{err}");
+        // Finite corners whose distance overflows, or a spacing of a micron over a kilometre.
+        for (min_y, max_y, lane_spacing) in [(-1e308, 1e308, 1.0), (0.0, 1e3, 1e-6)] {
+            let endless = TargetBehaviour::Lawnmower {
+                min: [0.0, min_y],
+                max: [1.0, max_y],
+                lane_spacing,
+                speed: 0.1,
+                repeat: false,
+            };
+            assert!(matches!(
+                endless.validate(0.2),
+                Err(TargetMotionError::TooManyLanes { .. })
+            ));
+        }
     }
 
     /// The waypoints (indices into `points`) that `path` lands on exactly, in order, each stay

@@ -280,7 +280,7 @@ fn graphs() -> [(&'static str, LeaderGraph); 2] {
 #[test]
 fn leaders_converge_to_the_polygon_around_a_static_target() {
     for (name, graph) in graphs() {
-        let run = run_cft(&graph, &hexagon(), TargetBehaviour::Static, 40.0);
+        let run = run_cft(&graph, &hexagon(), TargetBehaviour::Static {}, 40.0);
         assert_settled(&graph, &run, name);
     }
 }
@@ -316,7 +316,7 @@ fn coupling_gain_never_decreases() {
     let run = run_cft(
         &LeaderGraph::line(6),
         &hexagon(),
-        TargetBehaviour::Static,
+        TargetBehaviour::Static {},
         20.0,
     );
     for w in run.coupling.windows(2) {

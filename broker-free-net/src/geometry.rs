@@ -73,6 +73,24 @@ impl Clone for Obstacle {
     }
 }
 
+/// Whether `points` enclose an area: all finite, and at least three of them not on one line.
+/// parry's convex hull asserts on fewer than two distinct points, so every hull of untrusted
+/// points is built only after this check.
+pub fn spans_area(points: &[[f64; 2]]) -> bool {
+    if !points.iter().flatten().all(|v| v.is_finite()) {
+        return false;
+    }
+    let Some(&a) = points.first() else {
+        return false;
+    };
+    let Some(&b) = points.iter().find(|&&p| p != a) else {
+        return false;
+    };
+    points
+        .iter()
+        .any(|p| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) != 0.0)
+}
+
 fn v(p: [f64; 2]) -> Vector {
     Vector::new(p[0], p[1])
 }
@@ -110,6 +128,9 @@ impl Obstacle {
             ObstacleShape::Polygon { points } => {
                 if !points.iter().all(finite) {
                     return Err(ShapeError::NonFinite);
+                }
+                if !spans_area(points) {
+                    return Err(ShapeError::DegeneratePolygon);
                 }
                 let pts: Vec<Vector> = points.iter().map(|p| v(*p)).collect();
                 let polygon = ConvexPolygon::from_convex_hull(&pts)
@@ -210,6 +231,14 @@ mod tests {
             Obstacle::new(flat).unwrap_err(),
             ShapeError::DegeneratePolygon
         );
+        // Fewer than two distinct vertices would trip parry's own hull assertions.
+        for points in [vec![], vec![[1.0, 2.0]], vec![[1.0, 2.0]; 4]] {
+            let few = ObstacleShape::Polygon { points };
+            assert_eq!(
+                Obstacle::new(few).unwrap_err(),
+                ShapeError::DegeneratePolygon
+            );
+        }
         let neg = ObstacleShape::Box {
             center: [0.0, 0.0],
             half_extents: [1.0, -1.0],

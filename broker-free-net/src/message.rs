@@ -234,6 +234,15 @@ impl ControlMsg {
     /// Set by a lost follower once an explorer has found it (heard within the detection radius).
     pub const FLAG_DETECTED: u8 = 2;
 
+    /// Whether every number of the reply is finite (a process's reply is its word: a NaN or an
+    /// infinity in it is refused by the world).
+    pub fn is_finite(&self) -> bool {
+        let values = [self.coupling, self.stamp];
+        (self.control.iter().chain(&self.error).chain(&self.offset))
+            .chain(&values)
+            .all(|v| v.is_finite())
+    }
+
     /// A zero control from `sender` for `tick`: what a robot that has nothing to do answers.
     pub fn idle(sender: RobotId, role: Role, tick: u64) -> ControlMsg {
         ControlMsg {

@@ -212,7 +212,7 @@ pub fn reference_scenario(n: usize, ticks: u64) -> Result<Scenario, InputError> 
             .map(|t| TargetEntry {
                 position: [cell(t % columns), cell(t / columns)],
                 importance: 100.0,
-                behaviour: TargetBehaviour::Static,
+                behaviour: TargetBehaviour::Static {},
                 formation: None,
                 physical: false,
                 depart_s: 0.0,

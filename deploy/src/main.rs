@@ -7,7 +7,7 @@ use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use corral::processes::{AgentOverride, Intruders, ProcessOptions};
 use corral::run::{run_reference, run_through_processes};
-use corral::scenario::{BUILT_IN, RunPlan, load};
+use corral::scenario::{BUILT_IN, RunPlan, load, scenario_label};
 use corral::summary::Summary;
 use corral_world::plan::Clock;
 
@@ -158,8 +158,10 @@ fn execute(command: Command) -> anyhow::Result<()> {
             overrides,
             extra,
         } => {
+            let file = scenario_label(&scenario);
             let (name, scenario) = load(&scenario)?;
             let seed = seed.unwrap_or(scenario.run.seed);
+            scenario.check_layout(&file, seed)?;
             let plan = RunPlan::new(name, scenario, seed);
             let clock = match clock {
                 ClockChoice::Lockstep => Clock::Lockstep,
@@ -187,7 +189,9 @@ fn execute(command: Command) -> anyhow::Result<()> {
         Command::Plot { dir } => print_figures(&dir),
         Command::Check { scenario } => {
             let (name, s) = load(&scenario)?;
-            let plan = RunPlan::new(name, s, 0);
+            let seed = s.run.seed;
+            s.check_layout(&scenario_label(&scenario), seed)?;
+            let plan = RunPlan::new(name, s, seed);
             println!(
                 "{}: ok ({} targets, {} leaders, {} followers, {} ticks)",
                 plan.name,

@@ -105,7 +105,7 @@ fn one() -> f64 {
     1.0
 }
 fn static_behaviour() -> TargetBehaviour {
-    TargetBehaviour::Static
+    TargetBehaviour::Static {}
 }
 
 /// One `[[leaders]]` entry.
@@ -258,13 +258,26 @@ pub const BUILT_IN: &[(&str, &str, &str)] = &[
     ),
 ];
 
+/// How many draws a start position gets before the last one is kept (see
+/// [`Scenario::jittered`] and `[[spawn]]`).
+const PLACEMENT_ATTEMPTS: u64 = 64;
+
+/// How errors name the scenario `spec` (a path or a built-in name).
+pub fn scenario_label(spec: &str) -> String {
+    if BUILT_IN.iter().any(|(n, _, _)| *n == spec) {
+        format!("built-in scenario '{spec}'")
+    } else {
+        spec.to_string()
+    }
+}
+
 /// Reads a scenario from a path or a built-in name. Returns (name, scenario).
 pub fn load(spec: &str) -> Result<(String, Scenario), InputError> {
+    let file = scenario_label(spec);
     if let Some((name, _, text)) = BUILT_IN.iter().find(|(n, _, _)| *n == spec) {
-        return parse(text, &format!("built-in scenario '{name}'")).map(|s| (name.to_string(), s));
+        return parse(text, &file).map(|s| (name.to_string(), s));
     }
     let path = Path::new(spec);
-    let file = spec.to_string();
     let text = std::fs::read_to_string(path).map_err(|source| InputError::Read {
         file: file.clone(),
         source,
@@ -305,9 +318,27 @@ fn finite_point(file: &str, field: String, p: [f64; 2]) -> Result<(), InputError
     }
 }
 
+/// The largest team a scenario may describe: robot ids and GRAPE's leader slots (16 bits, one
+/// value reserved for "no target") must fit.
+pub const MAX_ROBOTS: usize = u16::MAX as usize;
+
 impl Scenario {
     /// Checks every section and the team as a whole.
     pub fn validate(&self, file: &str) -> Result<(), InputError> {
+        // First, before anything is laid out: how many robots there are.
+        let listed = self.targets.len() + self.leaders.len() + self.followers.len();
+        let robots = (self.spawn.iter().map(|s| s.count))
+            .try_fold(listed + self.joins.len(), usize::checked_add)
+            .filter(|&n| n <= MAX_ROBOTS);
+        if robots.is_none() {
+            return Err(invalid(
+                file,
+                "spawn",
+                format!(
+                    "expected at most {MAX_ROBOTS} robots in all, counting every spawn[].count"
+                ),
+            ));
+        }
         let r = &self.run;
         if !(r.duration_s.is_finite() && r.duration_s > 0.0) {
             return Err(invalid(
@@ -432,6 +463,17 @@ impl Scenario {
                     "expected min <= max on both axes",
                 ));
             }
+            let a = &self.world.arena;
+            if (0..2).any(|k| s.min[k] < a.min[k] || s.max[k] > a.max[k]) {
+                return Err(invalid(
+                    file,
+                    format!("spawn[{i}]"),
+                    format!(
+                        "expected a rectangle inside world.arena {:?}..{:?}, got {:?}..{:?}",
+                        a.min, a.max, s.min, s.max
+                    ),
+                ));
+            }
         }
         let leaders = self.leader_positions(0).len();
         if leaders == 0 {
@@ -452,8 +494,9 @@ impl Scenario {
             )?;
         }
         for (i, j) in self.joins.iter().enumerate() {
-            if !(j.t.is_finite() && (0.0..=r.duration_s).contains(&j.t)) {
-                let got = format!("expected a time in [0, {}] s, got {}", r.duration_s, j.t);
+            // A robot must join before the run ends: one that never enters has no position.
+            if !(j.t.is_finite() && (0.0..r.duration_s).contains(&j.t)) {
+                let got = format!("expected a time in [0, {}) s, got {}", r.duration_s, j.t);
                 return Err(invalid(file, format!("joins[{i}].t"), got));
             }
             finite_point(file, format!("joins[{i}].position"), j.position)?;
@@ -510,7 +553,22 @@ impl Scenario {
         Ok(())
     }
 
-    fn spawned(&self, role: Role, seed: u64) -> Vec<[f64; 2]> {
+    /// Whether a robot may start at `p`: inside the arena and more than a robot diameter from
+    /// every obstacle.
+    fn is_clear_start(&self, p: [f64; 2], obstacles: &[Obstacle]) -> bool {
+        let a = &self.world.arena;
+        (0..2).all(|i| (a.min[i]..=a.max[i]).contains(&p[i]))
+            && obstacles
+                .iter()
+                .all(|o| o.signed_distance(p) > 2.0 * self.world.robot_radius)
+    }
+
+    /// The robots of `role` placed by `[[spawn]]` for `seed`, each with the index of its entry:
+    /// uniform in the entry's rectangle, a draw that is not a clear start
+    /// ([`Scenario::is_clear_start`]) drawn again, up to [`PLACEMENT_ATTEMPTS`] times (then the
+    /// last draw is kept, and [`Scenario::check_layout`] rejects it if no leader can reach it).
+    fn spawned_by_entry(&self, role: Role, seed: u64) -> Vec<(usize, [f64; 2])> {
+        let obstacles = self.world.validate().unwrap_or_default();
         let mut out = Vec::new();
         for (g, s) in self
             .spawn
@@ -519,14 +577,61 @@ impl Scenario {
             .filter(|(_, s)| s.role == role)
         {
             for i in 0..s.count as u64 {
-                let draw = |axis: u64| unit(&[seed, Purpose::Placement as u64, g as u64, i, axis]);
-                out.push([
-                    s.min[0] + (s.max[0] - s.min[0]) * draw(0),
-                    s.min[1] + (s.max[1] - s.min[1]) * draw(1),
-                ]);
+                // The first attempt keeps the keys of a placement without redraws.
+                let place = |attempt: u64| {
+                    let purpose = Purpose::Placement as u64;
+                    let draw = |axis: u64| match attempt {
+                        0 => unit(&[seed, purpose, g as u64, i, axis]),
+                        _ => unit(&[seed, purpose, g as u64, i, axis, attempt]),
+                    };
+                    [
+                        s.min[0] + (s.max[0] - s.min[0]) * draw(0),
+                        s.min[1] + (s.max[1] - s.min[1]) * draw(1),
+                    ]
+                };
+                let mut p = place(0);
+                for attempt in 1..PLACEMENT_ATTEMPTS {
+                    if self.is_clear_start(p, &obstacles) {
+                        break;
+                    }
+                    p = place(attempt);
+                }
+                out.push((g, p));
             }
         }
         out
+    }
+
+    fn spawned(&self, role: Role, seed: u64) -> Vec<[f64; 2]> {
+        let by_entry = self.spawned_by_entry(role, seed);
+        by_entry.into_iter().map(|(_, p)| p).collect()
+    }
+
+    /// The part of validation that depends on the run's seed: every follower that `[[spawn]]`
+    /// places for `seed` must be reachable by a leader (the `[[followers]]` entries are checked
+    /// by [`Scenario::validate`]).
+    pub fn check_layout(&self, file: &str, seed: u64) -> Result<(), InputError> {
+        let obstacles = self
+            .world
+            .validate()
+            .map_err(|e| invalid(file, "world", e.to_string()))?;
+        for (g, p) in self.spawned_by_entry(Role::Follower, seed) {
+            check_reachable(file, &format!("spawn[{g}]"), p, &obstacles, &self.world).map_err(
+                |e| match e {
+                    InputError::Invalid {
+                        file,
+                        field,
+                        message,
+                    } => InputError::Invalid {
+                        file,
+                        field,
+                        message: format!("{message} (placed with seed {seed})"),
+                    },
+                    other => other,
+                },
+            )?;
+        }
+        Ok(())
     }
 
     /// Every leader's initial position: the `[[leaders]]` entries, then the spawned ones.
@@ -538,8 +643,8 @@ impl Scenario {
 
     /// Every follower's initial position: the `[[followers]]` entries, then the spawned ones.
     /// `starts` moved by up to `run.start_jitter` of the arena's extent on each axis, drawn from
-    /// `seed`; a draw that leaves the arena or lands within a robot diameter of an obstacle is
-    /// drawn again (up to 64 times, then the start is kept).
+    /// `seed`; a draw that is not a clear start ([`Scenario::is_clear_start`]) is drawn again (up
+    /// to [`PLACEMENT_ATTEMPTS`] times, then the start is kept).
     pub fn jittered(&self, starts: Vec<[f64; 2]>, seed: u64) -> Vec<[f64; 2]> {
         let j = self.run.start_jitter;
         if j == 0.0 {
@@ -548,15 +653,10 @@ impl Scenario {
         let obstacles = self.world.validate().unwrap_or_default();
         let a = &self.world.arena;
         let extent = [a.max[0] - a.min[0], a.max[1] - a.min[1]];
-        let clear = |p: [f64; 2]| {
-            (0..2).all(|i| (a.min[i]..=a.max[i]).contains(&p[i]))
-                && obstacles
-                    .iter()
-                    .all(|o| o.signed_distance(p) > 2.0 * self.world.robot_radius)
-        };
+        let clear = |p: [f64; 2]| self.is_clear_start(p, &obstacles);
         let purpose = Purpose::StartJitter as u64;
         let moved = |(i, p): (usize, [f64; 2])| {
-            (0..64u64)
+            (0..PLACEMENT_ATTEMPTS)
                 .map(|attempt| {
                     let d = |axis: u64| {
                         (2.0 * unit(&[seed, purpose, i as u64, attempt, axis]) - 1.0) * j

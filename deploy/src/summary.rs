@@ -198,7 +198,8 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
     let mut clusters: BTreeMap<String, Vec<u32>> = BTreeMap::new();
     for (slot, &id) in live.iter().enumerate() {
         let cluster = answers[id].as_ref().map_or(NO_CLUSTER, |c| c.cluster);
-        if cluster != NO_CLUSTER {
+        // A reply is a process's word: a cluster that names no target counts as none.
+        if (0..p as i32).contains(&cluster) {
             partition.move_to(slot, Some(cluster as usize));
             clusters
                 .entry(cluster.to_string())
@@ -337,8 +338,8 @@ fn net_summary(last_seen: &[Option<ControlMsg>]) -> NetSummary {
     let (mut link, mut rejected) = ([0u64; 3], [0u64; 3]);
     for c in last_seen.iter().flatten() {
         for i in 0..3 {
-            link[i] += c.link_counts[i];
-            rejected[i] += c.reject_counts[i];
+            link[i] = link[i].saturating_add(c.link_counts[i]);
+            rejected[i] = rejected[i].saturating_add(c.reject_counts[i]);
         }
     }
     NetSummary {

@@ -75,6 +75,10 @@ pub struct WorldConfigError {
     pub got: String,
 }
 
+/// The longest time step (s): a tick is also a wall-clock period and deadline, and a step this
+/// long is already far outside what the control laws are discretized for.
+const MAX_DT: f64 = 10.0;
+
 fn positive(field: &str, v: f64) -> Result<(), WorldConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -91,14 +95,22 @@ impl WorldConfig {
     /// Checks every field and builds the obstacles' geometry.
     pub fn validate(&self) -> Result<Vec<Obstacle>, WorldConfigError> {
         positive("world.dt", self.dt)?;
+        if self.dt > MAX_DT {
+            return Err(WorldConfigError {
+                field: "world.dt".into(),
+                expected: "a time step of at most 10 s",
+                got: self.dt.to_string(),
+            });
+        }
         positive("world.actuator_limit", self.actuator_limit)?;
         positive("world.robot_radius", self.robot_radius)?;
         let a = &self.arena;
-        let finite = a.min.iter().chain(&a.max).all(|v| v.is_finite());
+        // The extent too must be finite: placements are drawn across it.
+        let finite = (0..2).all(|k| (a.max[k] - a.min[k]).is_finite());
         if !finite || a.min[0] >= a.max[0] || a.min[1] >= a.max[1] {
             return Err(WorldConfigError {
                 field: "world.arena".into(),
-                expected: "finite min < max on both axes",
+                expected: "finite min < max on both axes, a finite distance apart",
                 got: format!("min {:?}, max {:?}", a.min, a.max),
             });
         }

@@ -4,10 +4,17 @@ use parry2d_f64::math::Vector2;
 use parry2d_f64::transformation::convex_hull as convex_hull2;
 use parry2d_f64::utils::point_in_convex_poly2d;
 
-/// The convex hull of `points`, counter-clockwise; fewer than three points give what they are.
+use broker_free_net::geometry::spans_area;
+
+/// The convex hull of `points`, counter-clockwise; fewer than three points give what they are,
+/// and points that enclose no area (all on one line, or all at one place, as leaders that
+/// started at the same spot) give the two ends of their segment, or their one point.
 pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
     if points.len() < 3 {
         return points.to_vec();
+    }
+    if !spans_area(points) {
+        return segment_ends(points);
     }
     let pts: Vec<Vector2> = points.iter().map(|p| Vector2::new(p[0], p[1])).collect();
     convex_hull2(&pts).into_iter().map(|v| [v.x, v.y]).collect()
@@ -30,6 +37,25 @@ pub fn inside_convex_hull(hull: &[[f64; 2]], p: [f64; 2], margin: f64) -> bool {
         }
     }
     distance_to_boundary(hull, p) <= margin
+}
+
+/// The two points of `points` (all on one line) farthest apart along it, or the one point if
+/// they all coincide.
+fn segment_ends(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let a = points[0];
+    let far = |from: [f64; 2]| {
+        let d2 = |p: &[f64; 2]| (p[0] - from[0]).powi(2) + (p[1] - from[1]).powi(2);
+        *points
+            .iter()
+            .max_by(|p, q| d2(p).total_cmp(&d2(q)))
+            .unwrap_or(&from)
+    };
+    let b = far(a);
+    if b == a {
+        return vec![a];
+    }
+    let c = far(b);
+    vec![b, c]
 }
 
 fn distance_to_boundary(hull: &[[f64; 2]], p: [f64; 2]) -> f64 {
@@ -64,5 +90,19 @@ mod tests {
         assert!(!inside_hull(&sq, [1.5, 0.5], 0.1));
         assert!(inside_hull(&sq, [1.05, 0.5], 0.1));
         assert!(inside_hull(&sq[..2], [0.5, 0.01], 0.02));
+    }
+
+    #[test]
+    fn points_without_area_make_a_segment_or_a_point() {
+        // Leaders that start at one spot, or on one line, must not reach parry's hull.
+        let same = [[1.0, 2.0]; 3];
+        assert_eq!(convex_hull(&same), vec![[1.0, 2.0]]);
+        assert!(inside_hull(&same, [1.0, 2.01], 0.02));
+        let line = [[1.0, 1.0], [3.0, 3.0], [0.0, 0.0], [2.0, 2.0]];
+        let hull = convex_hull(&line);
+        assert_eq!(hull.len(), 2);
+        assert!(hull.contains(&[0.0, 0.0]) && hull.contains(&[3.0, 3.0]));
+        assert!(inside_hull(&line, [1.5, 1.5], 0.0));
+        assert!(!inside_hull(&line, [1.5, 1.0], 0.1));
     }
 }

@@ -153,6 +153,11 @@ fn impossible_joins_and_restarts_are_named() {
         &with("[[joins]]\nt = 0.5\nposition = [100.0, 0.0]"),
         &["joins[0].position"],
     );
+    // Joining as the run ends would leave a robot that never entered.
+    rejected(
+        &with("[[joins]]\nt = 1.0\nposition = [1.0, 0.0]"),
+        &["joins[0].t"],
+    );
     // A restart needs an earlier kill of the same robot.
     rejected(&with("[[restarts]]\nrobot = 1\nt = 0.5"), &["restarts[0]"]);
     rejected(
@@ -185,4 +190,72 @@ fn impossible_joins_and_restarts_are_named() {
         "7 restarts of one robot are fine"
     );
     rejected(&with(&restarts(8)), &["restarts[7]", "at most 7 restarts"]);
+}
+
+#[test]
+fn spawned_followers_no_leader_can_reach_are_rejected() {
+    let spawn = |min: &str, max: &str| {
+        format!("{GOOD}\n[[spawn]]\nrole = \"follower\"\ncount = 3\nmin = {min}\nmax = {max}\n")
+    };
+    // Outside the default arena (-10..10 on both axes).
+    rejected(
+        &spawn("[20.0, 20.0]", "[30.0, 30.0]"),
+        &["spawn[0]", "arena"],
+    );
+    // Inside an obstacle that covers the whole rectangle: no redraw can get out, whatever the
+    // seed, and the message says which seed placed the follower.
+    let covered = spawn("[4.0, 4.0]", "[5.0, 5.0]").replace(
+        "[[targets]]",
+        "[world]\nobstacles = [{ kind = \"circle\", center = [4.5, 4.5], radius = 2.0 }]\n\n[[targets]]",
+    );
+    rejected(&covered, &["spawn[0]", "obstacles[0]", "seed"]);
+    // Partly covered: a draw inside the obstacle is drawn again, so the scenario is fine.
+    let partly = spawn("[0.0, 4.0]", "[9.0, 9.0]").replace(
+        "[[targets]]",
+        "[world]\nobstacles = [{ kind = \"circle\", center = [4.5, 6.5], radius = 2.0 }]\n\n[[targets]]",
+    );
+    assert!(
+        check(&partly).0,
+        "a spawn rectangle with room outside the obstacle is fine"
+    );
+    // More robots than ids and GRAPE slots can hold (and than memory would, before the check).
+    rejected(
+        &spawn("[0.0, 0.0]", "[1.0, 1.0]").replace("count = 3", "count = 1000000000000"),
+        &["spawn", "at most"],
+    );
+}
+
+#[test]
+fn shapes_and_steps_that_would_break_the_geometry_are_rejected() {
+    let obstacle = |shape: &str| {
+        GOOD.replace(
+            "[[targets]]",
+            &format!("[world]\nobstacles = [{shape}]\n\n[[targets]]"),
+        )
+    };
+    for points in ["[]", "[[1.0, 1.0]]", "[[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]]"] {
+        rejected(
+            &obstacle(&format!("{{ kind = \"polygon\", points = {points} }}")),
+            &["world.obstacles"],
+        );
+    }
+    rejected(
+        &GOOD.replace("[[targets]]", "[world]\ndt = 1e20\n\n[[targets]]"),
+        &["world.dt"],
+    );
+    // A stray field next to a static target's tag, as everywhere else.
+    rejected(
+        &GOOD.replace(
+            "position = [0.0, 0.0]",
+            "position = [0.0, 0.0]\nbehaviour = { kind = \"static\", speed = 5.0 }",
+        ),
+        &["speed"],
+    );
+    rejected(
+        &GOOD.replace(
+            "position = [0.0, 0.0]",
+            "position = [0.0, 0.0]\nbehaviour = { kind = \"lawnmower\", min = [0.0, 0.0], max = [1.0, 1000.0], lane_spacing = 1e-6, speed = 0.1 }",
+        ),
+        &["targets[0].behaviour", "lanes"],
+    );
 }

@@ -481,6 +481,8 @@ pub struct AgentPorts {
     controls: Publisher<ipc::Service, ControlMsg, ()>,
     reply: Notifier<ipc::Service>,
     last_tick: Option<u64>,
+    /// The run's robot count: a localization of another length is not the world's.
+    robots: usize,
 }
 
 impl AgentPorts {
@@ -525,6 +527,7 @@ impl AgentPorts {
             controls,
             reply,
             last_tick: None,
+            robots,
         })
     }
 
@@ -566,12 +569,16 @@ impl AgentPorts {
             return Ok(None);
         };
         let header = *sample.user_header();
+        let bodies = sample.payload();
+        if bodies.len() != self.robots || header.robots as usize != self.robots {
+            // Not a localization of this run (a misbehaving publisher): nothing to act on.
+            return Ok(None);
+        }
         let stop = header.flags & TickHeader::FLAG_STOP != 0;
         if !stop && self.last_tick.is_some_and(|last| header.tick <= last) {
             return Ok(None);
         }
         self.last_tick = Some(header.tick);
-        let bodies = sample.payload();
         loc.tick = header.tick;
         loc.positions.clear();
         loc.positions.extend(bodies.iter().map(|b| b.position));
