@@ -57,8 +57,6 @@ struct RemoteRobots {
     next_tick_at: Instant,
     awaited: Vec<bool>,
     late_before: Vec<bool>,
-    /// Robots whose replies were refused for a non-finite number at least once.
-    refused_before: Vec<bool>,
     late_events: Vec<Event>,
     dt: f64,
     /// To ask whether a late robot's process is still there.
@@ -125,28 +123,7 @@ impl Robots for RemoteRobots {
                 }
             }
         }
-        let t = loc.tick as f64 * self.dt;
-        refuse_non_finite(answers, t, &mut self.refused_before, &mut self.late_events);
         Ok(())
-    }
-}
-
-/// Drops every answer with a non-finite number (the robot is held still for the tick, as for a
-/// non-finite control in the reference) and records a `rejected_control` event at time `t` in
-/// `events` for each robot the first time it happens (`refused_before` remembers them).
-fn refuse_non_finite(
-    answers: &mut [Option<ControlMsg>],
-    t: f64,
-    refused_before: &mut [bool],
-    events: &mut Vec<Event>,
-) {
-    for (id, (answer, before)) in answers.iter_mut().zip(refused_before).enumerate() {
-        if answer.take_if(|a| !a.is_finite()).is_some() && !std::mem::replace(before, true) {
-            events.push(
-                Event::new(t, "rejected_control", Some(id as u32))
-                    .with_detail("a reply with a non-finite number: held still"),
-            );
-        }
     }
 }
 
@@ -267,7 +244,6 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         next_tick_at: Instant::now(),
         awaited: vec![true; robots],
         late_before: vec![false; robots],
-        refused_before: vec![false; robots],
         late_events: Vec::new(),
         dt: plan.world.dt,
         ns: ns.clone(),
@@ -360,34 +336,5 @@ mod tests {
         assert!(!launcher_gone(&Ok(())));
         let reply = launcher_reply(&mut "killed 3\n".as_bytes()).unwrap();
         assert_eq!(reply.trim(), "killed 3");
-    }
-
-    #[test]
-    fn a_reply_with_a_non_finite_number_is_dropped_and_reported_once() {
-        use broker_free_net::message::Role;
-        let good = ControlMsg::idle(0, Role::Follower, 7);
-        let nan_gain = ControlMsg {
-            coupling: f64::NAN,
-            ..ControlMsg::idle(1, Role::Follower, 7)
-        };
-        let inf_control = ControlMsg {
-            control: [f64::INFINITY, 0.0],
-            ..ControlMsg::idle(2, Role::Follower, 7)
-        };
-        let mut refused_before = vec![false; 3];
-        let mut answers = vec![Some(good), Some(nan_gain), Some(inf_control)];
-        let mut events = Vec::new();
-        refuse_non_finite(&mut answers, 0.07, &mut refused_before, &mut events);
-        assert_eq!(answers, vec![Some(good), None, None]);
-        let robots: Vec<_> = events.iter().map(|e| (e.kind.as_str(), e.robot)).collect();
-        assert_eq!(
-            robots,
-            [("rejected_control", Some(1)), ("rejected_control", Some(2))]
-        );
-        // The next tick's bad reply is dropped again, without a second event.
-        let mut answers = vec![None, Some(nan_gain), None];
-        refuse_non_finite(&mut answers, 0.08, &mut refused_before, &mut events);
-        assert_eq!(events.len(), 2);
-        assert_eq!(answers, vec![None, None, None]);
     }
 }

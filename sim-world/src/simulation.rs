@@ -44,6 +44,8 @@ pub struct Simulation<W: Write> {
     recorder: Option<Recorder<BufWriter<File>>>,
     recorded_events: usize,
     phases: Option<Phases>,
+    /// Robots whose replies were refused for a non-finite number at least once.
+    refused_before: Vec<bool>,
 }
 
 /// Writes `trace.csv`'s header.
@@ -70,6 +72,7 @@ impl<W: Write> Simulation<W> {
             events: Vec::new(),
             answers: vec![None; bodies.len()],
             last_seen: vec![None; bodies.len()],
+            refused_before: vec![false; bodies.len()],
             trace,
             trace_every: trace_every.max(1),
             recorder: None,
@@ -110,6 +113,13 @@ impl<W: Write> Simulation<W> {
         robots
             .answer(self.world.localization(), &mut self.answers)
             .map_err(StepError::Robots)?;
+        let t = self.world.localization().tick as f64 * self.observer.dt();
+        refuse_non_finite(
+            &mut self.answers,
+            t,
+            &mut self.refused_before,
+            &mut self.events,
+        );
         for (seen, a) in self.last_seen.iter_mut().zip(&self.answers) {
             if a.is_some() {
                 *seen = *a;
@@ -247,6 +257,25 @@ pub struct WorldReport {
     pub last_seen: Vec<Option<ControlMsg>>,
 }
 
+/// Drops every answer with a non-finite number (a reply is a process's word: the robot is
+/// held still for the tick) and records a `rejected_control` event at time `t` in
+/// `events` for each robot the first time it happens (`refused_before` remembers them).
+fn refuse_non_finite(
+    answers: &mut [Option<ControlMsg>],
+    t: f64,
+    refused_before: &mut [bool],
+    events: &mut Vec<Event>,
+) {
+    for (id, (answer, before)) in answers.iter_mut().zip(refused_before).enumerate() {
+        if answer.take_if(|a| !a.is_finite()).is_some() && !std::mem::replace(before, true) {
+            events.push(
+                Event::new(t, "rejected_control", Some(id as u32))
+                    .with_detail("a reply with a non-finite number: held still"),
+            );
+        }
+    }
+}
+
 /// Why a tick failed.
 #[derive(Debug, thiserror::Error)]
 pub enum StepError<E> {
@@ -259,4 +288,37 @@ pub enum StepError<E> {
     /// The MCAP recording failed.
     #[error("recording: {0}")]
     Record(RecorderError),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_reply_with_a_non_finite_number_is_dropped_and_reported_once() {
+        let good = ControlMsg::idle(0, Role::Follower, 7);
+        let nan_gain = ControlMsg {
+            coupling: f64::NAN,
+            ..ControlMsg::idle(1, Role::Follower, 7)
+        };
+        let inf_control = ControlMsg {
+            control: [f64::INFINITY, 0.0],
+            ..ControlMsg::idle(2, Role::Follower, 7)
+        };
+        let mut refused_before = vec![false; 3];
+        let mut answers = vec![Some(good), Some(nan_gain), Some(inf_control)];
+        let mut events = Vec::new();
+        refuse_non_finite(&mut answers, 0.07, &mut refused_before, &mut events);
+        assert_eq!(answers, vec![Some(good), None, None]);
+        let robots: Vec<_> = events.iter().map(|e| (e.kind.as_str(), e.robot)).collect();
+        assert_eq!(
+            robots,
+            [("rejected_control", Some(1)), ("rejected_control", Some(2))]
+        );
+        // The next tick's bad reply is dropped again, without a second event.
+        let mut answers = vec![None, Some(nan_gain), None];
+        refuse_non_finite(&mut answers, 0.08, &mut refused_before, &mut events);
+        assert_eq!(events.len(), 2);
+        assert_eq!(answers, vec![None, None, None]);
+    }
 }
