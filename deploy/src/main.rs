@@ -7,7 +7,7 @@ use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use corral::processes::{AgentOverride, Intruders, ProcessOptions};
 use corral::run::{run_reference, run_through_processes};
-use corral::scenario::{BUILT_IN, RunPlan, load, scenario_label};
+use corral::scenario::{BUILT_IN, plan_run};
 use corral::summary::Summary;
 use corral_world::plan::Clock;
 
@@ -158,11 +158,7 @@ fn execute(command: Command) -> anyhow::Result<()> {
             overrides,
             extra,
         } => {
-            let file = scenario_label(&scenario);
-            let (name, scenario) = load(&scenario)?;
-            let seed = seed.unwrap_or(scenario.run.seed);
-            scenario.check_layout(&file, seed)?;
-            let plan = RunPlan::new(name, scenario, seed);
+            let plan = plan_run(&scenario, seed)?;
             let clock = match clock {
                 ClockChoice::Lockstep => Clock::Lockstep,
                 ClockChoice::Realtime => Clock::Realtime,
@@ -188,10 +184,7 @@ fn execute(command: Command) -> anyhow::Result<()> {
         }
         Command::Plot { dir } => print_figures(&dir),
         Command::Check { scenario } => {
-            let (name, s) = load(&scenario)?;
-            let seed = s.run.seed;
-            s.check_layout(&scenario_label(&scenario), seed)?;
-            let plan = RunPlan::new(name, s, seed);
+            let plan = plan_run(&scenario, None)?;
             println!(
                 "{}: ok ({} targets, {} leaders, {} followers, {} ticks)",
                 plan.name,

@@ -263,7 +263,7 @@ pub const BUILT_IN: &[(&str, &str, &str)] = &[
 const PLACEMENT_ATTEMPTS: u64 = 64;
 
 /// How errors name the scenario `spec` (a path or a built-in name).
-pub fn scenario_label(spec: &str) -> String {
+fn scenario_label(spec: &str) -> String {
     if BUILT_IN.iter().any(|(n, _, _)| *n == spec) {
         format!("built-in scenario '{spec}'")
     } else {
@@ -286,6 +286,16 @@ pub fn load(spec: &str) -> Result<(String, Scenario), InputError> {
         .file_stem()
         .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
     parse(&text, &file).map(|s| (name, s))
+}
+
+/// Reads the scenario `spec` (a path or a built-in name) and lays it out for a run with `seed`,
+/// or with its own `run.seed`: every check, the seeded ones included
+/// ([`Scenario::check_layout`]), passes before the plan exists.
+pub fn plan_run(spec: &str, seed: Option<u64>) -> Result<RunPlan, InputError> {
+    let (name, scenario) = load(spec)?;
+    let seed = seed.unwrap_or(scenario.run.seed);
+    scenario.check_layout(&scenario_label(spec), seed)?;
+    Ok(RunPlan::new(name, scenario, seed))
 }
 
 /// Parses and validates scenario text; `file` names it in errors.
@@ -567,8 +577,12 @@ impl Scenario {
     /// uniform in the entry's rectangle, a draw that is not a clear start
     /// ([`Scenario::is_clear_start`]) drawn again, up to [`PLACEMENT_ATTEMPTS`] times (then the
     /// last draw is kept, and [`Scenario::check_layout`] rejects it if no leader can reach it).
-    fn spawned_by_entry(&self, role: Role, seed: u64) -> Vec<(usize, [f64; 2])> {
-        let obstacles = self.world.validate().unwrap_or_default();
+    fn spawned_by_entry(
+        &self,
+        role: Role,
+        seed: u64,
+        obstacles: &[Obstacle],
+    ) -> Vec<(usize, [f64; 2])> {
         let mut out = Vec::new();
         for (g, s) in self
             .spawn
@@ -589,13 +603,10 @@ impl Scenario {
                         s.min[1] + (s.max[1] - s.min[1]) * draw(1),
                     ]
                 };
-                let mut p = place(0);
-                for attempt in 1..PLACEMENT_ATTEMPTS {
-                    if self.is_clear_start(p, &obstacles) {
-                        break;
-                    }
-                    p = place(attempt);
-                }
+                let p = (0..PLACEMENT_ATTEMPTS)
+                    .map(place)
+                    .find(|&p| self.is_clear_start(p, obstacles))
+                    .unwrap_or_else(|| place(PLACEMENT_ATTEMPTS - 1));
                 out.push((g, p));
             }
         }
@@ -603,7 +614,8 @@ impl Scenario {
     }
 
     fn spawned(&self, role: Role, seed: u64) -> Vec<[f64; 2]> {
-        let by_entry = self.spawned_by_entry(role, seed);
+        let obstacles = self.world.validate().unwrap_or_default();
+        let by_entry = self.spawned_by_entry(role, seed, &obstacles);
         by_entry.into_iter().map(|(_, p)| p).collect()
     }
 
@@ -615,18 +627,14 @@ impl Scenario {
             .world
             .validate()
             .map_err(|e| invalid(file, "world", e.to_string()))?;
-        for (g, p) in self.spawned_by_entry(Role::Follower, seed) {
+        for (g, p) in self.spawned_by_entry(Role::Follower, seed, &obstacles) {
             check_reachable(file, &format!("spawn[{g}]"), p, &obstacles, &self.world).map_err(
                 |e| match e {
                     InputError::Invalid {
                         file,
                         field,
                         message,
-                    } => InputError::Invalid {
-                        file,
-                        field,
-                        message: format!("{message} (placed with seed {seed})"),
-                    },
+                    } => invalid(&file, field, format!("{message} (placed with seed {seed})")),
                     other => other,
                 },
             )?;

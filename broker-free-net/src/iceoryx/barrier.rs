@@ -152,14 +152,14 @@ pub fn barrier_world(
     let beat_signal = s.beat_signal.service.notifier_builder().create();
     let beat_signal =
         beat_signal.map_err(|e| IceoryxError::port(&s.beat_signal.name, "notifier", e))?;
-    let shards = (0..control_shard_count(robots))
-        .map(|index| open_answers(&node, ns, robots, index))
-        .collect::<Result<Vec<_>, IceoryxError>>()?;
-    let answers = shards
-        .iter()
-        .map(|a| {
-            let subscriber = a.service.subscriber_builder().buffer_size(4).create();
-            subscriber.map_err(|e| IceoryxError::port(&a.name, "subscriber", e))
+    // Every answers shard with the world's subscriber to it.
+    let answers = (0..control_shard_count(robots))
+        .map(|index| {
+            let shard = open_answers(&node, ns, robots, index)?;
+            let subscriber = shard.service.subscriber_builder().buffer_size(4).create();
+            let subscriber =
+                subscriber.map_err(|e| IceoryxError::port(&shard.name, "subscriber", e))?;
+            Ok((shard, subscriber))
         })
         .collect::<Result<Vec<_>, IceoryxError>>()?;
     let answer_signal = s.answer_signal.service.listener_builder().create();
@@ -179,8 +179,8 @@ pub fn barrier_world(
     // Every peer creates its answer publisher last and then notifies once.
     let startup_deadline = start + STARTUP_TIMEOUT;
     let connected = || {
-        (shards.iter())
-            .map(|a| a.service.dynamic_config().number_of_publishers())
+        (answers.iter())
+            .map(|(shard, _)| shard.service.dynamic_config().number_of_publishers())
             .sum::<usize>()
     };
     while connected() < robots {
@@ -202,10 +202,10 @@ pub fn barrier_world(
         let deadline = Instant::now() + TICK_TIMEOUT;
         let mut answered = 0;
         loop {
-            for (subscriber, a) in answers.iter().zip(&shards) {
+            for (shard, subscriber) in &answers {
                 while let Some(sample) = subscriber
                     .receive()
-                    .map_err(|e| IceoryxError::receive(&a.name, e))?
+                    .map_err(|e| IceoryxError::receive(&shard.name, e))?
                 {
                     let Answer { id, tick: t } = *sample.payload();
                     match answered_tick.get_mut(id as usize) {
