@@ -4,6 +4,10 @@
 //! publisher last: the world counts it as "connected"), then per tick: wait for the world,
 //! step the runner, reply. A stop from the world ends the loop cleanly, and the agent prints its
 //! peak resident set for the launcher; a robot the world shows as stopped does nothing.
+//!
+//! [`run_idle`] is the same process without the robot: it opens only the tick channel and
+//! answers every tick with a zero control, so that a benchmark can time a run's skeleton (world,
+//! localization, recording and replies) apart from what the robots compute.
 
 use std::time::Duration;
 
@@ -12,7 +16,7 @@ use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::peer::{PeerLinks, PeerSizing};
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::{Localization, SpatialGrid};
-use broker_free_net::message::{RobotId, Role};
+use broker_free_net::message::{ControlMsg, RobotId, Role};
 use broker_free_net::peak_rss::{own_peak_rss_kib, report_line};
 
 use crate::config::{AgentConfig, Team};
@@ -81,20 +85,40 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
         peer_sizing(&config.team),
     )?;
     let mut runner = AgentRunner::new(config, links)?;
-    let mut ports = AgentPorts::new(&node, &ns, me, robots)?;
+    let ports = AgentPorts::new(&node, &ns, me, robots)?;
+    // Two neighbour queries a tick: scanning N bodies beats indexing them.
+    let grid = SpatialGrid::scanning();
+    serve(ports, me, |loc| Ok(runner.step(loc, &grid)?))
+}
+
+/// Runs robot `config.id`'s place in run `run` without the robot: no peer links, no runner,
+/// a zero control ([`ControlMsg::idle`]) for every tick until the world stops the run.
+pub fn run_idle(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
+    let ns = RunNamespace::new(run)?;
+    let node = ns.node(&agent_node_name(config.id))?;
+    let me = config.id;
+    let role = config.team.role_of(me).unwrap_or(Role::Follower);
+    let ports = AgentPorts::new(&node, &ns, me, config.team.robots())?;
+    serve(ports, me, |loc| Ok(ControlMsg::idle(me, role, loc.tick)))
+}
+
+/// The tick loop of robot `me`: waits for each tick and replies with `answer`'s control, unless
+/// the world shows the robot as stopped; ends on the world's stop.
+fn serve(
+    mut ports: AgentPorts,
+    me: RobotId,
+    mut answer: impl FnMut(&Localization) -> Result<ControlMsg, AgentProcessError>,
+) -> Result<(), AgentProcessError> {
     // Tell a launcher that waits (a robot started mid-run) that the next tick will reach us.
     tell_launcher("ready");
     let mut loc = Localization::default();
-    // Two neighbour queries a tick: scanning N bodies beats indexing them.
-    let grid = SpatialGrid::scanning();
     loop {
         match ports.wait_tick(&mut loc, WORLD_SILENCE)? {
             TickWait::Tick(_) => {
                 if loc.stopped.get(me as usize).copied().unwrap_or(true) {
                     continue;
                 }
-                let control = runner.step(&loc, &grid)?;
-                ports.reply(&control)?;
+                ports.reply(&answer(&loc)?)?;
             }
             TickWait::Stop => {
                 // The launcher's wait4 would count its own pages from before our exec.
@@ -104,6 +128,41 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
                 return Ok(());
             }
             TickWait::TimedOut => return Err(AgentProcessError::WorldSilent(WORLD_SILENCE)),
+        }
+    }
+}
+
+/// The `main` of an agent program, `PROGRAM RUN < CONFIG.json`: reads the configuration and runs
+/// `body` (e.g. [`run`]); exits with 2 on bad arguments or configuration, 1 if `body` fails.
+pub fn agent_main(
+    program: &str,
+    body: fn(&str, AgentConfig) -> Result<(), AgentProcessError>,
+) -> std::process::ExitCode {
+    use std::io::Read;
+    use std::process::ExitCode;
+    broker_free_net::iceoryx::quiet_logs();
+    let Some(run) = std::env::args().nth(1) else {
+        eprintln!("usage: {program} RUN < CONFIG.json");
+        return ExitCode::from(2);
+    };
+    let mut text = String::new();
+    let config: AgentConfig = match std::io::stdin()
+        .read_to_string(&mut text)
+        .map_err(|e| e.to_string())
+        .and_then(|_| serde_json::from_str(&text).map_err(|e| e.to_string()))
+    {
+        Ok(config) => config,
+        Err(e) => {
+            eprintln!("{program}: configuration on stdin: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let id = config.id;
+    match body(&run, config) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{program} {id}: {e}");
+            ExitCode::FAILURE
         }
     }
 }

@@ -6,10 +6,12 @@
 //! | `reference` | the tick loop of the in-process reference (world + every agent over the in-memory transport) |
 //! | `grape` | Algorithm 1 in synchronous rounds ([`run_synchronous`]) until agreement |
 //! | `processes` | the lockstep run through one process per robot ([`run_through_processes`]) |
+//! | `idle` | the same run with every robot's process answering a zero control (`corral-idle-agent`): the run's skeleton |
 //! | `barrier` | the bare iceoryx2 lockstep barrier ([`barrier_world`]) with one process per peer |
 //!
-//! The `processes` sizes also get a `reference` row of the same scenario and tick count, and the
-//! `processes` rows carry their per-tick cost relative to the barrier and to the reference.
+//! The `processes` sizes also get `reference`, `idle` and `barrier` rows of the same scenario and
+//! tick count; the `processes` rows carry their per-tick cost relative to the barrier and to the
+//! reference, the `idle` rows theirs relative to the barrier.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -33,7 +35,7 @@ use serde::Serialize;
 
 use crate::grape_cmd::default_max_rounds;
 use crate::input_error::InputError;
-use crate::processes::{Intruders, ProcessOptions, spawn, unique_run_name};
+use crate::processes::{AgentOverride, Intruders, ProcessOptions, sibling, spawn, unique_run_name};
 use crate::reference::InProcessTeam;
 use crate::run::run_through_processes;
 use crate::scenario::{MissionSection, RunPlan, RunSection, Scenario, SpawnEntry, TargetEntry};
@@ -47,8 +49,8 @@ pub struct BenchArgs {
     /// Directory to write bench.json into.
     #[arg(long, default_value = "bench")]
     pub out: PathBuf,
-    /// Which kinds of rows to measure (`processes` also measures its `reference` and `barrier`
-    /// rows of the same sizes).
+    /// Which kinds of rows to measure (`processes` also measures its `reference`, `idle` and
+    /// `barrier` rows of the same sizes).
     #[arg(long, value_delimiter = ',', default_values_t = BenchKind::ALL)]
     pub kinds: Vec<BenchKind>,
     /// Team sizes of the `processes` rows, instead of 10, 50, 100, 200 and 500 (the first two
@@ -60,7 +62,8 @@ pub struct BenchArgs {
 /// A group of rows of `corral bench`.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BenchKind {
-    /// Lockstep runs through processes beside the in-process reference and the bare barrier.
+    /// Lockstep runs through processes beside the in-process reference, idle agents and the
+    /// bare barrier.
     Processes,
     /// The in-process reference alone, up to 10,000 robots.
     Reference,
@@ -302,12 +305,40 @@ fn process_ticks(n: usize, quick: bool) -> u64 {
 /// Runs [`reference_scenario`] of `n` robots for `ticks` ticks through processes (lockstep,
 /// 5 s deadline), its outputs in `out`, of which only summary.json is kept.
 pub fn processes_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
+    process_run_row("processes", n, ticks, out, &Intruders::default())
+}
+
+/// Like [`processes_row`], with every robot's process replaced by `corral-idle-agent`, which
+/// answers each tick with a zero control: the run's skeleton (world, localization, recording,
+/// replies) without what the robots hear and compute.
+pub fn idle_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
+    let program = sibling("corral-idle-agent")?;
+    let intruders = Intruders {
+        overrides: (0..n as u32)
+            .map(|robot| AgentOverride {
+                robot,
+                program: program.clone(),
+            })
+            .collect(),
+        extra: Vec::new(),
+    };
+    process_run_row("idle", n, ticks, out, &intruders)
+}
+
+/// A row of kind `kind` timing a lockstep run of [`reference_scenario`] through processes.
+fn process_run_row(
+    kind: &str,
+    n: usize,
+    ticks: u64,
+    out: &Path,
+    intruders: &Intruders,
+) -> anyhow::Result<BenchRow> {
     let plan = RunPlan::new(format!("bench-{n}"), reference_scenario(n, ticks)?, 1);
     let options = ProcessOptions {
         clock: Clock::Lockstep,
         deadline_ms: 5000,
     };
-    let summary = run_through_processes(&plan, out, options, &Intruders::default())?;
+    let summary = run_through_processes(&plan, out, options, intruders)?;
     for bulky in ["trace.csv", "run.mcap"] {
         match std::fs::remove_file(out.join(bulky)) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
@@ -319,7 +350,7 @@ pub fn processes_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRo
     let ticks_per_s = summary.ticks as f64 / summary.wall_time_s;
     let runtime = summary.runtime.as_ref();
     Ok(BenchRow {
-        kind: "processes".into(),
+        kind: kind.into(),
         n,
         ticks_per_s: Some(ticks_per_s),
         robot_steps_per_s: Some(n as f64 * ticks_per_s),
@@ -432,8 +463,9 @@ fn per_tick_ratio(row: &BenchRow, base: &BenchRow) -> Option<f64> {
 }
 
 /// For every size of `sizes` (by default `PROCESS_SIZES`, the first two with `quick`): a
-/// `reference`, a `processes` and a `barrier` row of the same tick count, the `processes` row
-/// with its ratios to the other two. Process runs write into `out`/processes-`n`.
+/// `reference`, a `processes`, an `idle` and a `barrier` row of the same tick count, the
+/// `processes` row with its ratios to the reference and the barrier, the `idle` row with its
+/// ratio to the barrier. Process runs write into `out`/processes-`n` and `out`/idle-`n`.
 pub fn process_rows(
     quick: bool,
     sizes: Option<&[u64]>,
@@ -444,18 +476,21 @@ pub fn process_rows(
         None if quick => PROCESS_SIZES[..2].to_vec(),
         None => PROCESS_SIZES.to_vec(),
     };
-    let mut rows = Vec::with_capacity(3 * sizes.len());
+    let mut rows = Vec::with_capacity(4 * sizes.len());
     for n in sizes {
         let ticks = process_ticks(n, quick);
         let reference =
             reference_row(n, ticks).with_context(|| format!("reference benchmark, {n} robots"))?;
         let mut processes = processes_row(n, ticks, &out.join(format!("processes-{n}")))
             .with_context(|| format!("process benchmark, {n} robots"))?;
+        let mut idle = idle_row(n, ticks, &out.join(format!("idle-{n}")))
+            .with_context(|| format!("idle-agent benchmark, {n} robots"))?;
         let barrier =
             barrier_row(n, ticks).with_context(|| format!("barrier benchmark, {n} robots"))?;
         processes.vs_barrier = per_tick_ratio(&processes, &barrier);
         processes.vs_reference = per_tick_ratio(&processes, &reference);
-        rows.extend([reference, processes, barrier]);
+        idle.vs_barrier = per_tick_ratio(&idle, &barrier);
+        rows.extend([reference, processes, idle, barrier]);
     }
     Ok(rows)
 }

@@ -146,7 +146,7 @@ impl Child {
 }
 
 /// A directory of the binaries: the one `corral` itself was started from.
-fn sibling(name: &str) -> anyhow::Result<PathBuf> {
+pub(crate) fn sibling(name: &str) -> anyhow::Result<PathBuf> {
     let exe = std::env::current_exe().context("locating the corral binary")?;
     let path = exe
         .parent()

@@ -362,3 +362,67 @@ fn the_realtime_clock_runs_on_the_wall_clock_and_still_forms() {
     );
     assert!(leftovers(&run_name(&out)).is_empty());
 }
+
+#[test]
+fn the_process_benchmark_times_idle_agents_beside_the_robots_and_the_barrier() {
+    let _one = exclusive();
+    let dir = Scratch::new("bench-idle");
+    let out = dir.path().to_str().expect("a UTF-8 temp path");
+    let bench = corral(&[
+        "bench",
+        "--quick",
+        "--kinds",
+        "processes",
+        "--sizes",
+        "4",
+        "--out",
+        out,
+    ]);
+    assert!(
+        bench.status.success(),
+        "corral bench failed: {}",
+        String::from_utf8_lossy(&bench.stderr)
+    );
+    let text = std::fs::read_to_string(dir.join("bench.json")).expect("bench.json exists");
+    let rows: Vec<Value> = serde_json::from_str(&text).expect("bench.json is JSON");
+    let kinds: Vec<&str> = rows.iter().filter_map(|r| r["kind"].as_str()).collect();
+    assert_eq!(kinds, ["reference", "processes", "idle", "barrier"]);
+    let ticks = rows[0]["ticks"].as_u64().expect("a tick count");
+    for row in &rows {
+        assert_eq!(
+            (row["n"].as_u64(), row["ticks"].as_u64()),
+            (Some(4), Some(ticks))
+        );
+        let rate = row["ticks_per_s"].as_f64().expect("a rate");
+        assert!(rate.is_finite() && rate > 0.0, "{row}");
+    }
+    for kind in ["processes", "idle"] {
+        let row = &rows[kinds.iter().position(|&k| k == kind).expect("listed")];
+        let ratio = row["vs_barrier"].as_f64().expect("a ratio to the barrier");
+        assert!(ratio.is_finite() && ratio > 0.0, "{row}");
+    }
+    // The idle run went through every tick with one idle process per robot, each ending
+    // cleanly, and heard nothing: no robot of it ran a controller, which would publish its
+    // state every tick (as the robots of the processes run did).
+    let idle = summary(&dir.join("idle-4"));
+    let robots = summary(&dir.join("processes-4"));
+    for s in [&idle, &robots] {
+        assert_eq!(s["ticks"].as_u64(), Some(ticks));
+        assert_eq!(
+            s["processes"]["spawned"].as_u64(),
+            Some(5),
+            "4 robots and the world"
+        );
+        assert_eq!(s["processes"]["exited_clean"].as_u64(), Some(5));
+    }
+    assert_eq!(idle["net"]["sent"].as_u64(), Some(0));
+    assert!(robots["net"]["sent"].as_u64() > Some(0));
+    assert!(
+        !idle["events"]
+            .as_array()
+            .expect("events")
+            .iter()
+            .any(|e| e["kind"] == "deadline_missed"),
+        "an idle agent answers every tick in time"
+    );
+}
