@@ -80,7 +80,8 @@ pub struct ProcessOptions {
     pub deadline_ms: u64,
 }
 
-/// Replaces robot `robot`'s process with another program (used to test misbehaving peers).
+/// Replaces robot `robot`'s process with another program (misbehaving peers in tests, the idle
+/// agents of `corral bench`).
 #[derive(Clone, Debug)]
 pub struct AgentOverride {
     /// The robot.
@@ -89,7 +90,8 @@ pub struct AgentOverride {
     pub program: PathBuf,
 }
 
-/// Programs that are not robots but join the run (used to test misbehaving peers).
+/// Programs that take a robot's place or join the run beside the robots (misbehaving peers in
+/// tests, the idle agents of `corral bench`).
 #[derive(Clone, Debug, Default)]
 pub struct Intruders {
     /// Robots whose process is another program.
