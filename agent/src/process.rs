@@ -132,11 +132,12 @@ fn serve(
     }
 }
 
-/// The `main` of an agent program, `PROGRAM RUN < CONFIG.json`: reads the configuration and runs
-/// `body` (e.g. [`run`]); exits with 2 on bad arguments or configuration, 1 if `body` fails.
-pub fn agent_main(
+/// The `main` of an agent program, `PROGRAM RUN < CONFIG.json` (corral's own and the test
+/// peers that stand in for one): reads the configuration and runs `body` (e.g. [`run`]); exits
+/// with 2 on bad arguments or configuration, 1 if `body` fails.
+pub fn agent_main<E: std::fmt::Display>(
     program: &str,
-    body: fn(&str, AgentConfig) -> Result<(), AgentProcessError>,
+    body: impl FnOnce(&str, AgentConfig) -> Result<(), E>,
 ) -> std::process::ExitCode {
     use std::io::Read;
     use std::process::ExitCode;

@@ -13,7 +13,7 @@ use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::peer::PeerLinks;
 use broker_free_net::localization::Localization;
 use corral_agent::config::AgentConfig;
-use corral_agent::process::{heard_whole, peer_sizing};
+use corral_agent::process::{agent_main, heard_whole, peer_sizing};
 
 /// Set by `rogue-quit`: end at the first tick instead of hanging.
 const QUIT: &str = "CORRAL_ROGUE_QUIT";
@@ -50,23 +50,7 @@ fn connect_and_hang(run: &str, config: &AgentConfig) -> Result<Infallible, Strin
 }
 
 fn main() -> ExitCode {
-    broker_free_net::iceoryx::quiet_logs();
-    let Some(run) = std::env::args().nth(1) else {
-        eprintln!("usage: rogue-hang RUN < CONFIG.json");
-        return ExitCode::from(2);
-    };
-    let config: AgentConfig = match serde_json::from_reader(std::io::stdin().lock()) {
-        Ok(config) => config,
-        Err(e) => {
-            eprintln!("rogue-hang: configuration on stdin: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    match connect_and_hang(&run, &config) {
-        Err(e) => {
-            eprintln!("rogue-hang {}: {e}", config.id);
-            ExitCode::FAILURE
-        }
-        Ok(never) => match never {},
-    }
+    agent_main("rogue-hang", |run, config| {
+        connect_and_hang(run, &config).map(|never| match never {})
+    })
 }
