@@ -200,7 +200,7 @@ fn draw_panel(
         let colour = role_colour(robot.role).mix(0.55);
         chart.draw_series([PathElement::new(robot.trail.as_slice(), colour)])?;
     }
-    let marker = (scene.robot_radius * px_per_m).max(MIN_MARKER_PX).round() as i32;
+    let marker = marker_px(scene.robot_radius, px_per_m, plot);
     draw_markers(&mut chart, panel, marker, legend)?;
     if legend {
         chart
@@ -394,6 +394,16 @@ fn cluster_hulls(panel: &Panel) -> Vec<Vec<Point>> {
         .collect()
 }
 
+/// The radius (px) of a robot's marker: its body at `px_per_m`, at least [`MIN_MARKER_PX`] and
+/// at most the width of the `plot` (px). Rasterizing a body wider than the picture would only
+/// burn time outside it (seconds per panel for a 1,000 km robot).
+fn marker_px(robot_radius: f64, px_per_m: f64, plot: (u32, u32)) -> i32 {
+    let widest = f64::from(plot.0.max(plot.1)).max(MIN_MARKER_PX);
+    (robot_radius * px_per_m)
+        .clamp(MIN_MARKER_PX, widest)
+        .round() as i32
+}
+
 /// Ranges that show `arena` (with a little room) at one scale on both axes in a plotting area
 /// of `plot` pixels, and that scale (px per m).
 fn equal_aspect(arena: &Arena, plot: (u32, u32)) -> (Range<f64>, Range<f64>, f64) {
@@ -480,6 +490,14 @@ mod tests {
         assert_eq!(grid(3), (1, 3));
         assert_eq!(grid(1), (1, 1));
         assert_eq!(grid(0), (1, 1));
+    }
+
+    #[test]
+    fn markers_are_bodies_to_scale_within_the_plot() {
+        assert_eq!(marker_px(0.5, 20.0, (400, 300)), 10);
+        assert_eq!(marker_px(0.05, 20.0, (400, 300)), MIN_MARKER_PX as i32);
+        assert_eq!(marker_px(1e9, 20.0, (400, 300)), 400);
+        assert_eq!(marker_px(1e9, 20.0, (0, 0)), MIN_MARKER_PX as i32);
     }
 
     #[test]
