@@ -4,6 +4,7 @@
 
 use std::f64::consts::TAU;
 
+use broker_free_net::geometry::within_reach;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -62,6 +63,15 @@ pub enum FormationError {
         /// The field's name inside the shape.
         field: &'static str,
     },
+    /// A length or offset is NaN or beyond
+    /// [`MAX_COORDINATE`](broker_free_net::geometry::MAX_COORDINATE).
+    #[error("{field} must be a number within ±1e7 m, got {value}")]
+    OutOfReach {
+        /// The field's name inside the shape.
+        field: &'static str,
+        /// The value found.
+        value: f64,
+    },
     /// A size that must be strictly positive is not.
     #[error("{field} must be greater than 0, got {value}")]
     NotPositive {
@@ -92,7 +102,8 @@ pub enum FormationError {
 }
 
 impl FormationShape {
-    /// Checks the shape's own fields: finite numbers, radius and spacing > 0, at least one offset.
+    /// Checks the shape's own fields: finite numbers, lengths within ±1e7 m, radius and spacing
+    /// > 0, at least one offset.
     pub fn validate(&self) -> Result<(), FormationError> {
         let finite = |field: &'static str, value: f64| {
             if value.is_finite() {
@@ -101,8 +112,11 @@ impl FormationShape {
                 Err(FormationError::NotFinite { field })
             }
         };
+        // A length: more than MAX_COORDINATE would put slots beyond every position's reach.
         let positive = |field: &'static str, value: f64| {
-            finite(field, value)?;
+            if !within_reach(&[value]) {
+                return Err(FormationError::OutOfReach { field, value });
+            }
             if value > 0.0 {
                 Ok(())
             } else {
@@ -129,10 +143,16 @@ impl FormationShape {
                 if offsets.is_empty() {
                     return Err(FormationError::NoOffsets);
                 }
-                offsets
-                    .iter()
-                    .flatten()
-                    .try_for_each(|c| finite("offsets", *c))
+                offsets.iter().flatten().try_for_each(|&value| {
+                    if within_reach(&[value]) {
+                        Ok(())
+                    } else {
+                        Err(FormationError::OutOfReach {
+                            field: "offsets",
+                            value,
+                        })
+                    }
+                })
             }
         }
     }

@@ -3,6 +3,7 @@
 //! speed stays below the bound σ that the leaders' robust gain μ exceeds, so every behaviour has a
 //! speed that `validate` checks against that bound, and `TargetMotion::velocity` never exceeds it.
 
+use broker_free_net::geometry::within_reach;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -59,9 +60,9 @@ pub enum TargetBehaviour {
 /// says which target's behaviour it was.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TargetMotionError {
-    /// A number is NaN or infinite.
-    #[error("{field} must be a finite number")]
-    NotFinite {
+    /// A number is NaN or beyond [`MAX_COORDINATE`](broker_free_net::geometry::MAX_COORDINATE).
+    #[error("{field} must be a number within ±1e7 (m or m/s)")]
+    OutOfReach {
         /// The field's name inside the behaviour.
         field: &'static str,
     },
@@ -107,18 +108,18 @@ pub enum TargetMotionError {
 }
 
 impl TargetBehaviour {
-    /// Checks the behaviour: finite numbers, sizes > 0, and 0 ≤ speed ≤ `target_speed_bound`
+    /// Checks the behaviour: numbers within ±[`MAX_COORDINATE`](broker_free_net::geometry::MAX_COORDINATE), sizes > 0, and 0 ≤ speed ≤ `target_speed_bound`
     /// (σ of Theorems 2 and 3).
     pub fn validate(&self, target_speed_bound: f64) -> Result<(), TargetMotionError> {
-        let finite = |field: &'static str, values: &[f64]| {
-            if values.iter().all(|v| v.is_finite()) {
+        let in_reach = |field: &'static str, values: &[f64]| {
+            if within_reach(values) {
                 Ok(())
             } else {
-                Err(TargetMotionError::NotFinite { field })
+                Err(TargetMotionError::OutOfReach { field })
             }
         };
         let positive = |field: &'static str, value: f64| {
-            finite(field, &[value])?;
+            in_reach(field, &[value])?;
             if value > 0.0 {
                 Ok(())
             } else {
@@ -131,7 +132,7 @@ impl TargetBehaviour {
                 if points.is_empty() {
                     return Err(TargetMotionError::NoWaypoints);
                 }
-                finite("points", points.as_flattened())?;
+                in_reach("points", points.as_flattened())?;
                 *speed
             }
             TargetBehaviour::Circle {
@@ -139,7 +140,7 @@ impl TargetBehaviour {
                 radius,
                 speed,
             } => {
-                finite("center", center)?;
+                in_reach("center", center)?;
                 positive("radius", *radius)?;
                 *speed
             }
@@ -150,8 +151,8 @@ impl TargetBehaviour {
                 speed,
                 ..
             } => {
-                finite("min", min)?;
-                finite("max", max)?;
+                in_reach("min", min)?;
+                in_reach("max", max)?;
                 if !(max[0] > min[0] && max[1] > min[1]) {
                     return Err(TargetMotionError::EmptyRectangle {
                         min: *min,
@@ -166,7 +167,7 @@ impl TargetBehaviour {
                 *speed
             }
         };
-        finite("speed", &[speed])?;
+        in_reach("speed", &[speed])?;
         if speed < 0.0 {
             return Err(TargetMotionError::NegativeSpeed(speed));
         }
@@ -428,20 +429,24 @@ mod tests {
         let stray = r#"{"kind": "static", "speed": 5.0}"#;
         let err = serde_json::from_str::<TargetBehaviour>(stray).unwrap_err();
         assert!(err.to_string().contains("speed"), "{err}");
-        // Finite corners whose distance overflows, or a spacing of a micron over a kilometre.
-        for (min_y, max_y, lane_spacing) in [(-1e308, 1e308, 1.0), (0.0, 1e3, 1e-6)] {
-            let endless = TargetBehaviour::Lawnmower {
-                min: [0.0, min_y],
-                max: [1.0, max_y],
-                lane_spacing,
-                speed: 0.1,
-                repeat: false,
-            };
-            assert!(matches!(
-                endless.validate(0.2),
-                Err(TargetMotionError::TooManyLanes { .. })
-            ));
-        }
+        let lawnmower = |min_y: f64, max_y: f64, lane_spacing: f64| TargetBehaviour::Lawnmower {
+            min: [0.0, min_y],
+            max: [1.0, max_y],
+            lane_spacing,
+            speed: 0.1,
+            repeat: false,
+        };
+        // A spacing of a micron over a kilometre.
+        assert!(matches!(
+            lawnmower(0.0, 1e3, 1e-6).validate(0.2),
+            Err(TargetMotionError::TooManyLanes { .. })
+        ));
+        // Finite corners whose distance overflows; the largest rectangle within reach.
+        assert_eq!(
+            lawnmower(-1e308, 1e308, 1.0).validate(0.2),
+            Err(TargetMotionError::OutOfReach { field: "min" })
+        );
+        assert_eq!(lawnmower(-1e7, 1e7, 20.0).validate(0.2), Ok(()));
     }
 
     /// The waypoints (indices into `points`) that `path` lands on exactly, in order, each stay

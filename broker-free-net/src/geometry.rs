@@ -9,6 +9,17 @@ use parry2d_f64::query::PointQuery;
 use parry2d_f64::shape::{Ball, ConvexPolygon, Cuboid};
 use serde::{Deserialize, Serialize};
 
+/// The largest magnitude (m) of any coordinate or length in a scenario: 10,000 km. Squared
+/// distances between such points stay finite, and a coordinate this large still resolves
+/// 2·10⁻⁹ m, far below one tick's motion (1 cm at 1 m/s and dt = 10 ms). Far beyond it
+/// distances overflow to infinity and every law and metric that uses them is meaningless.
+pub const MAX_COORDINATE: f64 = 1e7;
+
+/// Whether every value is a number of magnitude at most [`MAX_COORDINATE`] (NaN is not).
+pub fn within_reach(values: &[f64]) -> bool {
+    values.iter().all(|v| v.abs() <= MAX_COORDINATE)
+}
+
 /// A static obstacle in the arena, as written in a scenario's `[[world.obstacles]]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -37,9 +48,9 @@ pub enum ObstacleShape {
 /// Why an obstacle shape cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ShapeError {
-    /// A coordinate or size is NaN or infinite.
-    #[error("a coordinate or size is not a finite number")]
-    NonFinite,
+    /// A coordinate or size is NaN or beyond [`MAX_COORDINATE`].
+    #[error("a coordinate or size is not a number within ±1e7 m")]
+    OutOfReach,
     /// A radius or half extent is zero or negative.
     #[error("sizes must be > 0, got {0}")]
     NonPositiveSize(f64),
@@ -98,11 +109,10 @@ fn v(p: [f64; 2]) -> Vector {
 impl Obstacle {
     /// Builds the query geometry of `shape`, rejecting non-finite or degenerate shapes.
     pub fn new(shape: ObstacleShape) -> Result<Self, ShapeError> {
-        let finite = |p: &[f64; 2]| p[0].is_finite() && p[1].is_finite();
         let (pose, geometry) = match &shape {
             ObstacleShape::Circle { center, radius } => {
-                if !finite(center) || !radius.is_finite() {
-                    return Err(ShapeError::NonFinite);
+                if !within_reach(center) || !within_reach(&[*radius]) {
+                    return Err(ShapeError::OutOfReach);
                 }
                 if *radius <= 0.0 {
                     return Err(ShapeError::NonPositiveSize(*radius));
@@ -116,8 +126,8 @@ impl Obstacle {
                 center,
                 half_extents,
             } => {
-                if !finite(center) || !finite(half_extents) {
-                    return Err(ShapeError::NonFinite);
+                if !within_reach(center) || !within_reach(half_extents) {
+                    return Err(ShapeError::OutOfReach);
                 }
                 if let Some(bad) = half_extents.iter().find(|h| **h <= 0.0) {
                     return Err(ShapeError::NonPositiveSize(*bad));
@@ -126,8 +136,8 @@ impl Obstacle {
                 (Pose::from_translation(v(*center)), Geometry::Cuboid(cuboid))
             }
             ObstacleShape::Polygon { points } => {
-                if !points.iter().all(finite) {
-                    return Err(ShapeError::NonFinite);
+                if !within_reach(points.as_flattened()) {
+                    return Err(ShapeError::OutOfReach);
                 }
                 if !spans_area(points) {
                     return Err(ShapeError::DegeneratePolygon);
@@ -223,7 +233,16 @@ mod tests {
             center: [f64::NAN, 0.0],
             radius: 1.0,
         };
-        assert_eq!(Obstacle::new(bad).unwrap_err(), ShapeError::NonFinite);
+        assert_eq!(Obstacle::new(bad).unwrap_err(), ShapeError::OutOfReach);
+        let far = ObstacleShape::Box {
+            center: [0.0, 0.0],
+            half_extents: [1.0, 2e7],
+        };
+        assert_eq!(Obstacle::new(far).unwrap_err(), ShapeError::OutOfReach);
+        let reach = ObstacleShape::Polygon {
+            points: vec![[-1e7, -1e7], [1e7, -1e7], [0.0, 1e7]],
+        };
+        assert!(Obstacle::new(reach).is_ok());
         let flat = ObstacleShape::Polygon {
             points: vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]],
         };

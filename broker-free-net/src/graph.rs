@@ -356,6 +356,26 @@ impl CompiledSchedule {
         }
     }
 
+    /// A node that no path over the union of the schedule's graphs joins to node 0, if the
+    /// graphs do not depend on positions. GRAPE agrees on one partition only over a connected
+    /// leaders' graph (Sec. III of the paper; under switching, jointly connected), and of the
+    /// fixed graphs only an edge list can be disconnected: `None` when some graph is complete,
+    /// a ring or a Harary graph, or a disk graph (whose edges depend on positions), or when
+    /// the edge lists together connect every node.
+    pub fn unreachable_node(&self) -> Option<usize> {
+        let n = self.initial.n;
+        let mut union = vec![Vec::new(); n];
+        for graph in std::iter::once(&self.initial).chain(self.switches.iter().map(|(_, g)| g)) {
+            let Topology::Fixed(Fixed::Edges { adjacency }) = &graph.topology else {
+                return None;
+            };
+            for (node, neighbours) in union.iter_mut().zip(adjacency) {
+                node.extend_from_slice(neighbours);
+            }
+        }
+        first_unreachable(&union)
+    }
+
     /// Every node `i` can ever hear under this schedule: the union over all its graphs of i's
     /// neighbours, sorted. `None` if any graph is a disk graph; then anyone in range may be heard.
     pub fn may_hear(&self, i: usize) -> Option<Vec<usize>> {
@@ -367,4 +387,24 @@ impl CompiledSchedule {
         union.dedup();
         Some(union)
     }
+}
+
+/// The lowest node that no path of `adjacency` (each node's neighbours, every one of them
+/// `< adjacency.len()`: an undirected graph) joins to node 0; `None` when the graph is
+/// connected or empty.
+pub fn first_unreachable(adjacency: &[Vec<usize>]) -> Option<usize> {
+    let mut reached = vec![false; adjacency.len()];
+    let mut frontier = Vec::new();
+    if let Some(first) = reached.first_mut() {
+        *first = true;
+        frontier.push(0);
+    }
+    while let Some(node) = frontier.pop() {
+        for &next in &adjacency[node] {
+            if !std::mem::replace(&mut reached[next], true) {
+                frontier.push(next);
+            }
+        }
+    }
+    reached.iter().position(|&r| !r)
 }

@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use broker_free_net::graph::first_unreachable;
 use clap::ValueEnum;
 use corral_agent::grape::{
     ClusteringProblem, LeaderWeights, Partition, UtilityModel, aggregate_utility, run_synchronous,
@@ -165,6 +166,15 @@ impl InstanceFile {
             neighbours[a].push(b);
             neighbours[b].push(a);
         }
+        if let Some(agent) = first_unreachable(&neighbours) {
+            return Err(invalid(
+                "adjacency.edges".into(),
+                format!(
+                    "expected a connected graph (GRAPE agrees on one partition only then): no \
+                     path joins agent {agent} to agent 0"
+                ),
+            ));
+        }
         Ok(Instance {
             agents: self.agents,
             targets: self.tasks.iter().map(|t| t.pos).collect(),
@@ -208,6 +218,20 @@ pub fn run(args: &GrapeArgs) -> anyhow::Result<serde_json::Value> {
         targets: instance.targets,
         importance: instance.demands,
     };
+    // Both utilities weigh the distance d_ik: finite coordinates far enough apart overflow it.
+    let overflowing = (0..n).find_map(|i| {
+        (0..m)
+            .find(|&k| !problem.distance(i, k).is_finite())
+            .map(|k| (i, k))
+    });
+    if let Some((i, k)) = overflowing {
+        return Err(InputError::Invalid {
+            file: args.instance.display().to_string(),
+            field: format!("agents[{i}]"),
+            message: format!("expected coordinates whose distance to tasks[{k}] is finite"),
+        }
+        .into());
+    }
     let max_rounds = args.max_rounds.unwrap_or_else(|| default_max_rounds(n));
     let started = Instant::now();
     let outcome = run_synchronous(&problem, &instance.neighbours, args.seed, max_rounds)?;

@@ -9,7 +9,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use broker_free_net::geometry::Obstacle;
+use broker_free_net::geometry::{MAX_COORDINATE, Obstacle, within_reach};
 use broker_free_net::iceoryx::board::LIVES;
 use broker_free_net::message::Role;
 use broker_free_net::net_config::NetConfig;
@@ -316,14 +316,24 @@ fn invalid(file: &str, field: impl Into<String>, message: impl Into<String>) -> 
     }
 }
 
-fn finite_point(file: &str, field: String, p: [f64; 2]) -> Result<(), InputError> {
-    if p.iter().all(|v| v.is_finite()) {
+/// `v` as written in a message: in scientific notation when plain digits would run to dozens.
+fn readable(v: f64) -> String {
+    if v == 0.0 || (1e-6..1e15).contains(&v.abs()) {
+        v.to_string()
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// Checks that `p` (the field `field`) is a point within reach of the origin.
+fn point_in_range(file: &str, field: String, p: [f64; 2]) -> Result<(), InputError> {
+    if within_reach(&p) {
         Ok(())
     } else {
         Err(invalid(
             file,
             field,
-            format!("expected finite coordinates, got {p:?}"),
+            format!("expected coordinates within ±{MAX_COORDINATE:e} m, got {p:?}"),
         ))
     }
 }
@@ -331,6 +341,12 @@ fn finite_point(file: &str, field: String, p: [f64; 2]) -> Result<(), InputError
 /// The largest team a scenario may describe: robot ids and GRAPE's leader slots (16 bits, one
 /// value reserved for "no target") must fit.
 pub const MAX_ROBOTS: usize = u16::MAX as usize;
+
+/// The most ticks a run may have. The observer keeps 24 bytes of formation and containment
+/// error per tick for the summary and the plots (10⁸ ticks: 2.4 GB, 11.6 days at dt = 10 ms),
+/// and with dt ≤ 10 s a tick's simulated time in nanoseconds, the recording's log time, stays
+/// below 10¹⁸, inside a u64.
+pub const MAX_TICKS: u64 = 100_000_000;
 
 impl Scenario {
     /// Checks every section and the team as a whole.
@@ -389,6 +405,19 @@ impl Scenario {
                 format!("expected {}, got {}", e.expected, e.got),
             )
         })?;
+        let ticks = (r.duration_s / self.world.dt).round();
+        if !(1.0..=MAX_TICKS as f64).contains(&ticks) {
+            return Err(invalid(
+                file,
+                "run.duration_s",
+                format!(
+                    "expected 1 to {MAX_TICKS} ticks of world.dt = {} s, got {} s ({} ticks)",
+                    readable(self.world.dt),
+                    readable(r.duration_s),
+                    readable(ticks)
+                ),
+            ));
+        }
         let a = &self.agent;
         a.gains
             .validate()
@@ -427,7 +456,7 @@ impl Scenario {
             return Err(invalid(file, "targets", "too many targets"));
         }
         for (i, t) in self.targets.iter().enumerate() {
-            finite_point(file, format!("targets[{i}].position"), t.position)?;
+            point_in_range(file, format!("targets[{i}].position"), t.position)?;
             if !(t.importance.is_finite() && t.importance > 0.0) {
                 return Err(invalid(
                     file,
@@ -451,14 +480,14 @@ impl Scenario {
             }
         }
         for (i, l) in self.leaders.iter().enumerate() {
-            finite_point(file, format!("leaders[{i}].position"), l.position)?;
+            point_in_range(file, format!("leaders[{i}].position"), l.position)?;
             if let Some(w) = &l.grape {
                 check_weights(file, &format!("leaders[{i}].grape"), w)?;
             }
         }
         for (i, s) in self.spawn.iter().enumerate() {
-            finite_point(file, format!("spawn[{i}].min"), s.min)?;
-            finite_point(file, format!("spawn[{i}].max"), s.max)?;
+            point_in_range(file, format!("spawn[{i}].min"), s.min)?;
+            point_in_range(file, format!("spawn[{i}].max"), s.max)?;
             if s.role == Role::Target {
                 return Err(invalid(
                     file,
@@ -489,12 +518,24 @@ impl Scenario {
         if leaders == 0 {
             return Err(invalid(file, "leaders", "expected at least one leader"));
         }
-        self.net
+        let schedule = self
+            .net
             .topology()
             .compile(leaders + self.joins.len(), self.world.dt)
             .map_err(|e| invalid(file, "net.graph", e.to_string()))?;
+        if let Some(leader) = schedule.unreachable_node() {
+            return Err(invalid(
+                file,
+                "net.graph",
+                format!(
+                    "expected edges that connect every leader, alone or together with those of \
+                     net.schedule (GRAPE agrees on one partition only over a connected graph): \
+                     no path joins leader {leader} to leader 0"
+                ),
+            ));
+        }
         for (i, f) in self.followers.iter().enumerate() {
-            finite_point(file, format!("followers[{i}].position"), f.position)?;
+            point_in_range(file, format!("followers[{i}].position"), f.position)?;
             check_reachable(
                 file,
                 &format!("followers[{i}]"),
@@ -509,7 +550,7 @@ impl Scenario {
                 let got = format!("expected a time in [0, {}) s, got {}", r.duration_s, j.t);
                 return Err(invalid(file, format!("joins[{i}].t"), got));
             }
-            finite_point(file, format!("joins[{i}].position"), j.position)?;
+            point_in_range(file, format!("joins[{i}].position"), j.position)?;
             check_reachable(
                 file,
                 &format!("joins[{i}]"),
@@ -697,7 +738,7 @@ impl MissionSection {
         positive("detection_radius", self.detection_radius)?;
         positive("merge_distance", self.merge_distance)?;
         if let Some(h) = &self.home {
-            finite_point(file, "mission.home.position".into(), h.position)?;
+            point_in_range(file, "mission.home.position".into(), h.position)?;
             positive("home.radius", Some(h.radius))?;
         }
         if let Some(t) = self

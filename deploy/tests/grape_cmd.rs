@@ -133,4 +133,20 @@ fn malformed_instances_are_refused_with_the_field_named() {
     assert!(zero.contains("tasks[1].demand"), "{zero}");
     let count = error_of("wrong_count", |v| v["n_agents"] = 319.into());
     assert!(count.contains("n_agents"), "{count}");
+    // Agent 319's edges removed: it hears nobody, so the others can never agree with it.
+    let cut_off = error_of("disconnected", |v| {
+        let edges = v["adjacency"]["edges"]
+            .as_array_mut()
+            .expect("an edge list");
+        edges.retain(|e| !e.as_array().expect("a pair").contains(&319.into()));
+    });
+    assert!(
+        cut_off.contains("adjacency.edges") && cut_off.contains("agent 319"),
+        "{cut_off}"
+    );
+    let far = error_of("distance_overflows", |v| v["agents"][4][0] = 1e308.into());
+    assert!(
+        far.contains("agents[4]") && far.contains("tasks[0]"),
+        "{far}"
+    );
 }

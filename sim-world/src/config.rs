@@ -1,6 +1,6 @@
 //! The world's section of a scenario, `[world]`.
 
-use broker_free_net::geometry::{Obstacle, ObstacleShape};
+use broker_free_net::geometry::{Obstacle, ObstacleShape, within_reach};
 use serde::{Deserialize, Serialize};
 
 /// The arena: an axis-aligned rectangle (m).
@@ -105,12 +105,11 @@ impl WorldConfig {
         positive("world.actuator_limit", self.actuator_limit)?;
         positive("world.robot_radius", self.robot_radius)?;
         let a = &self.arena;
-        // The extent too must be finite: placements are drawn across it.
-        let finite = (0..2).all(|k| (a.max[k] - a.min[k]).is_finite());
-        if !finite || a.min[0] >= a.max[0] || a.min[1] >= a.max[1] {
+        let within = within_reach(&a.min) && within_reach(&a.max);
+        if !within || a.min[0] >= a.max[0] || a.min[1] >= a.max[1] {
             return Err(WorldConfigError {
                 field: "world.arena".into(),
-                expected: "finite min < max on both axes, a finite distance apart",
+                expected: "min < max on both axes, every coordinate within ±1e7 m",
                 got: format!("min {:?}, max {:?}", a.min, a.max),
             });
         }

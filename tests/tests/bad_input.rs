@@ -100,6 +100,19 @@ fn impossible_network_settings_are_named() {
         &format!("{GOOD}\n[net]\ngraph = {{ kind = \"harary\", k = 0 }}\n"),
         &["k"],
     );
+    // Three leaders: an edge list that leaves leader 2 alone, then a switch that joins it.
+    let three = GOOD.replace(
+        "[[followers]]",
+        "[[leaders]]\nposition = [-1.0, 1.0]\n\n[[leaders]]\nposition = [0.0, -1.0]\n\n[[followers]]",
+    );
+    let edges = |list: &str| format!("{{ kind = \"edges\", edges = {list} }}");
+    let lonely = format!("{three}\n[net]\ngraph = {}\n", edges("[[0, 1]]"));
+    rejected(&lonely, &["net.graph", "leader 2"]);
+    let joined = format!(
+        "{lonely}\n[[net.schedule]]\nt = 0.5\ngraph = {}\n",
+        edges("[[1, 2]]")
+    );
+    assert!(check(&joined).0, "jointly connected over the schedule");
 }
 
 #[test]
@@ -242,6 +255,52 @@ fn shapes_and_steps_that_would_break_the_geometry_are_rejected() {
     rejected(
         &GOOD.replace("[[targets]]", "[world]\ndt = 1e20\n\n[[targets]]"),
         &["world.dt"],
+    );
+    // A run shorter than half a tick has no tick to run; one of more than 10⁸ ticks would
+    // outgrow the observer's per-tick samples.
+    for (duration, dt) in [
+        ("0.004", "0.01"),
+        ("1e-300", "0.01"),
+        ("2e6", "0.01"),
+        ("1.0", "1e-12"),
+    ] {
+        rejected(
+            &GOOD
+                .replace("duration_s = 1.0", &format!("duration_s = {duration}"))
+                .replace("[[targets]]", &format!("[world]\ndt = {dt}\n\n[[targets]]")),
+            &["run.duration_s", "ticks"],
+        );
+    }
+    assert!(check(&GOOD.replace("duration_s = 1.0", "duration_s = 0.006")).0);
+    // Finite numbers so far out that distances between them overflow (beyond ±1e7 m).
+    rejected(
+        &GOOD.replace("position = [1.0, 1.0]", "position = [1e200, 1.0]"),
+        &["leaders[0].position", "1e7"],
+    );
+    rejected(
+        &GOOD.replace(
+            "[[targets]]",
+            "[world]\narena = { min = [-1e300, -10.0], max = [10.0, 10.0] }\n\n[[targets]]",
+        ),
+        &["world.arena", "1e7"],
+    );
+    rejected(
+        &obstacle("{ kind = \"circle\", center = [5e7, 0.0], radius = 1.0 }"),
+        &["world.obstacles[0]"],
+    );
+    rejected(
+        &GOOD.replace(
+            "[[targets]]",
+            "[agent]\nformation = { kind = \"polygon\", radius = 1e300 }\n\n[[targets]]",
+        ),
+        &["radius", "1e7"],
+    );
+    rejected(
+        &GOOD.replace(
+            "position = [0.0, 0.0]",
+            "position = [0.0, 0.0]\nbehaviour = { kind = \"waypoints\", points = [[1e300, 0.0]], speed = 0.1 }",
+        ),
+        &["targets[0].behaviour", "points"],
     );
     // A stray field next to a static target's tag, as everywhere else.
     rejected(
