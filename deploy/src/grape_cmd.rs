@@ -187,9 +187,9 @@ impl InstanceFile {
 /// Reads and checks an instance file.
 fn load(path: &Path) -> Result<Instance, InputError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| InputError::Read {
+    let text = std::fs::read_to_string(path).map_err(|reason| InputError::Read {
         file: file.clone(),
-        source,
+        reason,
     })?;
     let parsed: InstanceFile = serde_json::from_str(&text).map_err(|e| InputError::Parse {
         file: file.clone(),

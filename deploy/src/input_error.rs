@@ -5,12 +5,20 @@
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
     /// The file cannot be read.
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read: {reason}")]
     Read {
         /// The file.
         file: String,
-        /// Why.
-        source: std::io::Error,
+        /// Why (in the message, not a separate cause, so it is printed once).
+        reason: std::io::Error,
+    },
+    /// A scenario argument that is neither a file nor a built-in scenario's name.
+    #[error("{spec}: no such file, nor a built-in scenario (one of: {built_in})")]
+    UnknownScenario {
+        /// The argument.
+        spec: String,
+        /// The built-in scenarios' names, comma-separated.
+        built_in: String,
     },
     /// The file does not parse (syntax, unknown or missing field, wrong type).
     #[error("{file}: {message}")]

@@ -278,9 +278,22 @@ pub fn load(spec: &str) -> Result<(String, Scenario), InputError> {
         return parse(text, &file).map(|s| (name.to_string(), s));
     }
     let path = Path::new(spec);
-    let text = std::fs::read_to_string(path).map_err(|source| InputError::Read {
-        file: file.clone(),
-        source,
+    let text = std::fs::read_to_string(path).map_err(|reason| {
+        if reason.kind() == std::io::ErrorKind::NotFound {
+            InputError::UnknownScenario {
+                spec: spec.to_string(),
+                built_in: BUILT_IN
+                    .iter()
+                    .map(|(name, _, _)| *name)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            }
+        } else {
+            InputError::Read {
+                file: file.clone(),
+                reason,
+            }
+        }
     })?;
     let name = path
         .file_stem()

@@ -119,7 +119,21 @@ fn impossible_network_settings_are_named() {
 fn missing_file_is_reported() {
     let o = corral(&["check", "/nonexistent/scenario.toml"]);
     assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/scenario.toml"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("/nonexistent/scenario.toml"), "{err}");
+    // Neither a file nor a built-in name: the message lists the built-in ones.
+    let o = corral(&["check", "fromation"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("fromation") && err.contains("formation, clusters"),
+        "{err}"
+    );
+    // A directory is no scenario file; its reason is printed once.
+    let o = corral(&["check", "/"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert_eq!(err.matches("directory").count(), 1, "{err}");
 }
 
 #[test]
