@@ -332,3 +332,22 @@ fn shapes_and_steps_that_would_break_the_geometry_are_rejected() {
         &["targets[0].behaviour", "lanes"],
     );
 }
+
+#[test]
+fn impossible_run_options_are_named() {
+    // A deadline of 0 ms would leave every robot late on every tick.
+    let o = corral(&[
+        "run",
+        "formation",
+        "--deadline-ms",
+        "0",
+        "--out",
+        "/nonexistent",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("--deadline-ms") && !err.contains("panicked"),
+        "{err}"
+    );
+}
