@@ -239,6 +239,52 @@ fn a_switched_schedule_takes_effect_at_its_scheduled_tick() {
 }
 
 #[test]
+fn a_schedule_of_edge_lists_connects_every_node_only_jointly() {
+    let edges = |list: &[[usize; 2]]| GraphSpec::Edges {
+        edges: list.to_vec(),
+    };
+    let schedule = |graph: GraphSpec, later: Vec<GraphSpec>| {
+        GraphSchedule {
+            graph,
+            schedule: (later.into_iter().enumerate())
+                .map(|(i, graph)| Switch {
+                    t: 1.0 + i as f64,
+                    graph,
+                })
+                .collect(),
+        }
+        .compile(5, 0.1)
+        .expect("valid schedule")
+    };
+    // 0-1 and 2-3 first, then 1-2 and 3-4: connected only together.
+    let jointly = schedule(edges(&[[0, 1], [2, 3]]), vec![edges(&[[1, 2], [3, 4]])]);
+    assert_eq!(jointly.unreachable_node(), None);
+    // Node 4 is in no edge of either list.
+    let apart = schedule(edges(&[[0, 1], [2, 3]]), vec![edges(&[[1, 2]])]);
+    assert_eq!(apart.unreachable_node(), Some(4));
+    // Edges among 1..5 alone: node 0 hears nobody, so node 1 is the first it cannot reach.
+    let no_zero = schedule(edges(&[[1, 2], [2, 3], [3, 4]]), vec![]);
+    assert_eq!(no_zero.unreachable_node(), Some(1));
+    // A ring, a Harary graph or a complete graph connects everyone; a disk graph may, by
+    // positions: neither is an edge list to check.
+    for other in [
+        GraphSpec::Ring {},
+        GraphSpec::Harary { k: 1 },
+        GraphSpec::Complete {},
+    ] {
+        assert_eq!(
+            schedule(edges(&[[0, 1]]), vec![other]).unreachable_node(),
+            None
+        );
+    }
+    let disk = GraphSpec::Disk { radius: 1.0 };
+    assert_eq!(
+        schedule(disk, vec![edges(&[[0, 1]])]).unreachable_node(),
+        None
+    );
+}
+
+#[test]
 fn may_hear_is_the_union_over_the_schedule() {
     let schedule = GraphSchedule {
         graph: GraphSpec::Ring {},
