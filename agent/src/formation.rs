@@ -113,10 +113,15 @@ impl FormationShape {
             }
         };
         // A length: more than MAX_COORDINATE would put slots beyond every position's reach.
-        let positive = |field: &'static str, value: f64| {
-            if !within_reach(&[value]) {
-                return Err(FormationError::OutOfReach { field, value });
+        let length = |field: &'static str, value: f64| {
+            if within_reach(&[value]) {
+                Ok(())
+            } else {
+                Err(FormationError::OutOfReach { field, value })
             }
+        };
+        let positive = |field: &'static str, value: f64| {
+            length(field, value)?;
             if value > 0.0 {
                 Ok(())
             } else {
@@ -143,16 +148,10 @@ impl FormationShape {
                 if offsets.is_empty() {
                     return Err(FormationError::NoOffsets);
                 }
-                offsets.iter().flatten().try_for_each(|&value| {
-                    if within_reach(&[value]) {
-                        Ok(())
-                    } else {
-                        Err(FormationError::OutOfReach {
-                            field: "offsets",
-                            value,
-                        })
-                    }
-                })
+                offsets
+                    .iter()
+                    .flatten()
+                    .try_for_each(|&value| length("offsets", value))
             }
         }
     }

@@ -362,6 +362,12 @@ pub const MAX_ROBOTS: usize = u16::MAX as usize;
 pub const MAX_TICKS: u64 = 100_000_000;
 
 impl Scenario {
+    /// How many ticks of `world.dt` the run's duration rounds to (validated to be 1 to
+    /// [`MAX_TICKS`]).
+    fn duration_ticks(&self) -> f64 {
+        (self.run.duration_s / self.world.dt).round()
+    }
+
     /// Checks every section and the team as a whole.
     pub fn validate(&self, file: &str) -> Result<(), InputError> {
         // First, before anything is laid out: how many robots there are.
@@ -418,7 +424,7 @@ impl Scenario {
                 format!("expected {}, got {}", e.expected, e.got),
             )
         })?;
-        let ticks = (r.duration_s / self.world.dt).round();
+        let ticks = self.duration_ticks();
         if !(1.0..=MAX_TICKS as f64).contains(&ticks) {
             return Err(invalid(
                 file,
@@ -917,7 +923,7 @@ impl RunPlan {
                 }
             })
             .collect();
-        let ticks = (scenario.run.duration_s / scenario.world.dt).round() as u64;
+        let ticks = scenario.duration_ticks() as u64;
         let mut faults: Vec<Fault> = scenario
             .faults
             .iter()
