@@ -17,7 +17,7 @@ use broker_free_net::seeded::{Purpose, unit};
 use nalgebra::Vector2;
 
 use crate::avoidance::{obstacle_repulsion, robot_repulsion};
-use crate::config::AgentConfig;
+use crate::config::{AgentConfig, Team};
 use crate::formation::slot_index;
 use crate::grape::{ClusteringProblem, GrapeState, LeaderWeights, Partition, UtilityModel};
 use crate::heard::{Heard, HeardStates};
@@ -25,6 +25,7 @@ use crate::laws::{
     AdaptiveCoupling, containment_control, containment_error, formation_error,
     formation_tracking_control, saturate,
 };
+use crate::liveness::Liveness;
 use crate::mission::TargetGroups;
 use crate::target_motion::TargetMotion;
 
@@ -80,11 +81,8 @@ struct LeaderState {
     problem: ClusteringProblem,
     draws: u64,
     coupling: AdaptiveCoupling,
-    /// Per leader slot, the latest tick at which that leader is known to have been alive:
-    /// heard directly, or reported by a neighbour's liveness ages (gossip over the graph).
-    alive_at: Vec<Option<u64>>,
-    /// Leaders this one has decided are gone (silent for the heartbeat timeout), by slot.
-    gone: Vec<bool>,
+    /// Which leaders are alive and which gone (Remark 7), heard directly or gossiped.
+    liveness: Liveness,
     /// The partition as broadcast, rebuilt only when it changes.
     wire: Arc<[u16]>,
     /// Which targets this leader has seen merge (Remark 5).
@@ -126,11 +124,34 @@ struct Scratch {
     /// Every target's heard position ([`heard_targets`]).
     targets: Vec<Option<[f64; 2]>>,
     /// A leader's cluster members.
-    members: Vec<RobotId>,
+    members: ClusterMembers,
     /// The states a follower senses.
     sensed: Vec<StateMsg>,
     /// The robots within the avoidance distance.
     near: Vec<RobotId>,
+}
+
+/// The ids of the leaders of one cluster, in ascending slot order, kept while the partition
+/// they were read from stays the same (reading them is a pass over every leader slot).
+#[derive(Default)]
+struct ClusterMembers {
+    /// The partition's [`GrapeState::revision`] and the cluster they were read for.
+    read_from: Option<(u64, usize)>,
+    ids: Vec<RobotId>,
+}
+
+impl ClusterMembers {
+    /// The members of cluster `k` of `grape`'s partition.
+    fn of(&mut self, grape: &GrapeState, k: usize, team: &Team) -> &[RobotId] {
+        let key = (grape.revision(), k);
+        if self.read_from != Some(key) {
+            self.ids.clear();
+            self.ids
+                .extend(grape.partition().members(k).map(|s| team.leader_id(s)));
+            self.read_from = Some(key);
+        }
+        &self.ids
+    }
 }
 
 /// Fills `out` with every target's position as last heard within the heartbeat timeout, by
@@ -200,8 +221,7 @@ impl Agent {
                     problem,
                     draws: 0,
                     coupling: AdaptiveCoupling::new(c0),
-                    alive_at: vec![None; team.leaders],
-                    gone: vec![false; team.leaders],
+                    liveness: Liveness::new(slot, team.leaders, timeout_ticks(&config)),
                     wire,
                     groups: TargetGroups::new(team.targets.len()),
                     settled: Vec::new(),
@@ -383,17 +403,12 @@ impl LeaderState {
     /// Records what `g` from `sender` says about who is alive.
     fn note_alive(&mut self, config: &AgentConfig, sender: RobotId, g: &GrapeMsg) {
         let sent = g.header.tick;
-        let mut seen = |slot: usize, at: u64| {
-            if let Some(a) = self.alive_at.get_mut(slot) {
-                *a = Some(a.map_or(at, |t| t.max(at)));
-            }
-        };
         if let Some(slot) = config.team.leader_slot(sender) {
-            seen(slot, sent);
+            self.liveness.seen(slot, sent);
         }
         for (slot, &age) in g.liveness.iter().flat_map(|a| a.iter()).enumerate() {
             if age != AGE_UNKNOWN {
-                seen(slot, sent.saturating_sub(age as u64));
+                self.liveness.seen(slot, sent.saturating_sub(age as u64));
             }
         }
     }
@@ -401,18 +416,8 @@ impl LeaderState {
     /// This leader's liveness ages, sent every tenth of the heartbeat timeout.
     fn liveness(&self, config: &AgentConfig, tick: u64) -> Option<Arc<[u16]>> {
         let period = (timeout_ticks(config) / 10).max(1);
-        if !tick.is_multiple_of(period) {
-            return None;
-        }
-        let age = |(slot, at): (usize, &Option<u64>)| {
-            if slot == self.slot {
-                return 0;
-            }
-            at.map_or(AGE_UNKNOWN, |t| {
-                tick.saturating_sub(t).min(AGE_UNKNOWN as u64 - 1) as u16
-            })
-        };
-        Some(self.alive_at.iter().enumerate().map(age).collect())
+        tick.is_multiple_of(period)
+            .then(|| self.liveness.ages(tick))
     }
 
     fn refresh_wire(&mut self) {
@@ -432,14 +437,7 @@ impl LeaderState {
         x: Vector2<f64>,
         targets: &[Option<[f64; 2]>],
     ) {
-        let timeout = timeout_ticks(config);
-        let mut changed = false;
-        for (slot, at) in self.alive_at.iter().enumerate() {
-            let silent = at.is_some_and(|t| tick.saturating_sub(t) > timeout);
-            let gone = slot != self.slot && silent;
-            changed |= self.gone[slot] != gone;
-            self.gone[slot] = gone;
-        }
+        let mut changed = self.liveness.update(tick);
         if let Some(distance) = config.mission.merge_distance
             && self.groups.observe(targets, distance)
         {
@@ -460,16 +458,16 @@ impl LeaderState {
         }
         let partition = self.grape.partition();
         let settled = self.settled == partition.as_slice();
+        let gone = self.liveness.gone();
         let lingering = !settled
-            && (0..self.gone.len()).any(|s| {
-                placement(s, partition, &self.gone, &self.groups) != partition.cluster_of(s)
-            });
+            && (0..gone.len())
+                .any(|s| placement(s, partition, gone, &self.groups) != partition.cluster_of(s));
         if !settled && !lingering {
             self.settled.clear();
             self.settled.extend_from_slice(partition.as_slice());
         }
         if lingering {
-            let (gone, groups) = (self.gone.clone(), self.groups.clone());
+            let (gone, groups) = (self.liveness.gone().to_vec(), self.groups.clone());
             let draw = self.draw(config);
             self.grape.edit(
                 |p: &mut Partition| {
@@ -497,7 +495,7 @@ impl LeaderState {
     /// Choose the law: formation tracking of eq. (18) with the error of eq. (15), over the
     /// leaders of this leader's cluster (by its own partition) whose states it has heard and the
     /// cluster's target, or the centroid of its merged targets (Remark 5), if heard. Returns (u, ξ_i, h_i, cluster).
-    /// `members` is scratch space.
+    /// `members` keeps the cluster's members between ticks.
     fn track(
         &mut self,
         config: &AgentConfig,
@@ -505,15 +503,14 @@ impl LeaderState {
         x: Vector2<f64>,
         (heard, targets): (&HeardStates, &[Option<[f64; 2]>]),
         tick: u64,
-        members: &mut Vec<RobotId>,
+        members: &mut ClusterMembers,
     ) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>, Option<usize>) {
         let team = &config.team;
         let section = &config.section;
         let Some(k) = self.grape.partition().cluster_of(self.slot) else {
             return (Vector2::zeros(), Vector2::zeros(), Vector2::zeros(), None);
         };
-        members.clear();
-        members.extend(self.grape.partition().members(k).map(|s| team.leader_id(s)));
+        let members = members.of(&self.grape, k, team);
         let me = team.leader_id(self.slot);
         let formation = team.formation_of(k, &section.formation);
         let slot = slot_index(me, members).and_then(|s| formation.slot(s, members.len(), t).ok());

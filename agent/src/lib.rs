@@ -13,6 +13,7 @@ pub mod gains;
 pub mod grape;
 pub mod heard;
 pub mod laws;
+pub mod liveness;
 pub mod mission;
 pub mod process;
 pub mod reception;

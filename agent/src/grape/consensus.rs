@@ -24,6 +24,8 @@ pub struct GrapeState {
     evolution: EvolutionCount,
     stamp: f64,
     satisfied: bool,
+    /// How many times Π^i has changed, so that what is derived from it can be kept until then.
+    revision: u64,
 }
 
 impl GrapeState {
@@ -36,6 +38,7 @@ impl GrapeState {
             evolution: 0,
             stamp: 0.0,
             satisfied: false,
+            revision: 0,
         }
     }
 
@@ -57,6 +60,12 @@ impl GrapeState {
     /// τ^i in [0, 1], the random stamp drawn at Π^i's last evolution.
     pub fn stamp(&self) -> f64 {
         self.stamp
+    }
+
+    /// How many times Π^i has changed since [`GrapeState::new`]: equal revisions of one state
+    /// mean the same partition.
+    pub fn revision(&self) -> u64 {
+        self.revision
     }
 
     /// ok^i: whether this leader has examined Π^i since it last changed.
@@ -85,6 +94,7 @@ impl GrapeState {
             return false;
         }
         self.partition.move_to(self.slot, best);
+        self.revision += 1;
         self.evolve(draw_stamp);
         true
     }
@@ -100,6 +110,7 @@ impl GrapeState {
             return false;
         }
         self.partition.assign(partition);
+        self.revision += 1;
         self.adopt_header(evolution, stamp);
         true
     }
@@ -116,6 +127,7 @@ impl GrapeState {
             return false;
         }
         self.partition.clone_from(partition);
+        self.revision += 1;
         self.adopt_header(evolution, stamp);
         true
     }
@@ -131,6 +143,7 @@ impl GrapeState {
         draw_stamp: &mut dyn FnMut() -> f64,
     ) {
         change(&mut self.partition);
+        self.revision += 1;
         self.evolve(draw_stamp);
         self.satisfied = false;
     }
@@ -165,6 +178,7 @@ mod tests {
             evolution,
             stamp,
             satisfied: true,
+            revision: 0,
         }
     }
 
@@ -209,11 +223,13 @@ mod tests {
         assert!(!s.consider(9, f64::NAN, &[1, 1, 1]), "stamp not finite");
         assert_eq!(s.partition().as_slice(), &[0, 1, 0]);
         assert!(s.satisfied());
+        assert_eq!(s.revision(), 0, "nothing was adopted");
         let other = Partition::from_slice(&[1, 0, 1], 2).expect("entries in range");
         assert!(!s.consider_partition(5, 0.1, &other));
         assert!(s.consider_partition(5, 0.7, &other));
         assert_eq!(s.partition(), &other);
         assert_eq!(s.partition().sizes(2), vec![1, 2]);
+        assert_eq!(s.revision(), 1);
     }
 
     #[test]
@@ -242,5 +258,10 @@ mod tests {
         );
         assert_eq!(s.partition().cluster_of(2), Some(0));
         assert_eq!((s.evolution(), s.stamp(), s.satisfied()), (5, 0.9, true));
+        assert_eq!(s.revision(), 5, "three moves and two edits");
+        assert!(!s.decide(&problem, &mut || 0.1));
+        s.satisfied = false;
+        assert!(!s.decide(&problem, &mut || 0.1), "already at its best");
+        assert_eq!(s.revision(), 5, "a decision that stays changes nothing");
     }
 }
