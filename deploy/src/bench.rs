@@ -57,6 +57,10 @@ pub struct BenchArgs {
     /// with `--quick`): 4 (a target and three leaders) to 2,000 robots.
     #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u64).range(4..=2_000))]
     pub sizes: Option<Vec<u64>>,
+    /// Ticks of every `processes` row and of its `reference`, `idle` and `barrier` rows, instead
+    /// of about 200,000 robot-ticks per size (20,000 with `--quick`): 1 to 10,000,000.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    pub ticks: Option<u64>,
 }
 
 /// A group of rows of `corral bench`.
@@ -463,12 +467,13 @@ fn per_tick_ratio(row: &BenchRow, base: &BenchRow) -> Option<f64> {
 }
 
 /// For every size of `sizes` (by default `PROCESS_SIZES`, the first two with `quick`): a
-/// `reference`, a `processes`, an `idle` and a `barrier` row of the same tick count, the
-/// `processes` row with its ratios to the reference and the barrier, the `idle` row with its
+/// `reference`, a `processes`, an `idle` and a `barrier` row of the same tick count (`ticks`, or
+/// [`process_ticks`] of the size), the `processes` row with its ratios to the reference and the barrier, the `idle` row with its
 /// ratio to the barrier. Process runs write into `out`/processes-`n` and `out`/idle-`n`.
 pub fn process_rows(
     quick: bool,
     sizes: Option<&[u64]>,
+    ticks: Option<u64>,
     out: &Path,
 ) -> anyhow::Result<Vec<BenchRow>> {
     let sizes: Vec<usize> = match sizes {
@@ -478,7 +483,7 @@ pub fn process_rows(
     };
     let mut rows = Vec::with_capacity(4 * sizes.len());
     for n in sizes {
-        let ticks = process_ticks(n, quick);
+        let ticks = ticks.unwrap_or_else(|| process_ticks(n, quick));
         let reference =
             reference_row(n, ticks).with_context(|| format!("reference benchmark, {n} robots"))?;
         let mut processes = processes_row(n, ticks, &out.join(format!("processes-{n}")))
@@ -665,7 +670,8 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<Vec<BenchRow>> {
     let wants = |kind| args.kinds.contains(&kind);
     let mut rows = Vec::new();
     if wants(BenchKind::Processes) {
-        rows.extend(process_rows(args.quick, args.sizes.as_deref(), &args.out)?);
+        let sizes = args.sizes.as_deref();
+        rows.extend(process_rows(args.quick, sizes, args.ticks, &args.out)?);
     }
     if wants(BenchKind::Reference) {
         rows.extend(reference_rows(args.quick)?);
@@ -724,15 +730,26 @@ mod tests {
         };
         let all = parse(&[]).expect("defaults");
         assert_eq!(all.kinds, BenchKind::ALL);
-        assert_eq!(all.sizes, None);
-        let some = parse(&["--kinds", "processes,grape", "--sizes", "4,500"]).expect("valid");
+        assert_eq!((all.sizes, all.ticks), (None, None));
+        let some = parse(&[
+            "--kinds",
+            "processes,grape",
+            "--sizes",
+            "4,500",
+            "--ticks",
+            "8000",
+        ])
+        .expect("valid");
         assert_eq!(some.kinds, [BenchKind::Processes, BenchKind::Grape]);
         assert_eq!(some.sizes, Some(vec![4, 500]));
+        assert_eq!(some.ticks, Some(8_000));
         for (bad, kind) in [
             (&["--sizes", "3"][..], ValueValidation),
             (&["--sizes", "2001"], ValueValidation),
             (&["--sizes", "ten"], ValueValidation),
             (&["--kinds", "barrier"], InvalidValue),
+            (&["--ticks", "0"], ValueValidation),
+            (&["--ticks", "10000001"], ValueValidation),
         ] {
             let error = parse(bad).expect_err("refused");
             assert_eq!(error.kind(), kind, "{bad:?}");
