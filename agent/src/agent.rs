@@ -285,7 +285,7 @@ impl Agent {
                         tick: input.tick,
                     },
                     partition: leader.wire.clone(),
-                    liveness: leader.liveness(config, input.tick),
+                    liveness: leader.liveness.gossip(input.tick),
                 }));
                 u
             }
@@ -411,13 +411,6 @@ impl LeaderState {
                 self.liveness.seen(slot, sent.saturating_sub(age as u64));
             }
         }
-    }
-
-    /// This leader's liveness ages, sent every tenth of the heartbeat timeout.
-    fn liveness(&self, config: &AgentConfig, tick: u64) -> Option<Arc<[u16]>> {
-        let period = (timeout_ticks(config) / 10).max(1);
-        tick.is_multiple_of(period)
-            .then(|| self.liveness.ages(tick))
     }
 
     fn refresh_wire(&mut self) {

@@ -70,7 +70,7 @@ impl Liveness {
         let mut changed = false;
         let mut next_silence = u64::MAX;
         for (slot, at) in self.alive_at.iter().enumerate() {
-            let silent = at.is_some_and(|t| tick.saturating_sub(t) > self.timeout);
+            let silent = at.is_some_and(|t| tick >= self.silent_from(t));
             let gone = slot != self.me && silent;
             changed |= self.gone[slot] != gone;
             self.gone[slot] = gone;
@@ -88,9 +88,16 @@ impl Liveness {
         &self.gone
     }
 
+    /// The ages to gossip to the neighbours at `tick`: sent every tenth of the heartbeat
+    /// timeout, `None` at the ticks between.
+    pub fn gossip(&self, tick: u64) -> Option<Arc<[u16]>> {
+        let period = (self.timeout / 10).max(1);
+        tick.is_multiple_of(period).then(|| self.ages(tick))
+    }
+
     /// Per leader slot, how many ticks before `tick` it was last known alive (0 for this
-    /// leader, [`AGE_UNKNOWN`] for one never heard of), as gossiped to the neighbours.
-    pub fn ages(&self, tick: u64) -> Arc<[u16]> {
+    /// leader, [`AGE_UNKNOWN`] for one never heard of).
+    fn ages(&self, tick: u64) -> Arc<[u16]> {
         let age = |(slot, at): (usize, &Option<u64>)| {
             if slot == self.me {
                 return 0;
@@ -170,7 +177,10 @@ mod tests {
         liveness.seen(0, 2);
         liveness.seen(1, 0);
         liveness.seen(9, 9);
-        assert_eq!(&*liveness.ages(8), &[3, 0, AGE_UNKNOWN, AGE_UNKNOWN]);
+        let ages = liveness
+            .gossip(8)
+            .expect("a timeout of 10 ticks gossips every tick");
+        assert_eq!(&*ages, &[3, 0, AGE_UNKNOWN, AGE_UNKNOWN]);
         assert!(liveness.update(16), "leader 0 is silent after tick 15");
         assert_eq!(liveness.gone(), &[true, false, false, false]);
         assert!(!liveness.update(17));
