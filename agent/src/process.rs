@@ -39,12 +39,17 @@ pub enum AgentProcessError {
 /// How long an agent waits for the next tick before it gives up on the world.
 const WORLD_SILENCE: Duration = Duration::from_secs(60);
 
-/// The sizing every robot of a run gives the peer services.
+/// The sizing every robot of a run gives the peer services. Boards are read by followers (the
+/// robots in their sensing range) and, a target's board, by every leader too (see
+/// [`heard_whole`]); the 4 spare readers are for the ports of a restarted robot's earlier
+/// process, kept until iceoryx2 has removed them.
 pub fn peer_sizing(team: &Team) -> PeerSizing {
     PeerSizing {
         partition_len: team.leaders,
         max_subscribers: team.leaders + 4,
-        max_readers: team.robots() + 4,
+        max_readers: team.followers + 4,
+        wide_boards: team.targets.len() as RobotId,
+        extra_readers: team.leaders,
         max_publishers: 4,
     }
 }

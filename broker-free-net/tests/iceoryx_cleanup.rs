@@ -16,6 +16,8 @@ const SIZING: PeerSizing = PeerSizing {
     partition_len: 3,
     max_subscribers: 4,
     max_readers: 4,
+    wide_boards: 0,
+    extra_readers: 0,
     max_publishers: 4,
 };
 /// Set in the child process: the run it joins before it is killed.

@@ -14,6 +14,8 @@ const SIZING: PeerSizing = PeerSizing {
     partition_len: 2,
     max_subscribers: 4,
     max_readers: 4,
+    wide_boards: 0,
+    extra_readers: 0,
     max_publishers: 4,
 };
 

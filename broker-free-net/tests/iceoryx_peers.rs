@@ -15,6 +15,8 @@ const SIZING: PeerSizing = PeerSizing {
     partition_len: 4,
     max_subscribers: 6,
     max_readers: 6,
+    wide_boards: 0,
+    extra_readers: 0,
     max_publishers: 4,
 };
 
@@ -185,6 +187,45 @@ fn garbage_from_a_peer_reaches_the_checks() {
             })
         );
         assert_eq!(grape(1), Err(Malformed::NonFinite));
+    }
+    run.finish();
+}
+
+#[test]
+fn a_board_takes_as_many_readers_as_its_sizing_allows() {
+    // Robot 0's board is wide (a target's, read by the leaders as well): 2 + 2 readers; robot
+    // 1's takes 2.
+    let sizing = PeerSizing {
+        max_readers: 2,
+        wide_boards: 1,
+        extra_readers: 2,
+        ..SIZING
+    };
+    assert_eq!((sizing.board_readers(0), sizing.board_readers(1)), (4, 2));
+    let run = TestRun::new("readers");
+    let ns = &run.ns;
+    {
+        let nodes: Vec<_> = (0..7)
+            .map(|i| ns.node(&format!("agent-{i}")).unwrap())
+            .collect();
+        let mut robots: Vec<_> = (0..7)
+            .map(|i| PeerLinks::new(&nodes[i], ns, i as RobotId, &[], 0..0, sizing).unwrap())
+            .collect();
+        let hears = |robots: &mut [PeerLinks], peer: RobotId| -> Vec<bool> {
+            robots[2..]
+                .iter_mut()
+                .map(|r| r.subscribe(peer).is_ok())
+                .collect()
+        };
+        assert_eq!(hears(&mut robots, 0), vec![true, true, true, true, false]);
+        assert_eq!(hears(&mut robots, 1), vec![true, true, false, false, false]);
+        // A reader that is given up frees its slot for another robot.
+        robots[2].unsubscribe(1).unwrap();
+        assert!(robots[4].subscribe(1).is_ok());
+        // Every robot that got a reader hears the board's next state.
+        robots[0].publish(&leader_packet(0, 1)).unwrap();
+        let heard: Vec<usize> = robots[2..].iter_mut().map(|r| received(r).len()).collect();
+        assert_eq!(heard, vec![1, 1, 1, 1, 0]);
     }
     run.finish();
 }

@@ -114,10 +114,28 @@ pub struct PeerSizing {
     /// its whole packets plus a few spare. Publishing visits every subscriber slot, so this is
     /// kept to who can subscribe (a run's leaders), not the whole team.
     pub max_subscribers: usize,
-    /// How many robots may read one robot's state board: the run's robot count plus a few spare.
+    /// How many robots may read one robot's state board at once: those that hear peers on
+    /// boards, plus a few spare. Every reader takes a slot of about 160 bytes in the board's
+    /// shared memory, which each of its readers maps, so the slots are kept to who can read.
     pub max_readers: usize,
+    /// The boards of robots `0..wide_boards` allow `extra_readers` more readers than the others
+    /// (the boards of a run's targets, which its leaders read as well).
+    pub wide_boards: RobotId,
+    /// See `wide_boards`.
+    pub extra_readers: usize,
     /// How many publishers one robot's service allows: 1 plus spare for test peers (use 4).
     pub max_publishers: usize,
+}
+
+impl PeerSizing {
+    /// How many readers robot `id`'s board allows.
+    pub fn board_readers(&self, id: RobotId) -> usize {
+        if id < self.wide_boards {
+            self.max_readers + self.extra_readers
+        } else {
+            self.max_readers
+        }
+    }
 }
 
 type PeerService = PortFactory<ipc::Service, [u16], PacketHeader>;
@@ -166,7 +184,7 @@ impl<'n> PeerLinks<'n> {
         sizing: PeerSizing,
     ) -> Result<Self, IceoryxError> {
         let (name, service) = open(node, ns, me, sizing)?;
-        let board = StateWriter::new(node, ns, me, sizing.max_readers)?;
+        let board = StateWriter::new(node, ns, me, sizing.board_readers(me))?;
         let publisher = service
             .publisher_builder()
             .initial_max_slice_len((2 * sizing.partition_len).max(1))
@@ -263,7 +281,12 @@ impl Transport for PeerLinks<'_> {
                     .map_err(|e| IceoryxError::port(&name, "subscriber", e))?;
                 Link::Whole(Box::new((name, subscriber)))
             } else {
-                Link::State(StateReader::new(node, ns, peer, sizing.max_readers)?)
+                Link::State(StateReader::new(
+                    node,
+                    ns,
+                    peer,
+                    sizing.board_readers(peer),
+                )?)
             })
         })
     }
