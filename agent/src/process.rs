@@ -3,7 +3,7 @@
 //! Lifecycle: read the configuration, open the peer links and the tick channel (the controls
 //! publisher last: the world counts it as "connected"), then per tick: wait for the world,
 //! step the runner, reply. A stop from the world ends the loop cleanly, and the agent prints its
-//! peak resident set for the launcher; a robot the world shows as stopped does nothing.
+//! memory (peak resident set and proportional set) for the launcher; a robot the world shows as stopped does nothing.
 //!
 //! [`run_idle`] is the same process without the robot: it opens only the tick channel and
 //! answers every tick with a zero control, so that a benchmark can time a run's skeleton (world,
@@ -16,8 +16,8 @@ use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::peer::{PeerLinks, PeerSizing};
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::{Localization, SpatialGrid};
+use broker_free_net::memory::MemoryReport;
 use broker_free_net::message::{ControlMsg, RobotId, Role};
-use broker_free_net::peak_rss::{own_peak_rss_kib, report_line};
 
 use crate::config::{AgentConfig, Team};
 use crate::runner::{AgentRunner, RunnerError};
@@ -127,8 +127,8 @@ fn serve(
             }
             TickWait::Stop => {
                 // The launcher's wait4 would count its own pages from before our exec.
-                if let Some(kib) = own_peak_rss_kib() {
-                    tell_launcher(&report_line(kib));
+                if let Some(memory) = MemoryReport::own() {
+                    tell_launcher(&memory.line());
                 }
                 return Ok(());
             }

@@ -124,6 +124,10 @@ pub struct BenchRow {
     /// Peak resident set of the world process (KiB).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub world_peak_rss_kib: Option<u64>,
+    /// The memory the run took: the proportional sets of the world and every agent process as
+    /// they ended, summed (KiB); shared pages count once.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub run_pss_kib: Option<u64>,
     /// Set-up before the first tick (s).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub startup_s: Option<f64>,
@@ -365,6 +369,10 @@ fn process_run_row(
         targets: Some(plan.team.targets.len()),
         agent_peak_rss_kib: runtime.and_then(|r| r.agent_peak_rss_kib.iter().copied().max()),
         world_peak_rss_kib: runtime.map(|r| r.world_peak_rss_kib),
+        run_pss_kib: runtime.and_then(|r| {
+            let agents: Option<u64> = r.agent_pss_kib.iter().copied().sum();
+            Some(agents? + r.world_pss_kib?)
+        }),
         startup_s: runtime.map(|r| r.startup_s),
         shutdown_s: runtime.map(|r| r.shutdown_s),
         ..BenchRow::default()
@@ -619,7 +627,7 @@ fn fixed(v: Option<f64>, digits: usize) -> String {
 /// The rows as a plain-text table.
 pub fn table(rows: &[BenchRow]) -> String {
     let mut out = format!(
-        "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+        "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9}\n",
         "kind",
         "n",
         "ticks",
@@ -631,12 +639,13 @@ pub fn table(rows: &[BenchRow]) -> String {
         "setup_s",
         "agent_kib",
         "world_kib",
+        "pss_mib",
         "x barrier",
         "x ref"
     );
     for r in rows {
         out += &format!(
-            "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+            "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9}\n",
             r.kind,
             r.n,
             shown(r.ticks),
@@ -648,6 +657,7 @@ pub fn table(rows: &[BenchRow]) -> String {
             fixed(r.startup_s, 2),
             shown(r.agent_peak_rss_kib),
             shown(r.world_peak_rss_kib),
+            fixed(r.run_pss_kib.map(|kib| kib as f64 / 1024.0), 1),
             fixed(r.vs_barrier, 2),
             fixed(r.vs_reference, 2),
         );

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use broker_free_net::iceoryx::RunNamespace;
-use broker_free_net::peak_rss;
+use broker_free_net::memory::MemoryReport;
 use corral_world::plan::{Clock, WorldPlan};
 use corral_world::process::ProcessReport;
 use serde::Serialize;
@@ -63,8 +63,13 @@ pub struct ProcessStats {
     pub processes: ProcessCounts,
     /// Peak resident set of each robot's process (KiB), by robot id.
     pub agent_peak_rss_kib: Vec<u64>,
+    /// Proportional set of each robot's process as it ended (KiB), by robot id; none for a
+    /// robot whose process did not end cleanly.
+    pub agent_pss_kib: Vec<Option<u64>>,
     /// Peak resident set of the world process (KiB).
     pub world_peak_rss_kib: u64,
+    /// Proportional set of the world process at the end of the run (KiB).
+    pub world_pss_kib: Option<u64>,
     /// Wall time from the first spawn until every agent was connected (s).
     pub startup_s: f64,
     /// Wall time from the world's end of the run until every child was reaped (s).
@@ -106,7 +111,7 @@ struct Child {
     exited: Option<(i32, u64)>,
     /// The robot an agent process runs (None for the world and extra programs).
     robot: Option<u32>,
-    /// An agent's standard output, where it reports its own peak resident set as it ends.
+    /// An agent's standard output, where it reports its own memory as it ends.
     report: Option<BufReader<std::process::ChildStdout>>,
 }
 
@@ -128,15 +133,19 @@ impl Child {
         self.exited.is_some()
     }
 
-    /// The peak resident set (KiB) of an exited child: what it reported itself, else `wait4`'s
-    /// (which also counts the launcher's pages between fork and exec).
-    fn peak_rss_kib(&mut self) -> u64 {
+    /// The memory of an exited child: what it reported itself, else `wait4`'s peak resident
+    /// set (which also counts the launcher's pages between fork and exec) and no
+    /// proportional set.
+    fn memory(&mut self) -> MemoryReport {
         let reported = self.report.take().and_then(|out| {
             out.lines()
                 .map_while(Result::ok)
-                .find_map(|l| peak_rss::parse_report_line(&l))
+                .find_map(|l| MemoryReport::parse(&l))
         });
-        reported.unwrap_or(self.exited.map_or(0, |e| e.1))
+        reported.unwrap_or(MemoryReport {
+            peak_rss_kib: self.exited.map_or(0, |e| e.1),
+            pss_kib: None,
+        })
     }
 
     fn signal(&self, signal: libc::c_int) {
@@ -459,17 +468,27 @@ fn supervise(
     let text = std::fs::read_to_string(&report_path)
         .with_context(|| format!("reading {}", report_path.display()))?;
     let report: ProcessReport = serde_json::from_str(&text).context("parsing world_report.json")?;
+    // Each robot's processes in turn (a robot restarted after a kill has several): the peak
+    // of them all, and the proportional set of the one that ended the run.
+    let memory: Vec<(u64, Option<u64>)> = (0..plan.agents.len() as u32)
+        .map(|id| {
+            let runs: Vec<MemoryReport> = agents
+                .iter_mut()
+                .filter(|a| a.robot == Some(id))
+                .map(Child::memory)
+                .collect();
+            let peak = runs.iter().map(|m| m.peak_rss_kib).max().unwrap_or(0);
+            (peak, runs.iter().rev().find_map(|m| m.pss_kib))
+        })
+        .collect();
     let stats = ProcessStats {
         processes: counts,
-        agent_peak_rss_kib: (0..plan.agents.len() as u32)
-            .map(|id| {
-                let runs = agents.iter_mut().filter(|a| a.robot == Some(id));
-                runs.map(|a| a.peak_rss_kib()).max().unwrap_or(0)
-            })
-            .collect(),
+        agent_peak_rss_kib: memory.iter().map(|m| m.0).collect(),
+        agent_pss_kib: memory.iter().map(|m| m.1).collect(),
         world_peak_rss_kib: report
             .peak_rss_kib
             .unwrap_or_else(|| world.exited.map_or(0, |e| e.1)),
+        world_pss_kib: report.pss_kib,
         startup_s: startup_s.unwrap_or(f64::NAN),
         shutdown_s,
     };

@@ -14,8 +14,8 @@ use broker_free_net::iceoryx::clock::{TickHeader, WorldPorts};
 use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::Localization;
+use broker_free_net::memory::{own_peak_rss_kib, own_pss_kib};
 use broker_free_net::message::ControlMsg;
-use broker_free_net::peak_rss::own_peak_rss_kib;
 
 use crate::events::Event;
 use crate::plan::{Clock, WorldPlan};
@@ -295,6 +295,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         wall_time_s: wall,
         connect_s: connected.as_secs_f64(),
         peak_rss_kib: own_peak_rss_kib(),
+        pss_kib: own_pss_kib(),
     };
     sim.finish()
         .map_err(|e| WorldProcessError::Config(e.to_string()))?;
@@ -316,6 +317,8 @@ pub struct ProcessReport {
     pub connect_s: f64,
     /// The world process's own peak resident set (KiB), see [`own_peak_rss_kib`].
     pub peak_rss_kib: Option<u64>,
+    /// The world process's proportional set (KiB) at the end of the run, see [`own_pss_kib`].
+    pub pss_kib: Option<u64>,
 }
 
 #[cfg(test)]

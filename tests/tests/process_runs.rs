@@ -146,6 +146,26 @@ fn a_run_has_one_process_per_robot_plus_the_world_and_leaves_nothing() {
         rss.iter().all(|&k| (1024..16 * 1024).contains(&k)),
         "{rss:?}"
     );
+    // ... and its proportional set as it ends, never more than its resident set, and with the
+    // program's code and the C library shared by 24 processes, well below it: summed over the
+    // run, less than half of the agents' resident sets summed.
+    let pss: Vec<u64> = summary["agent_pss_kib"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().expect("every agent ended cleanly and reported"))
+        .collect();
+    assert_eq!(pss.len(), 23);
+    assert!(
+        pss.iter().zip(&rss).all(|(&p, &r)| 0 < p && p <= r),
+        "{pss:?} {rss:?}"
+    );
+    assert!(
+        2 * pss.iter().sum::<u64>() < rss.iter().sum::<u64>(),
+        "{pss:?} {rss:?}"
+    );
+    let world = summary["world_pss_kib"].as_u64().unwrap();
+    assert!(0 < world && world <= summary["world_peak_rss_kib"].as_u64().unwrap());
     assert!(
         leftovers(&run_name(dir.path())).is_empty(),
         "{:?}",
@@ -400,6 +420,10 @@ fn the_process_benchmark_times_idle_agents_beside_the_robots_and_the_barrier() {
         let row = &rows[kinds.iter().position(|&k| k == kind).expect("listed")];
         let ratio = row["vs_barrier"].as_f64().expect("a ratio to the barrier");
         assert!(ratio.is_finite() && ratio > 0.0, "{row}");
+        // The run's memory is there: every process reported its proportional set (what they
+        // are is checked in the test of a run's processes above).
+        let pss = row["run_pss_kib"].as_u64().expect("every process reported");
+        assert!(pss > 0, "{row}");
     }
     // The idle run went through every tick with one idle process per robot, each ending
     // cleanly, and heard nothing: no robot of it ran a controller, which would publish its
