@@ -3,7 +3,8 @@
 //! Lifecycle: read the configuration, open the peer links and the tick channel (the controls
 //! publisher last: the world counts it as "connected"), then per tick: wait for the world,
 //! step the runner, reply. A stop from the world ends the loop cleanly, and the agent prints its
-//! memory (peak resident set and proportional set) for the launcher; a robot the world shows as stopped does nothing.
+//! memory (peak resident set and proportional set) for the launcher; a robot the world shows as
+//! stopped does nothing.
 //!
 //! [`run_idle`] is the same process without the robot: it opens only the tick channel and
 //! answers every tick with a zero control, so that a benchmark can time a run's skeleton (world,
@@ -39,8 +40,8 @@ pub enum AgentProcessError {
 /// How long an agent waits for the next tick before it gives up on the world.
 const WORLD_SILENCE: Duration = Duration::from_secs(60);
 
-/// The sizing every robot of a run gives the peer services. Boards are read by followers (the
-/// robots in their sensing range) and, a target's board, by every leader too (see
+/// The sizing every robot of a run gives the peer services. Boards are read by followers (each
+/// reads the robots in its sensing range), and a target's board by every leader as well (see
 /// [`heard_whole`]); the 4 spare readers are for the ports of a restarted robot's earlier
 /// process, kept until iceoryx2 has removed them.
 pub fn peer_sizing(team: &Team) -> PeerSizing {
