@@ -293,6 +293,11 @@ fn a_killed_leaders_cluster_reclusters_and_reforms_as_a_smaller_polygon() {
     );
     assert_eq!(s["processes"]["killed"], 1);
     assert_eq!(s["containment"]["followers_inside_hull"], 2);
+    // The killed robot could not report its memory; every other one did.
+    let pss = s["agent_pss_kib"].as_array().unwrap();
+    for (id, kib) in pss.iter().enumerate() {
+        assert_eq!(kib.is_null(), id == 3, "robot {id}: {kib}");
+    }
     // The reference reproduces the run, kill included.
     let m = Scratch::new("fault-mem");
     let om = corral(&[
