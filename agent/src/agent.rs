@@ -83,8 +83,9 @@ struct LeaderState {
     coupling: AdaptiveCoupling,
     /// Which leaders are alive and which gone (Remark 7), heard directly or gossiped.
     liveness: Liveness,
-    /// The partition as broadcast, rebuilt only when it changes.
-    wire: Arc<[u16]>,
+    /// The partition as broadcast, rebuilt only when it changes, and the
+    /// [`GrapeState::revision`] it was built from.
+    wire: (u64, Arc<[u16]>),
     /// Which targets this leader has seen merge (Remark 5).
     groups: TargetGroups,
     /// The partition last found to need no edit for `gone` and `groups` as they were then
@@ -207,7 +208,7 @@ impl Agent {
                     .leader_slot(config.id)
                     .ok_or(AgentError::UnknownId(config.id))?;
                 let grape = GrapeState::new(slot, team.leaders);
-                let wire = Arc::from(grape.partition().as_slice());
+                let wire = (grape.revision(), Arc::from(grape.partition().as_slice()));
                 let weights = LeaderWeights::from(config.weights);
                 let problem = ClusteringProblem {
                     leaders: vec![[0.0; 2]; team.leaders],
@@ -284,7 +285,7 @@ impl Agent {
                         stamp: leader.grape.stamp(),
                         tick: input.tick,
                     },
-                    partition: leader.wire.clone(),
+                    partition: leader.wire.1.clone(),
                     liveness: leader.liveness.gossip(input.tick),
                 }));
                 u
@@ -414,8 +415,11 @@ impl LeaderState {
     }
 
     fn refresh_wire(&mut self) {
-        if *self.wire != *self.grape.partition().as_slice() {
-            self.wire = Arc::from(self.grape.partition().as_slice());
+        if self.wire.0 != self.grape.revision() {
+            self.wire = (
+                self.grape.revision(),
+                Arc::from(self.grape.partition().as_slice()),
+            );
         }
     }
 

@@ -475,9 +475,9 @@ fn per_tick_ratio(row: &BenchRow, base: &BenchRow) -> Option<f64> {
 }
 
 /// For every size of `sizes` (by default `PROCESS_SIZES`, the first two with `quick`): a
-/// `reference`, a `processes`, an `idle` and a `barrier` row of the same tick count (`ticks`, or
-/// [`process_ticks`] of the size), the `processes` row with its ratios to the reference and the barrier, the `idle` row with its
-/// ratio to the barrier. Process runs write into `out`/processes-`n` and `out`/idle-`n`.
+/// `reference`, a `processes`, an `idle` and a `barrier` row of the same tick count (`ticks`,
+/// or [`process_ticks`] of the size), the `processes` row with its ratios to the reference and
+/// the barrier, the `idle` row with its ratio to the barrier. Process runs write into `out`/processes-`n` and `out`/idle-`n`.
 pub fn process_rows(
     quick: bool,
     sizes: Option<&[u64]>,
