@@ -79,20 +79,22 @@ impl Reception {
         self.holding_over = previous;
     }
 
-    /// Checks a packet that came through `from`'s channel at `tick` and routes it.
-    pub fn admit(&mut self, from: RobotId, mut packet: Packet, tick: u64) {
+    /// Checks a packet that came through `from`'s channel at `tick` and routes a copy of what
+    /// this robot needs of it.
+    pub fn admit(&mut self, from: RobotId, packet: &Packet, tick: u64) {
         let team = &self.team;
-        if self.role != Some(Role::Leader) {
-            // Only leaders take part in GRAPE: the others need the sender's state alone.
-            packet.grape = None;
-        }
+        // Only leaders take part in GRAPE: the others need the sender's state alone.
+        let grape = packet
+            .grape
+            .as_ref()
+            .filter(|_| self.role == Some(Role::Leader));
         let (robots, targets) = (team.robots(), team.targets.len());
         let s = &packet.state;
         // A packet that claims another sender than the channel it came through is forged.
         let valid = s.sender == from
             && s.check(robots, targets).is_ok()
             && team.role_of(s.sender).map(|r| r as u8) == Some(s.role)
-            && packet.grape.as_ref().is_none_or(|g| {
+            && grape.is_none_or(|g| {
                 // A sender stamps its state and its GRAPE message with the same tick: a GRAPE
                 // tick of its own would let one packet claim liveness far into the future.
                 g.check(robots, team.leaders, targets).is_ok()
@@ -107,7 +109,11 @@ impl Reception {
             self.rejects.from_the_future += 1;
             return;
         }
-        self.route(packet, tick);
+        let kept = Packet {
+            state: *s,
+            grape: grape.cloned(),
+        };
+        self.route(kept, tick);
     }
 
     /// Ends tick `tick`: notes where this robot is, for the links of the packets it will receive
@@ -234,15 +240,15 @@ mod tests {
         let mut reception = reception_of(3, &start);
 
         reception.begin(5);
-        reception.admit(1, packet(1, 4, [1.0, 0.0]), 5); // due now
-        reception.admit(4, packet(4, 5, [2.0, 0.0]), 5); // stamped now: held to tick 6
-        reception.admit(2, packet(4, 4, [0.0, 1.0]), 5); // through 2's channel, claims 4
-        reception.admit(5, packet(5, 4, [50.0, 0.0]), 5); // beyond the sensing range
-        reception.admit(2, packet(2, 9, [0.0, 1.0]), 5); // from the future
-        reception.admit(2, packet(2, 4, [f64::NAN, 1.0]), 5); // a non-finite position
+        reception.admit(1, &packet(1, 4, [1.0, 0.0]), 5); // due now
+        reception.admit(4, &packet(4, 5, [2.0, 0.0]), 5); // stamped now: held to tick 6
+        reception.admit(2, &packet(4, 4, [0.0, 1.0]), 5); // through 2's channel, claims 4
+        reception.admit(5, &packet(5, 4, [50.0, 0.0]), 5); // beyond the sensing range
+        reception.admit(2, &packet(2, 9, [0.0, 1.0]), 5); // from the future
+        reception.admit(2, &packet(2, 4, [f64::NAN, 1.0]), 5); // a non-finite position
         let mut wrong_role = packet(4, 4, [2.0, 0.0]);
         wrong_role.state.role = Role::Leader as u8;
-        reception.admit(4, wrong_role, 5); // claims a role robot 4 does not have
+        reception.admit(4, &wrong_role, 5); // claims a role robot 4 does not have
         assert_eq!(released(&mut reception, 5), [(1, 4)]);
 
         reception.begin(6);
@@ -279,8 +285,8 @@ mod tests {
             p
         };
         reception.begin(5);
-        reception.admit(2, with_grape(4), 5);
-        reception.admit(2, with_grape(u64::MAX), 5);
+        reception.admit(2, &with_grape(4), 5);
+        reception.admit(2, &with_grape(u64::MAX), 5);
         assert_eq!(released(&mut reception, 5), [(2, 4)]);
         let (_, rejects) = reception.counts();
         assert_eq!(rejects, [1, 0, 0], "(malformed, from the future, no link)");

@@ -289,7 +289,7 @@ mod tests {
         fn publish(&mut self, _: &Packet) -> Result<(), Self::Error> {
             Ok(())
         }
-        fn receive(&mut self, _: &mut dyn FnMut(RobotId, Packet)) -> Result<(), Self::Error> {
+        fn receive(&mut self, _: &mut dyn FnMut(RobotId, &Packet)) -> Result<(), Self::Error> {
             Ok(())
         }
         fn subscribe(&mut self, peer: RobotId) -> Result<(), Self::Error> {

@@ -22,9 +22,11 @@ pub trait Transport {
     /// Sends `packet` to every robot subscribed to this one.
     fn publish(&mut self, packet: &Packet) -> Result<(), Self::Error>;
 
-    /// Hands every packet that arrived since the last call to `sink` with the peer whose
-    /// channel it came through (which a receiver compares with the sender the packet claims).
-    fn receive(&mut self, sink: &mut dyn FnMut(RobotId, Packet)) -> Result<(), Self::Error>;
+    /// Lends `sink` every packet that arrived since the last call, with the peer whose channel
+    /// it came through (which a receiver compares with the sender the packet claims). Lent, not
+    /// given: a receiver keeps only what it needs of a packet (a follower, a leader's state and
+    /// not its GRAPE message), and a back end that keeps one copy for many receivers hands that.
+    fn receive(&mut self, sink: &mut dyn FnMut(RobotId, &Packet)) -> Result<(), Self::Error>;
 
     /// Starts hearing `peer` (no effect if already subscribed).
     fn subscribe(&mut self, peer: RobotId) -> Result<(), Self::Error>;
@@ -186,7 +188,7 @@ impl Transport for MemoryEndpoint {
     /// Hands on the packets published before the current round, in publisher order (each
     /// publisher's in the order it sent them). `sink` must not use this network: the network is
     /// borrowed while it runs.
-    fn receive(&mut self, sink: &mut dyn FnMut(RobotId, Packet)) -> Result<(), MemoryError> {
+    fn receive(&mut self, sink: &mut dyn FnMut(RobotId, &Packet)) -> Result<(), MemoryError> {
         let mut q = self.network.inner.borrow_mut();
         let MemoryQueues {
             outboxes,
@@ -196,7 +198,7 @@ impl Transport for MemoryEndpoint {
         if let Some(heard) = hears.get_mut(self.id as usize) {
             for (p, next) in heard.iter_mut() {
                 let outbox = &mut outboxes[*p as usize];
-                *next = outbox.read_from(*next, *round, |packet| sink(*p, packet.clone()));
+                *next = outbox.read_from(*next, *round, |packet| sink(*p, packet));
             }
         }
         Ok(())

@@ -55,7 +55,9 @@ fn leader_packet(sender: RobotId, tick: u64) -> Packet {
 
 fn received(links: &mut PeerLinks) -> Vec<Packet> {
     let mut got = Vec::new();
-    links.receive(&mut |_, p| got.push(p)).expect("receive");
+    links
+        .receive(&mut |_, p| got.push(p.clone()))
+        .expect("receive");
     got
 }
 

@@ -298,7 +298,7 @@ impl Transport for PeerLinks<'_> {
     }
 
     /// Drains every link, peers in ascending id order, each peer's packets in send order.
-    fn receive(&mut self, sink: &mut dyn FnMut(RobotId, Packet)) -> Result<(), IceoryxError> {
+    fn receive(&mut self, sink: &mut dyn FnMut(RobotId, &Packet)) -> Result<(), IceoryxError> {
         for (peer, link) in self.links.iter_mut() {
             match link {
                 Link::Whole(whole) => {
@@ -307,11 +307,11 @@ impl Transport for PeerLinks<'_> {
                         .receive()
                         .map_err(|e| IceoryxError::receive(name, e))?
                     {
-                        sink(peer, sample.user_header().packet(sample.payload()));
+                        sink(peer, &sample.user_header().packet(sample.payload()));
                     }
                 }
                 Link::State(reader) => {
-                    reader.receive(|state| sink(peer, Packet { state, grape: None }));
+                    reader.receive(|state| sink(peer, &Packet { state, grape: None }));
                 }
             }
         }
