@@ -8,6 +8,7 @@
 //! | `processes` | the lockstep run through one process per robot ([`run_through_processes`]) |
 //! | `idle` | the same run with every robot's process answering a zero control (`corral-idle-agent`): the run's skeleton |
 //! | `barrier` | the bare iceoryx2 lockstep barrier ([`barrier_world`]) with one process per peer |
+//! | `realtime` | the `processes` team on the realtime clock: whether the robots' answers keep up with ticks of dt of wall time |
 //!
 //! The `processes` sizes also get `reference`, `idle` and `barrier` rows of the same scenario and
 //! tick count; the `processes` rows carry their per-tick cost relative to the barrier and to the
@@ -29,6 +30,7 @@ use corral_agent::formation::FormationShape;
 use corral_agent::grape::{ClusteringProblem, LeaderWeights, UtilityModel, run_synchronous};
 use corral_agent::target_motion::TargetBehaviour;
 use corral_world::config::{Arena, WorldConfig};
+use corral_world::pacing::RealtimeTiming;
 use corral_world::plan::Clock;
 use corral_world::simulation::Simulation;
 use serde::Serialize;
@@ -53,12 +55,13 @@ pub struct BenchArgs {
     /// `barrier` rows of the same sizes).
     #[arg(long, value_delimiter = ',', default_values_t = BenchKind::ALL)]
     pub kinds: Vec<BenchKind>,
-    /// Team sizes of the `processes` rows, instead of 10, 50, 100, 200 and 500 (the first two
-    /// with `--quick`): 4 (a target and three leaders) to 2,000 robots.
+    /// Team sizes of the `processes` and `realtime` rows, instead of 10, 50, 100, 200 and 500
+    /// (the first two with `--quick`): 4 (a target and three leaders) to 2,000 robots.
     #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u64).range(4..=2_000))]
     pub sizes: Option<Vec<u64>>,
     /// Ticks of every `processes` row and of its `reference`, `idle` and `barrier` rows, instead
-    /// of about 200,000 robot-ticks per size (20,000 with `--quick`): 1 to 10,000,000.
+    /// of about 200,000 robot-ticks per size (20,000 with `--quick`), and of every `realtime`
+    /// row, instead of 1,000 (200 with `--quick`): 1 to 10,000,000.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
     pub ticks: Option<u64>,
 }
@@ -73,10 +76,17 @@ pub enum BenchKind {
     Reference,
     /// GRAPE clustering alone.
     Grape,
+    /// The `processes` team on the realtime clock: the share of answers that keep up.
+    Realtime,
 }
 
 impl BenchKind {
-    const ALL: [BenchKind; 3] = [BenchKind::Processes, BenchKind::Reference, BenchKind::Grape];
+    const ALL: [BenchKind; 4] = [
+        BenchKind::Processes,
+        BenchKind::Realtime,
+        BenchKind::Reference,
+        BenchKind::Grape,
+    ];
 }
 
 /// The name on the command line (clap's, so that it is spelled in one place).
@@ -140,6 +150,9 @@ pub struct BenchRow {
     /// Wall time per tick of this row over that of the `reference` row of the same `n` and ticks.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vs_reference: Option<f64>,
+    /// A `realtime` row's record of how closely the run kept to the wall clock.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<RealtimeTiming>,
 }
 
 /// The sizes of the `reference` benchmark: (robots, ticks, ticks with `--quick`), the ticks
@@ -313,7 +326,28 @@ fn process_ticks(n: usize, quick: bool) -> u64 {
 /// Runs [`reference_scenario`] of `n` robots for `ticks` ticks through processes (lockstep,
 /// 5 s deadline), its outputs in `out`, of which only summary.json is kept.
 pub fn processes_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
-    process_run_row("processes", n, ticks, out, &Intruders::default())
+    process_run_row(
+        "processes",
+        n,
+        ticks,
+        out,
+        &Intruders::default(),
+        Clock::Lockstep,
+    )
+}
+
+/// Runs [`reference_scenario`] of `n` robots for `ticks` ticks through processes on the
+/// realtime clock: the world ticks every dt of wall time whether or not the robots have
+/// answered, and the row's [`RealtimeTiming`] says how many answers kept up.
+pub fn realtime_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
+    process_run_row(
+        "realtime",
+        n,
+        ticks,
+        out,
+        &Intruders::default(),
+        Clock::Realtime,
+    )
 }
 
 /// Like [`processes_row`], with every robot's process replaced by `corral-idle-agent`, which
@@ -330,20 +364,22 @@ pub fn idle_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
             .collect(),
         extra: Vec::new(),
     };
-    process_run_row("idle", n, ticks, out, &intruders)
+    process_run_row("idle", n, ticks, out, &intruders, Clock::Lockstep)
 }
 
-/// A row of kind `kind` timing a lockstep run of [`reference_scenario`] through processes.
+/// A row of kind `kind` timing a run of [`reference_scenario`] through processes on `clock`
+/// (lockstep with a 5 s deadline).
 fn process_run_row(
     kind: &str,
     n: usize,
     ticks: u64,
     out: &Path,
     intruders: &Intruders,
+    clock: Clock,
 ) -> anyhow::Result<BenchRow> {
     let plan = RunPlan::new(format!("bench-{n}"), reference_scenario(n, ticks)?, 1);
     let options = ProcessOptions {
-        clock: Clock::Lockstep,
+        clock,
         deadline_ms: 5000,
     };
     let summary = run_through_processes(&plan, out, options, intruders)?;
@@ -375,6 +411,7 @@ fn process_run_row(
         }),
         startup_s: runtime.map(|r| r.startup_s),
         shutdown_s: runtime.map(|r| r.shutdown_s),
+        realtime: summary.realtime,
         ..BenchRow::default()
     })
 }
@@ -484,11 +521,7 @@ pub fn process_rows(
     ticks: Option<u64>,
     out: &Path,
 ) -> anyhow::Result<Vec<BenchRow>> {
-    let sizes: Vec<usize> = match sizes {
-        Some(sizes) => sizes.iter().map(|&n| n as usize).collect(),
-        None if quick => PROCESS_SIZES[..2].to_vec(),
-        None => PROCESS_SIZES.to_vec(),
-    };
+    let sizes = process_sizes(quick, sizes);
     let mut rows = Vec::with_capacity(4 * sizes.len());
     for n in sizes {
         let ticks = ticks.unwrap_or_else(|| process_ticks(n, quick));
@@ -506,6 +539,40 @@ pub fn process_rows(
         rows.extend([reference, processes, idle, barrier]);
     }
     Ok(rows)
+}
+
+/// The team sizes of the rows through processes: `sizes`, or `PROCESS_SIZES` (the first two
+/// with `quick`).
+fn process_sizes(quick: bool, sizes: Option<&[u64]>) -> Vec<usize> {
+    match sizes {
+        Some(sizes) => sizes.iter().map(|&n| n as usize).collect(),
+        None if quick => PROCESS_SIZES[..2].to_vec(),
+        None => PROCESS_SIZES.to_vec(),
+    }
+}
+
+/// Ticks of a `realtime` row without `--ticks`: 10 s of wall time at dt = 10 ms (2 s with
+/// `quick`), whatever the size, since the realtime clock takes dt per tick at every N.
+fn realtime_ticks(quick: bool) -> u64 {
+    if quick { 200 } else { 1_000 }
+}
+
+/// A `realtime` row for every size of the process rows (see [`process_sizes`]), each of `ticks`
+/// ticks or [`realtime_ticks`]; runs write into `out`/realtime-`n`.
+pub fn realtime_rows(
+    quick: bool,
+    sizes: Option<&[u64]>,
+    ticks: Option<u64>,
+    out: &Path,
+) -> anyhow::Result<Vec<BenchRow>> {
+    let ticks = ticks.unwrap_or_else(|| realtime_ticks(quick));
+    process_sizes(quick, sizes)
+        .into_iter()
+        .map(|n| {
+            realtime_row(n, ticks, &out.join(format!("realtime-{n}")))
+                .with_context(|| format!("realtime benchmark, {n} robots"))
+        })
+        .collect()
 }
 
 /// A GRAPE instance after the recipe of the original demo, scaled to `n` leaders and `m`
@@ -627,7 +694,7 @@ fn fixed(v: Option<f64>, digits: usize) -> String {
 /// The rows as a plain-text table.
 pub fn table(rows: &[BenchRow]) -> String {
     let mut out = format!(
-        "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9}\n",
+        "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9} {:>8}\n",
         "kind",
         "n",
         "ticks",
@@ -641,11 +708,12 @@ pub fn table(rows: &[BenchRow]) -> String {
         "world_kib",
         "pss_mib",
         "x barrier",
-        "x ref"
+        "x ref",
+        "on_time%"
     );
     for r in rows {
         out += &format!(
-            "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9}\n",
+            "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9} {:>8}\n",
             r.kind,
             r.n,
             shown(r.ticks),
@@ -660,6 +728,13 @@ pub fn table(rows: &[BenchRow]) -> String {
             fixed(r.run_pss_kib.map(|kib| kib as f64 / 1024.0), 1),
             fixed(r.vs_barrier, 2),
             fixed(r.vs_reference, 2),
+            fixed(
+                r.realtime
+                    .as_ref()
+                    .and_then(RealtimeTiming::on_time_share)
+                    .map(|share| 100.0 * share),
+                1
+            ),
         );
     }
     out
@@ -679,9 +754,12 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<Vec<BenchRow>> {
     // so they run while this process is still small.
     let wants = |kind| args.kinds.contains(&kind);
     let mut rows = Vec::new();
+    let sizes = args.sizes.as_deref();
     if wants(BenchKind::Processes) {
-        let sizes = args.sizes.as_deref();
         rows.extend(process_rows(args.quick, sizes, args.ticks, &args.out)?);
+    }
+    if wants(BenchKind::Realtime) {
+        rows.extend(realtime_rows(args.quick, sizes, args.ticks, &args.out)?);
     }
     if wants(BenchKind::Reference) {
         rows.extend(reference_rows(args.quick)?);

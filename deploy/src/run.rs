@@ -60,6 +60,7 @@ pub fn run_reference(plan: &RunPlan, out: &Path) -> anyhow::Result<Summary> {
         transport: "memory",
         clock: "lockstep",
         wall_time_s: started.elapsed().as_secs_f64(),
+        realtime: None,
         processes: None,
     };
     let report = sim.report();
@@ -83,6 +84,7 @@ pub fn run_through_processes(
         transport: "iceoryx2",
         clock: options.clock.name(),
         wall_time_s: report.wall_time_s,
+        realtime: report.realtime,
         processes: Some(stats),
     };
     let summary = summarize(plan, &report.world, info);

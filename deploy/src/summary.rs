@@ -11,6 +11,7 @@ use corral_agent::grape::{
 use corral_agent::mission::TargetGroups;
 use corral_world::events::Event;
 use corral_world::observer::{FollowerOutcome, follower_outcomes, settling_time};
+use corral_world::pacing::RealtimeTiming;
 use corral_world::simulation::WorldReport;
 use serde::Serialize;
 
@@ -134,6 +135,9 @@ pub struct Summary {
     pub sim_time_s: f64,
     /// Wall time of the run loop (s).
     pub wall_time_s: f64,
+    /// How closely a run on the realtime clock kept to the wall clock (realtime runs only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<RealtimeTiming>,
     /// Robots by role.
     pub robots: RoleCounts,
     /// Clustering.
@@ -164,6 +168,8 @@ pub struct RunInfo {
     pub clock: &'static str,
     /// Wall time of the run loop (s).
     pub wall_time_s: f64,
+    /// The realtime clock's record of the run, if it ran on that clock.
+    pub realtime: Option<RealtimeTiming>,
     /// The processes of a run through processes.
     pub processes: Option<ProcessStats>,
 }
@@ -227,6 +233,7 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
         ticks: samples.len() as u64,
         sim_time_s: samples.len() as f64 * plan.scenario.world.dt,
         wall_time_s: info.wall_time_s,
+        realtime: info.realtime,
         robots: RoleCounts {
             targets: p,
             leaders: team.leaders,

@@ -9,6 +9,7 @@ pub mod events;
 pub mod hull;
 pub mod motion;
 pub mod observer;
+pub mod pacing;
 pub mod phases;
 pub mod plan;
 pub mod process;

@@ -18,6 +18,7 @@ use broker_free_net::memory::{own_peak_rss_kib, own_pss_kib};
 use broker_free_net::message::ControlMsg;
 
 use crate::events::Event;
+use crate::pacing::{RealtimePacing, RealtimeTiming};
 use crate::plan::{Clock, WorldPlan};
 use crate::simulation::{Robots, Simulation, WorldReport};
 
@@ -51,10 +52,9 @@ pub enum WorldProcessError {
 /// The robots as the world process sees them: iceoryx2 ports.
 struct RemoteRobots {
     ports: WorldPorts,
-    clock: Clock,
     deadline: Duration,
-    period: Duration,
-    next_tick_at: Instant,
+    /// The wall-clock schedule on the realtime clock; `None` in lockstep.
+    pacing: Option<RealtimePacing>,
     awaited: Vec<bool>,
     late_before: Vec<bool>,
     late_events: Vec<Event>,
@@ -77,8 +77,8 @@ impl Robots for RemoteRobots {
             return Err(WorldProcessError::Terminated);
         }
         self.ports.publish_tick(loc, 0)?;
-        match self.clock {
-            Clock::Lockstep => {
+        match &mut self.pacing {
+            None => {
                 for (a, stopped) in self.awaited.iter_mut().zip(&loc.stopped) {
                     *a = !stopped;
                 }
@@ -109,18 +109,16 @@ impl Robots for RemoteRobots {
                     }
                 }
             }
-            Clock::Realtime => {
-                self.next_tick_at += self.period;
-                let now = Instant::now();
-                if self.next_tick_at > now {
-                    std::thread::sleep(self.next_tick_at - now);
-                }
+            Some(pacing) => {
+                pacing.published(Instant::now());
+                pacing.wait_for_next();
                 self.ports.collect_available(answers)?;
                 for (a, stopped) in answers.iter_mut().zip(&loc.stopped) {
                     if *stopped {
                         *a = None;
                     }
                 }
+                pacing.count_answers(loc, answers);
             }
         }
         Ok(())
@@ -235,13 +233,11 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
     if let Some(settings) = &plan.phases {
         sim.watch_phases(settings.clone());
     }
-    let period = Duration::from_secs_f64(plan.world.dt);
     let mut remote = RemoteRobots {
         ports,
-        clock: plan.clock,
         deadline: Duration::from_millis(plan.deadline_ms),
-        period,
-        next_tick_at: Instant::now(),
+        pacing: (plan.clock == Clock::Realtime)
+            .then(|| RealtimePacing::new(Duration::from_secs_f64(plan.world.dt))),
         awaited: vec![true; robots],
         late_before: vec![false; robots],
         late_events: Vec::new(),
@@ -296,6 +292,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         connect_s: connected.as_secs_f64(),
         peak_rss_kib: own_peak_rss_kib(),
         pss_kib: own_pss_kib(),
+        realtime: remote.pacing.as_ref().map(RealtimePacing::timing),
     };
     sim.finish()
         .map_err(|e| WorldProcessError::Config(e.to_string()))?;
@@ -319,6 +316,8 @@ pub struct ProcessReport {
     pub peak_rss_kib: Option<u64>,
     /// The world process's proportional set (KiB) at the end of the run, see [`own_pss_kib`].
     pub pss_kib: Option<u64>,
+    /// How closely a run on the realtime clock kept to the wall clock (`None` in lockstep).
+    pub realtime: Option<RealtimeTiming>,
 }
 
 #[cfg(test)]

@@ -257,6 +257,40 @@ fn a_hung_agent_is_held_still_and_the_run_completes() {
 }
 
 #[test]
+fn on_the_realtime_clock_a_hung_agent_counts_as_missing_every_tick() {
+    let dir = Scratch::new("hang-realtime");
+    let scenario = short_formation(&dir, 2.0);
+    let out = dir.join("out");
+    let program = format!("{FOLLOWER}={}", binary("rogue-hang").display());
+    let s = run(
+        &scenario,
+        &out,
+        &["--agent-program", &program, "--clock", "realtime"],
+    );
+    assert_eq!(count(&s, &["ticks"]), 200, "the run ended early");
+    // Every live robot-tick is counted once: 9 robots, none stopped, 200 ticks.
+    let answers: Vec<u64> = ["answers_on_time", "answers_late", "answers_missing"]
+        .iter()
+        .map(|k| count(&s, &["realtime", k]))
+        .collect();
+    assert_eq!(answers.iter().sum::<u64>(), 9 * 200, "{}", s["realtime"]);
+    // The hung follower never answers: at least its 200 robot-ticks are missing. The realtime
+    // clock never waits for it, so there is no deadline to miss.
+    assert!(answers[2] >= 200, "{}", s["realtime"]);
+    assert!(
+        !s["events"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| e["kind"] == "deadline_missed"),
+        "{}",
+        s["events"]
+    );
+    assert_eq!(s["processes"]["spawned"], 10);
+    assert_nothing_left(&out);
+}
+
+#[test]
 fn an_agent_ignoring_sigterm_is_killed_at_shutdown() {
     let dir = Scratch::new("stubborn");
     let (s, wall, trace) = run_with_hanging_follower(&dir, "rogue-stubborn");

@@ -378,6 +378,20 @@ fn the_realtime_clock_runs_on_the_wall_clock_and_still_forms() {
         "{}",
         s["wall_time_s"]
     );
+    // The clock's record counts every robot-tick of the 9 live robots once, and a world that
+    // is late is late against its schedule, never early.
+    let timing = &s["realtime"];
+    let answers: u64 = ["answers_on_time", "answers_late", "answers_missing"]
+        .iter()
+        .map(|k| timing[k].as_u64().expect("a count"))
+        .sum();
+    assert_eq!(answers, 9 * 1_500, "{timing}");
+    let (mean, max) = (
+        timing["mean_lag_s"].as_f64().unwrap(),
+        timing["max_lag_s"].as_f64().unwrap(),
+    );
+    assert!(0.0 <= mean && mean <= max, "{timing}");
+    assert!(timing["ticks_behind"].as_u64().unwrap() <= 1_500);
     assert!(wall < 60.0, "the run took {wall} s");
     // Agents act on the newest data they have; the hexagon still forms within tolerance.
     assert!(
@@ -388,28 +402,26 @@ fn the_realtime_clock_runs_on_the_wall_clock_and_still_forms() {
     assert!(leftovers(&run_name(&out)).is_empty());
 }
 
+/// Runs `corral bench` with `args` and its output in `dir`; returns the rows of its bench.json.
+fn bench(dir: &Scratch, args: &[&str]) -> Vec<Value> {
+    let out = dir.path().to_str().expect("a UTF-8 temp path");
+    let mut all = vec!["bench", "--out", out];
+    all.extend_from_slice(args);
+    let o = corral(&all);
+    assert!(
+        o.status.success(),
+        "corral bench failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let text = std::fs::read_to_string(dir.join("bench.json")).expect("bench.json exists");
+    serde_json::from_str(&text).expect("bench.json is JSON")
+}
+
 #[test]
 fn the_process_benchmark_times_idle_agents_beside_the_robots_and_the_barrier() {
     let _one = exclusive();
     let dir = Scratch::new("bench-idle");
-    let out = dir.path().to_str().expect("a UTF-8 temp path");
-    let bench = corral(&[
-        "bench",
-        "--quick",
-        "--kinds",
-        "processes",
-        "--sizes",
-        "4",
-        "--out",
-        out,
-    ]);
-    assert!(
-        bench.status.success(),
-        "corral bench failed: {}",
-        String::from_utf8_lossy(&bench.stderr)
-    );
-    let text = std::fs::read_to_string(dir.join("bench.json")).expect("bench.json exists");
-    let rows: Vec<Value> = serde_json::from_str(&text).expect("bench.json is JSON");
+    let rows = bench(&dir, &["--quick", "--kinds", "processes", "--sizes", "4"]);
     let kinds: Vec<&str> = rows.iter().filter_map(|r| r["kind"].as_str()).collect();
     assert_eq!(kinds, ["reference", "processes", "idle", "barrier"]);
     let ticks = rows[0]["ticks"].as_u64().expect("a tick count");
@@ -446,6 +458,9 @@ fn the_process_benchmark_times_idle_agents_beside_the_robots_and_the_barrier() {
     }
     assert_eq!(idle["net"]["sent"].as_u64(), Some(0));
     assert!(robots["net"]["sent"].as_u64() > Some(0));
+    // Lockstep keeps no realtime record, in the summary or in the rows.
+    assert!(robots.get("realtime").is_none(), "{}", robots["realtime"]);
+    assert!(rows.iter().all(|r| r.get("realtime").is_none()));
     assert!(
         !idle["events"]
             .as_array()
@@ -454,4 +469,40 @@ fn the_process_benchmark_times_idle_agents_beside_the_robots_and_the_barrier() {
             .any(|e| e["kind"] == "deadline_missed"),
         "an idle agent answers every tick in time"
     );
+}
+
+#[test]
+fn the_realtime_benchmark_is_paced_by_the_wall_clock_and_counts_every_answer() {
+    let _one = exclusive();
+    let dir = Scratch::new("bench-realtime");
+    let rows = bench(
+        &dir,
+        &["--kinds", "realtime", "--sizes", "4", "--ticks", "150"],
+    );
+    assert_eq!(rows.len(), 1, "{rows:?}");
+    let row = &rows[0];
+    assert_eq!(row["kind"], "realtime");
+    assert_eq!(
+        (row["n"].as_u64(), row["ticks"].as_u64()),
+        (Some(4), Some(150))
+    );
+    // 150 ticks of dt = 10 ms on the wall clock: the run cannot take less than 1.5 s, so it
+    // cannot run faster than real time.
+    let wall = row["wall_s"].as_f64().expect("a wall time");
+    assert!(wall >= 1.5 - 0.01, "{row}");
+    assert!(
+        row["real_time_factor"].as_f64().unwrap() <= 1.0 + 0.01,
+        "{row}"
+    );
+    // Every robot-tick of the 4 robots is counted once, as on time, late or missing.
+    let timing = &row["realtime"];
+    let answers: u64 = ["answers_on_time", "answers_late", "answers_missing"]
+        .iter()
+        .map(|k| timing[k].as_u64().expect("a count"))
+        .sum();
+    assert_eq!(answers, 4 * 150, "{timing}");
+    let run = summary(&dir.join("realtime-4"));
+    assert_eq!(run["clock"], "realtime");
+    assert_eq!(&run["realtime"], timing);
+    assert!(leftovers(&run_name(&dir.join("realtime-4"))).is_empty());
 }
