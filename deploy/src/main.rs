@@ -123,8 +123,15 @@ fn main() -> ExitCode {
 }
 
 fn print_summary(summary: &Summary, out: &std::path::Path) {
+    let pacing = summary.realtime.as_ref().map_or(String::new(), |r| {
+        let on_time = r.on_time_share().map_or(0.0, |share| 100.0 * share);
+        format!(
+            "; {on_time:.1} % of answers on time, {} ticks at least dt late",
+            r.ticks_behind
+        )
+    });
     println!(
-        "{} ({}, {}): {} ticks in {:.2} s wall; formation error {:.4} -> {:.4}; followers inside hull {}/{}; collisions {}; wrote {}",
+        "{} ({}, {}): {} ticks in {:.2} s wall{pacing}; formation error {:.4} -> {:.4}; followers inside hull {}/{}; collisions {}; wrote {}",
         summary.scenario,
         summary.transport,
         summary.clock,

@@ -392,6 +392,9 @@ fn the_realtime_clock_runs_on_the_wall_clock_and_still_forms() {
     );
     assert!(0.0 <= mean && mean <= max, "{timing}");
     assert!(timing["ticks_behind"].as_u64().unwrap() <= 1_500);
+    // The line corral prints says it too.
+    let printed = String::from_utf8_lossy(&o.stdout);
+    assert!(printed.contains("% of answers on time"), "{printed}");
     assert!(wall < 60.0, "the run took {wall} s");
     // Agents act on the newest data they have; the hexagon still forms within tolerance.
     assert!(
