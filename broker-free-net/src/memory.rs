@@ -56,13 +56,13 @@ impl MemoryReport {
 }
 
 /// `VmHWM` of this process in KiB (the peak resident set since `exec`), if `/proc` has it.
-pub fn own_peak_rss_kib() -> Option<u64> {
+fn own_peak_rss_kib() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     kib_field(&status, "VmHWM:")
 }
 
 /// `Pss` of this process in KiB now, if `/proc` has it.
-pub fn own_pss_kib() -> Option<u64> {
+fn own_pss_kib() -> Option<u64> {
     let rollup = std::fs::read_to_string("/proc/self/smaps_rollup").ok()?;
     kib_field(&rollup, "Pss:")
 }

@@ -42,7 +42,7 @@ pub struct RealtimePacing {
     period: Duration,
     /// When the next tick is due.
     due: Instant,
-    /// Ticks published, and their lateness summed (s).
+    /// Ticks published, and their lateness summed (s), of which `timing` keeps the mean.
     ticks: u64,
     lag_sum_s: f64,
     timing: RealtimeTiming,
@@ -66,6 +66,7 @@ impl RealtimePacing {
         let lag_s = lag.as_secs_f64();
         self.ticks += 1;
         self.lag_sum_s += lag_s;
+        self.timing.mean_lag_s = self.lag_sum_s / self.ticks as f64;
         self.timing.max_lag_s = self.timing.max_lag_s.max(lag_s);
         if lag >= self.period {
             self.timing.ticks_behind += 1;
@@ -96,14 +97,7 @@ impl RealtimePacing {
 
     /// The record so far.
     pub fn timing(&self) -> RealtimeTiming {
-        RealtimeTiming {
-            mean_lag_s: if self.ticks == 0 {
-                0.0
-            } else {
-                self.lag_sum_s / self.ticks as f64
-            },
-            ..self.timing.clone()
-        }
+        self.timing.clone()
     }
 }
 

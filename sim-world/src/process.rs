@@ -14,7 +14,7 @@ use broker_free_net::iceoryx::clock::{TickHeader, WorldPorts};
 use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::Localization;
-use broker_free_net::memory::{own_peak_rss_kib, own_pss_kib};
+use broker_free_net::memory::MemoryReport;
 use broker_free_net::message::ControlMsg;
 
 use crate::events::Event;
@@ -286,12 +286,13 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
     for e in remote.late_events.drain(..) {
         sim.push_event(e);
     }
+    let memory = MemoryReport::own();
     let report = ProcessReport {
         world: sim.report(),
         wall_time_s: wall,
         connect_s: connected.as_secs_f64(),
-        peak_rss_kib: own_peak_rss_kib(),
-        pss_kib: own_pss_kib(),
+        peak_rss_kib: memory.map(|m| m.peak_rss_kib),
+        pss_kib: memory.and_then(|m| m.pss_kib),
         realtime: remote.pacing.as_ref().map(RealtimePacing::timing),
     };
     sim.finish()
@@ -312,9 +313,9 @@ pub struct ProcessReport {
     pub wall_time_s: f64,
     /// Wall time until every agent was connected (s).
     pub connect_s: f64,
-    /// The world process's own peak resident set (KiB), see [`own_peak_rss_kib`].
+    /// The world process's own peak resident set (KiB), see [`MemoryReport`].
     pub peak_rss_kib: Option<u64>,
-    /// The world process's proportional set (KiB) at the end of the run, see [`own_pss_kib`].
+    /// The world process's proportional set (KiB) at the end of the run, see [`MemoryReport`].
     pub pss_kib: Option<u64>,
     /// How closely a run on the realtime clock kept to the wall clock (`None` in lockstep).
     pub realtime: Option<RealtimeTiming>,
