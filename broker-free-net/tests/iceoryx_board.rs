@@ -122,3 +122,57 @@ fn a_board_refuses_more_readers_than_it_was_made_for() {
     }
     run.finish();
 }
+
+/// The file of the static description of run `ns`'s only service (iceoryx2 0.10 names it
+/// `<prefix><hash>.service`).
+fn only_service_file(ns: &broker_free_net::iceoryx::RunNamespace) -> std::path::PathBuf {
+    let mine: Vec<_> = ns
+        .leftover_files()
+        .into_iter()
+        .filter(|p| p.to_string_lossy().ends_with(".service"))
+        .collect();
+    assert_eq!(mine.len(), 1, "{mine:?}");
+    mine[0].clone()
+}
+
+#[test]
+fn a_reader_waits_for_a_board_whose_creator_stalls_halfway() {
+    use std::os::unix::fs::PermissionsExt;
+    use std::time::{Duration, Instant};
+    let run = TestRun::new("boardstall");
+    let ns = &run.ns;
+    // Where robot 0's board is described: made once, then removed with its node.
+    let file = {
+        let node = ns.node("agent-1").unwrap();
+        let _reader = StateReader::new(&node, ns, 0, MAX_READERS).unwrap();
+        only_service_file(ns)
+    };
+    assert!(!file.exists(), "the board went with its last node");
+    // A creator that wrote the description's file and stalled before finishing it: the file
+    // keeps the permissions iceoryx2 gives it while it is being written.
+    std::fs::write(&file, b"").unwrap();
+    std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let stall = Duration::from_millis(1_500);
+    let creator = {
+        let (file, ns) = (file.clone(), ns.clone());
+        std::thread::spawn(move || {
+            std::thread::sleep(stall);
+            // The creator goes on: it gives up its half-made board and makes it whole.
+            std::fs::remove_file(&file).unwrap();
+            let node = ns.node("agent-0").unwrap();
+            let mut writer = StateWriter::new(&node, &ns, 0, MAX_READERS).unwrap();
+            writer.write(&state(0, 1));
+            node
+        })
+    };
+    let started = Instant::now();
+    let node = ns.node("agent-1").unwrap();
+    let reader = StateReader::new(&node, ns, 0, MAX_READERS);
+    let waited = started.elapsed();
+    let writer_node = creator.join().unwrap();
+    assert!(reader.is_ok(), "{}", reader.err().unwrap());
+    // It waited for the creator rather than failing (a hundred immediate retries did).
+    assert!(waited >= stall, "{waited:?}");
+    drop((reader, node, writer_node));
+    run.finish();
+}

@@ -20,6 +20,8 @@
 //! a reader's visit to a peer is one check and one load of one entry, and each visit is a cold
 //! touch of that peer's shared memory.
 
+use std::time::{Duration, Instant};
+
 use iceoryx2::port::reader::{BlackboardValue, EntryHandle, Reader};
 use iceoryx2::port::writer::{EntryHandleMut, Writer, WriterCreateError};
 use iceoryx2::prelude::{Node, ServiceName, ZeroCopySend, ipc};
@@ -78,10 +80,20 @@ impl BoardSlot {
 
 type BoardService = PortFactory<ipc::Service, Key>;
 
-/// How often opening or creating a board is retried while another process is creating it.
-const ATTEMPTS: usize = 100;
+/// Retries that only yield the processor before the wait between retries becomes a sleep.
+const YIELDING_RETRIES: usize = 16;
+
+/// The pause between two retries after the first [`YIELDING_RETRIES`].
+const RETRY_PAUSE: Duration = Duration::from_millis(1);
 
 /// Opens robot `id`'s board, creating it if it does not exist yet: a reader may come first.
+///
+/// It keeps trying while another process is creating the board, up to the run's
+/// [`super::namespace::CREATION_TIMEOUT`], as iceoryx2's own `open_or_create` does. Creating
+/// takes microseconds, but the creator can be descheduled halfway for much longer while
+/// hundreds of processes start on two cores: a hundred immediate retries, the budget before,
+/// ran out in 3 of 9 runs that started 200 and then 500 agents (to an opener the board was
+/// not there or not finished, to a creator it already existed).
 fn open(
     node: &Node<ipc::Service>,
     ns: &RunNamespace,
@@ -89,41 +101,63 @@ fn open(
     max_readers: usize,
 ) -> Result<(ServiceName, BoardService), IceoryxError> {
     let name = ns.service_name(&["state", &id.to_string()])?;
+    let (started, patience) = (Instant::now(), ns.config().global.creation_timeout);
     let mut last = String::new();
-    for _ in 0..ATTEMPTS {
+    for attempt in 0.. {
         let opened = node
             .service_builder(&name)
             .blackboard_opener::<Key>()
             .max_readers(max_readers)
             .open();
-        match opened {
+        let create = match opened {
             Ok(service) => return Ok((name, service)),
+            // Not there, or not finished (a creator halfway looks corrupted): make it.
             Err(
                 BlackboardOpenError::DoesNotExist | BlackboardOpenError::ServiceInCorruptedState,
-            ) => {}
-            Err(e) => return Err(IceoryxError::service(&name, format!("{e:?}"))),
-        }
-        let created = (0..LIVES)
-            .fold(
-                node.service_builder(&name)
-                    .blackboard_creator::<Key>()
-                    .max_readers(max_readers)
-                    .max_nodes(max_readers + 1),
-                |builder, k| builder.add::<BoardSlot>(k as Key, BoardSlot::EMPTY),
-            )
-            .create();
-        match created {
-            Ok(service) => return Ok((name, service)),
-            // Someone else made it between our two attempts: open it.
+            ) => true,
+            // Being made or being removed by another process: wait for it.
             Err(
-                e @ (BlackboardCreateError::AlreadyExists
-                | BlackboardCreateError::IsBeingCreatedByAnotherInstance),
-            ) => last = format!("{e:?}"),
+                e @ (BlackboardOpenError::HangsInCreation
+                | BlackboardOpenError::IsMarkedForDestruction),
+            ) => {
+                last = format!("{e:?}");
+                false
+            }
             Err(e) => return Err(IceoryxError::service(&name, format!("{e:?}"))),
+        };
+        if create {
+            let created = (0..LIVES)
+                .fold(
+                    node.service_builder(&name)
+                        .blackboard_creator::<Key>()
+                        .max_readers(max_readers)
+                        .max_nodes(max_readers + 1),
+                    |builder, k| builder.add::<BoardSlot>(k as Key, BoardSlot::EMPTY),
+                )
+                .create();
+            match created {
+                Ok(service) => return Ok((name, service)),
+                // Someone else is making it or made it since we looked: open it.
+                Err(
+                    e @ (BlackboardCreateError::AlreadyExists
+                    | BlackboardCreateError::IsBeingCreatedByAnotherInstance),
+                ) => last = format!("{e:?}"),
+                Err(e) => return Err(IceoryxError::service(&name, format!("{e:?}"))),
+            }
         }
-        std::thread::yield_now();
+        if started.elapsed() >= patience {
+            break;
+        }
+        if attempt < YIELDING_RETRIES {
+            std::thread::yield_now();
+        } else {
+            std::thread::sleep(RETRY_PAUSE);
+        }
     }
-    Err(IceoryxError::service(&name, last))
+    Err(IceoryxError::service(
+        &name,
+        format!("still being created by another process after {patience:?} ({last})"),
+    ))
 }
 
 /// A robot's end of its own board.

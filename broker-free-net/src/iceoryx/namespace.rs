@@ -14,6 +14,7 @@
 
 use std::io;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use iceoryx2::config::Config;
 use iceoryx2::node::NodeView;
@@ -42,6 +43,12 @@ pub fn agent_node_name(id: u32) -> String {
 
 /// Connections to departed publishers a subscriber keeps until it has returned their samples.
 const EXPIRED_CONNECTIONS: usize = 2;
+
+/// How long opening a service waits for another process that is creating it (iceoryx2's
+/// `creation_timeout`, 500 ms by default). Creating takes microseconds, but while hundreds of
+/// a run's processes start on two cores, a creator can be descheduled halfway for longer; only
+/// a creator that died halfway makes an opener wait this long, and then fail.
+pub const CREATION_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// One run's iceoryx2 instance: the config every node of the run uses, and the clean-up of the
 /// run's files.
@@ -85,6 +92,7 @@ impl RunNamespace {
         config.global.node.cleanup_dead_nodes_on_creation = false;
         config.global.node.cleanup_dead_nodes_on_destruction = false;
         config.global.service.cleanup_dead_nodes_on_open = false;
+        config.global.creation_timeout = CREATION_TIMEOUT;
         // Every subscriber keeps room for this many connections to publishers that went away
         // while it still held their samples; the default of 128 makes each subscription cost
         // 472 KiB of memory that is zeroed when it is made, and every receive walks the slots.
@@ -253,7 +261,8 @@ impl RunNamespace {
         Ok(removed)
     }
 
-    /// Every file of this run that still exists in `/dev/shm` or under iceoryx2's root directory.
+    /// Every file of this run that still exists in `/dev/shm` or under iceoryx2's root
+    /// directory, each once (corral's iceoryx2 root is inside `/dev/shm`), sorted.
     pub fn leftover_files(&self) -> Vec<PathBuf> {
         let mut found = Vec::new();
         for root in self.roots() {
@@ -265,6 +274,8 @@ impl RunNamespace {
                 Ok(false)
             });
         }
+        found.sort();
+        found.dedup();
         found
     }
 
