@@ -45,7 +45,7 @@ pub fn agent_node_name(id: u32) -> String {
 const EXPIRED_CONNECTIONS: usize = 2;
 
 /// How long opening a service waits for another process that is creating it (iceoryx2's
-/// `creation_timeout`, 500 ms by default). Creating takes microseconds, but while hundreds of
+/// `creation_timeout`, 1 s by default). Creating takes microseconds, but while hundreds of
 /// a run's processes start on two cores, a creator can be descheduled halfway for longer; only
 /// a creator that died halfway makes an opener wait this long, and then fail.
 pub const CREATION_TIMEOUT: Duration = Duration::from_secs(10);
