@@ -7,6 +7,9 @@ mod iceoryx_common;
 
 use broker_free_net::iceoryx::board::{StateReader, StateWriter};
 use broker_free_net::message::{RobotId, Role, StateMsg};
+use std::os::unix::fs::PermissionsExt;
+use std::time::{Duration, Instant};
+
 use iceoryx_common::TestRun;
 
 const MAX_READERS: usize = 4;
@@ -135,24 +138,29 @@ fn only_service_file(ns: &broker_free_net::iceoryx::RunNamespace) -> std::path::
     mine[0].clone()
 }
 
-#[test]
-fn a_reader_waits_for_a_board_whose_creator_stalls_halfway() {
-    use std::os::unix::fs::PermissionsExt;
-    use std::time::{Duration, Instant};
+/// How long a reader of robot 0's board takes to get it (it must) when the board's creator
+/// stalls for `stall` halfway: with the file of the board's description there, holding either
+/// nothing yet (`finished` false: the permissions iceoryx2 gives the file while writing it) or
+/// the whole description (`finished`: the board's own shared memory not made yet).
+fn read_behind_a_stalled_creator(finished: bool, stall: Duration) -> Duration {
     let run = TestRun::new("boardstall");
     let ns = &run.ns;
-    // Where robot 0's board is described: made once, then removed with its node.
-    let file = {
+    // Where and how robot 0's board is described: made once, then removed with its node.
+    let (file, description) = {
         let node = ns.node("agent-1").unwrap();
         let _reader = StateReader::new(&node, ns, 0, MAX_READERS).unwrap();
-        only_service_file(ns)
+        let file = only_service_file(ns);
+        let description = std::fs::read(&file).unwrap();
+        (file, description)
     };
     assert!(!file.exists(), "the board went with its last node");
-    // A creator that wrote the description's file and stalled before finishing it: the file
-    // keeps the permissions iceoryx2 gives it while it is being written.
-    std::fs::write(&file, b"").unwrap();
-    std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o600)).unwrap();
-    let stall = Duration::from_millis(1_500);
+    let (contents, mode) = if finished {
+        (description, 0o400)
+    } else {
+        (Vec::new(), 0o600)
+    };
+    std::fs::write(&file, contents).unwrap();
+    std::fs::set_permissions(&file, std::fs::Permissions::from_mode(mode)).unwrap();
     let creator = {
         let (file, ns) = (file.clone(), ns.clone());
         std::thread::spawn(move || {
@@ -170,9 +178,24 @@ fn a_reader_waits_for_a_board_whose_creator_stalls_halfway() {
     let reader = StateReader::new(&node, ns, 0, MAX_READERS);
     let waited = started.elapsed();
     let writer_node = creator.join().unwrap();
-    assert!(reader.is_ok(), "{}", reader.err().unwrap());
-    // It waited for the creator rather than failing (a hundred immediate retries did).
-    assert!(waited >= stall, "{waited:?}");
+    assert!(
+        reader.is_ok(),
+        "finished {finished}: {}",
+        reader.err().unwrap()
+    );
     drop((reader, node, writer_node));
     run.finish();
+    waited
+}
+
+#[test]
+fn a_reader_waits_for_a_board_whose_creator_stalls_halfway() {
+    let stall = Duration::from_millis(1_500);
+    // Unfinished, iceoryx2 itself waits (up to the run's creation timeout); finished, the board
+    // looks corrupted to an opener and exists to a creator, and corral's retries wait: the
+    // window a hundred immediate retries (about 11 ms) missed while hundreds of agents started.
+    for finished in [false, true] {
+        let waited = read_behind_a_stalled_creator(finished, stall);
+        assert!(waited >= stall, "finished {finished}: {waited:?}");
+    }
 }

@@ -89,11 +89,12 @@ const RETRY_PAUSE: Duration = Duration::from_millis(1);
 /// Opens robot `id`'s board, creating it if it does not exist yet: a reader may come first.
 ///
 /// It keeps trying while another process is creating the board, up to the run's
-/// [`super::namespace::CREATION_TIMEOUT`], as iceoryx2's own `open_or_create` does. Creating
-/// takes microseconds, but the creator can be descheduled halfway for much longer while
-/// hundreds of processes start on two cores: a hundred immediate retries, the budget before,
-/// ran out in 3 of 9 runs that started 200 and then 500 agents (to an opener the board was
-/// not there or not finished, to a creator it already existed).
+/// [`super::namespace::CREATION_TIMEOUT`], as iceoryx2's own `open_or_create` does. Between
+/// the creator's writing the board's description and making its shared memory, the board
+/// looks corrupted to an opener and exists to a creator. That takes microseconds, but while
+/// hundreds of processes start on two cores the creator can be descheduled in between for
+/// longer (6 ms seen): a hundred immediate retries, the budget before, took about 11 ms and
+/// ran out in 3 of 9 runs that started 200 and then 500 agents.
 fn open(
     node: &Node<ipc::Service>,
     ns: &RunNamespace,
