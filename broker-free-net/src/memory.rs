@@ -11,7 +11,7 @@
 //! plan), so every process of a run reports its memory itself when it ends.
 
 /// What a process reports of its memory.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct MemoryReport {
     /// `VmHWM` in KiB: the peak resident set since `exec`.
     pub peak_rss_kib: u64,

@@ -133,19 +133,24 @@ impl Child {
         self.exited.is_some()
     }
 
-    /// The memory of an exited child: what it reported itself, else `wait4`'s peak resident
-    /// set (which also counts the launcher's pages between fork and exec) and no
-    /// proportional set.
+    /// The memory of an exited child: what it reported itself on its standard output, else
+    /// [`Child::waited_memory`].
     fn memory(&mut self) -> MemoryReport {
         let reported = self.report.take().and_then(|out| {
             out.lines()
                 .map_while(Result::ok)
                 .find_map(|l| MemoryReport::parse(&l))
         });
-        reported.unwrap_or(MemoryReport {
+        reported.unwrap_or_else(|| self.waited_memory())
+    }
+
+    /// What `wait4` tells of an exited child's memory: its peak resident set (which also counts
+    /// the launcher's pages between fork and exec) and no proportional set.
+    fn waited_memory(&self) -> MemoryReport {
+        MemoryReport {
             peak_rss_kib: self.exited.map_or(0, |e| e.1),
             pss_kib: None,
-        })
+        }
     }
 
     fn signal(&self, signal: libc::c_int) {
@@ -481,14 +486,13 @@ fn supervise(
             (peak, runs.iter().rev().find_map(|m| m.pss_kib))
         })
         .collect();
+    let world_memory = report.memory.unwrap_or_else(|| world.waited_memory());
     let stats = ProcessStats {
         processes: counts,
         agent_peak_rss_kib: memory.iter().map(|m| m.0).collect(),
         agent_pss_kib: memory.iter().map(|m| m.1).collect(),
-        world_peak_rss_kib: report
-            .peak_rss_kib
-            .unwrap_or_else(|| world.exited.map_or(0, |e| e.1)),
-        world_pss_kib: report.pss_kib,
+        world_peak_rss_kib: world_memory.peak_rss_kib,
+        world_pss_kib: world_memory.pss_kib,
         startup_s: startup_s.unwrap_or(f64::NAN),
         shutdown_s,
     };

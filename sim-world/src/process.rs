@@ -286,13 +286,11 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
     for e in remote.late_events.drain(..) {
         sim.push_event(e);
     }
-    let memory = MemoryReport::own();
     let report = ProcessReport {
         world: sim.report(),
         wall_time_s: wall,
         connect_s: connected.as_secs_f64(),
-        peak_rss_kib: memory.map(|m| m.peak_rss_kib),
-        pss_kib: memory.and_then(|m| m.pss_kib),
+        memory: MemoryReport::own(),
         realtime: remote.pacing.as_ref().map(RealtimePacing::timing),
     };
     sim.finish()
@@ -313,10 +311,9 @@ pub struct ProcessReport {
     pub wall_time_s: f64,
     /// Wall time until every agent was connected (s).
     pub connect_s: f64,
-    /// The world process's own peak resident set (KiB), see [`MemoryReport`].
-    pub peak_rss_kib: Option<u64>,
-    /// The world process's proportional set (KiB) at the end of the run, see [`MemoryReport`].
-    pub pss_kib: Option<u64>,
+    /// The world process's own peak resident set and its proportional set at the end of the
+    /// run, if `/proc` has them.
+    pub memory: Option<MemoryReport>,
     /// How closely a run on the realtime clock kept to the wall clock (`None` in lockstep).
     pub realtime: Option<RealtimeTiming>,
 }

@@ -66,6 +66,14 @@ fn processes_mentioning(needle: &str) -> Vec<u32> {
         .collect()
 }
 
+/// The robot-ticks a realtime record counts: answered on time, late or missing.
+fn answers_counted(timing: &Value) -> u64 {
+    ["answers_on_time", "answers_late", "answers_missing"]
+        .iter()
+        .map(|k| timing[k].as_u64().expect("a count"))
+        .sum()
+}
+
 /// Polls `done` every 20 ms for at most `limit`; returns whether it became true.
 fn eventually(limit: Duration, mut done: impl FnMut() -> bool) -> bool {
     let start = Instant::now();
@@ -381,11 +389,7 @@ fn the_realtime_clock_runs_on_the_wall_clock_and_still_forms() {
     // The clock's record counts every robot-tick of the 9 live robots once, and a world that
     // is late is late against its schedule, never early.
     let timing = &s["realtime"];
-    let answers: u64 = ["answers_on_time", "answers_late", "answers_missing"]
-        .iter()
-        .map(|k| timing[k].as_u64().expect("a count"))
-        .sum();
-    assert_eq!(answers, 9 * 1_500, "{timing}");
+    assert_eq!(answers_counted(timing), 9 * 1_500, "{timing}");
     let (mean, max) = (
         timing["mean_lag_s"].as_f64().unwrap(),
         timing["max_lag_s"].as_f64().unwrap(),
@@ -499,11 +503,7 @@ fn the_realtime_benchmark_is_paced_by_the_wall_clock_and_counts_every_answer() {
     );
     // Every robot-tick of the 4 robots is counted once, as on time, late or missing.
     let timing = &row["realtime"];
-    let answers: u64 = ["answers_on_time", "answers_late", "answers_missing"]
-        .iter()
-        .map(|k| timing[k].as_u64().expect("a count"))
-        .sum();
-    assert_eq!(answers, 4 * 150, "{timing}");
+    assert_eq!(answers_counted(timing), 4 * 150, "{timing}");
     let run = summary(&dir.join("realtime-4"));
     assert_eq!(run["clock"], "realtime");
     assert_eq!(&run["realtime"], timing);
