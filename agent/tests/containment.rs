@@ -3,11 +3,13 @@
 //! prediction of where in the hull each follower settles, x_F → −L_ff⁻¹ L_fl x_L.
 
 mod common;
+mod linear_blocks;
 
 use common::{DT, SplitMix, euler_step};
 use corral_agent::formation::FormationShape;
 use corral_agent::gains::Gains;
 use corral_agent::laws::{AdaptiveCoupling, containment_control, containment_error};
+use linear_blocks::linear_blocks;
 use nalgebra::{DMatrix, Vector2};
 
 /// Who follower i senses: `leaders[i]` and `followers[i]` (ascending indices).
@@ -60,25 +62,9 @@ impl FollowerGraph {
     /// L_ff and L_fl, read off `containment_error`: ς = L_ff x_F + L_fl x_L, one unit input at a
     /// time.
     fn laplacian_blocks(&self, leaders: usize) -> (DMatrix<f64>, DMatrix<f64>) {
-        let n = self.leaders.len();
-        let basis = |len: usize, at: Option<usize>| -> Vec<Vector2<f64>> {
-            (0..len)
-                .map(|j| {
-                    if Some(j) == at {
-                        Vector2::x()
-                    } else {
-                        Vector2::zeros()
-                    }
-                })
-                .collect()
-        };
-        let l_ff = DMatrix::from_fn(n, n, |i, j| {
-            self.errors(&basis(n, Some(j)), &basis(leaders, None))[i].x
-        });
-        let l_fl = DMatrix::from_fn(n, leaders, |i, j| {
-            self.errors(&basis(n, None), &basis(leaders, Some(j)))[i].x
-        });
-        (l_ff, l_fl)
+        linear_blocks(self.leaders.len(), leaders, |x_f, x_l| {
+            self.errors(x_f, x_l)
+        })
     }
 }
 

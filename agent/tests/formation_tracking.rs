@@ -3,12 +3,14 @@
 //! slot around a static or moving target, with an adaptive gain that only grows.
 
 mod common;
+mod linear_blocks;
 
 use common::{DT, SplitMix, euler_step};
 use corral_agent::formation::{FormationShape, slot_index};
 use corral_agent::gains::Gains;
 use corral_agent::laws::{AdaptiveCoupling, formation_error, formation_tracking_control};
 use corral_agent::target_motion::{TargetBehaviour, TargetMotion};
+use linear_blocks::linear_blocks;
 use nalgebra::{DMatrix, Vector2};
 
 /// Who leader i hears: the leaders of its cluster in `hears[i]` (ascending) and, if
@@ -78,39 +80,7 @@ impl LeaderGraph {
     /// L_ll and L_lt of the graph, read off `formation_error` itself: ξ (x components) is linear
     /// in (z_L, x_T), ξ = L_ll z_L + L_lt x_T, so unit inputs give the columns one at a time.
     fn laplacian_blocks(&self, targets: usize) -> (DMatrix<f64>, DMatrix<f64>) {
-        let m = self.hears.len();
-        let basis = |n: usize, at: Option<usize>| -> Vec<Vector2<f64>> {
-            (0..n)
-                .map(|j| {
-                    if Some(j) == at {
-                        Vector2::x()
-                    } else {
-                        Vector2::zeros()
-                    }
-                })
-                .collect()
-        };
-        let mut l_ll = DMatrix::zeros(m, m);
-        let mut l_lt = DMatrix::zeros(m, targets);
-        for j in 0..m {
-            for (i, xi) in self
-                .errors(&basis(m, Some(j)), &basis(targets, None))
-                .iter()
-                .enumerate()
-            {
-                l_ll[(i, j)] = xi.x;
-            }
-        }
-        for k in 0..targets {
-            for (i, xi) in self
-                .errors(&basis(m, None), &basis(targets, Some(k)))
-                .iter()
-                .enumerate()
-            {
-                l_lt[(i, k)] = xi.x;
-            }
-        }
-        (l_ll, l_lt)
+        linear_blocks(self.hears.len(), targets, |z_l, x_t| self.errors(z_l, x_t))
     }
 
     /// ξ_i of eq. (15) for every leader, from z_j = x_j − h_j and the targets' positions.

@@ -5,7 +5,7 @@ mod iceoryx_common;
 
 use std::time::{Duration, Instant};
 
-use broker_free_net::iceoryx::wake::{EVENT_ID_MAX, wait_notified};
+use broker_free_net::iceoryx::wake::{event_service, wait_notified};
 use iceoryx_common::TestRun;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -21,12 +21,8 @@ fn event(
     Listener<ipc::Service>,
     Notifier<ipc::Service>,
 ) {
-    let service = node
-        .service_builder(name)
-        .event()
-        .event_id_max_value(EVENT_ID_MAX)
-        .open_or_create()
-        .expect("event service");
+    // One listener; a notifier on this node and one on another thread's.
+    let service = event_service(node, name, 1, 2, 2).expect("event service");
     let listener = service.listener_builder().create().expect("listener");
     let notifier = service.notifier_builder().create().expect("notifier");
     (service, listener, notifier)

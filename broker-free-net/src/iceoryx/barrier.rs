@@ -16,7 +16,7 @@ use iceoryx2::prelude::{Node, PortFactory as _, ServiceName, ZeroCopySend, ipc};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use super::clock::{CONTROL_SHARD, control_shard_count};
-use super::wake::{EVENT_ID_MAX, wait_notified};
+use super::wake::{event_service, wait_notified};
 use super::{IceoryxError, RunNamespace};
 
 /// How long the world waits for all peers to connect.
@@ -91,15 +91,7 @@ fn open(
         .map_err(|e| IceoryxError::service(&beats_name, e))?;
     let event = |part, listeners, notifiers| -> Result<_, IceoryxError> {
         let name = name(part)?;
-        let service = node
-            .service_builder(&name)
-            .event()
-            .event_id_max_value(EVENT_ID_MAX)
-            .max_listeners(listeners)
-            .max_notifiers(notifiers)
-            .max_nodes(nodes)
-            .open_or_create()
-            .map_err(|e| IceoryxError::service(&name, e))?;
+        let service = event_service(node, &name, listeners, notifiers, nodes)?;
         Ok(Named { name, service })
     };
     Ok(BarrierServices {

@@ -34,7 +34,7 @@ use iceoryx2::prelude::{
 };
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use super::wake::{EVENT_ID_MAX, wait_notified as wait};
+use super::wake::{event_service, wait_notified as wait};
 use super::{IceoryxError, RunNamespace};
 use crate::localization::Localization;
 use crate::message::{ControlMsg, RobotId};
@@ -198,16 +198,8 @@ impl ClockServices {
             .open_or_create()
             .map_err(|e| IceoryxError::service(&names.localization, e))?;
 
-        let event = |name: &ServiceName, listeners, notifiers| {
-            node.service_builder(name)
-                .event()
-                .event_id_max_value(EVENT_ID_MAX)
-                .max_listeners(listeners)
-                .max_notifiers(notifiers)
-                .max_nodes(nodes)
-                .open_or_create()
-                .map_err(|e| IceoryxError::service(name, e))
-        };
+        let event =
+            |name, listeners, notifiers| event_service(node, name, listeners, notifiers, nodes);
         Ok(ClockServices {
             tick: event(&names.tick, robots + SPARE, 1 + SPARE)?,
             reply: event(&names.reply, 1 + SPARE, robots + SPARE)?,

@@ -20,7 +20,8 @@ use std::fmt::Display;
 use std::time::Duration;
 
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
-use iceoryx2::prelude::{FileDescriptorBased, ipc};
+use iceoryx2::prelude::{FileDescriptorBased, Node, ServiceName, ipc};
+use iceoryx2::service::port_factory::event;
 
 use super::IceoryxError;
 
@@ -28,7 +29,28 @@ use super::IceoryxError;
 /// iceoryx2 keeps one counter per possible id in the listener's shared memory (256 by default)
 /// and a listener swaps every one of them back to zero whenever it drains: 256 atomic swaps over
 /// 32 cache lines per wake-up, 4 % of all CPU at N = 500, against one with this setting.
-pub const EVENT_ID_MAX: usize = 0;
+const EVENT_ID_MAX: usize = 0;
+
+/// Opens event service `name`, or creates it for `listeners` listeners and `notifiers`
+/// notifiers on at most `nodes` nodes, as every event service of a run is made: notified with
+/// id 0 alone ([`EVENT_ID_MAX`]) and waited on with [`wait_notified`]. The world's clock and the
+/// bare barrier both make theirs here, so that the barrier times the very wake-up a run uses.
+pub fn event_service(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    listeners: usize,
+    notifiers: usize,
+    nodes: usize,
+) -> Result<event::PortFactory<ipc::Service>, IceoryxError> {
+    node.service_builder(name)
+        .event()
+        .event_id_max_value(EVENT_ID_MAX)
+        .max_listeners(listeners)
+        .max_notifiers(notifiers)
+        .max_nodes(nodes)
+        .open_or_create()
+        .map_err(|e| IceoryxError::service(name, e))
+}
 
 /// Blocks until `listener` (of event service `name`) is notified or `timeout` has passed, and
 /// consumes its notifications. Returns early only on a notification, the timeout, or a signal
