@@ -110,42 +110,28 @@ fn open(
             .blackboard_opener::<Key>()
             .max_readers(max_readers)
             .open();
-        let create = match opened {
+        // What the other process is doing if we cannot have the board yet.
+        last = match opened {
             Ok(service) => return Ok((name, service)),
             // Not there, or not finished (a creator halfway looks corrupted): make it.
             Err(
                 BlackboardOpenError::DoesNotExist | BlackboardOpenError::ServiceInCorruptedState,
-            ) => true,
-            // Being made or being removed by another process: wait for it.
-            Err(
-                e @ (BlackboardOpenError::HangsInCreation
-                | BlackboardOpenError::IsMarkedForDestruction),
-            ) => {
-                last = format!("{e:?}");
-                false
-            }
-            Err(e) => return Err(IceoryxError::service(&name, format!("{e:?}"))),
-        };
-        if create {
-            let created = (0..LIVES)
-                .fold(
-                    node.service_builder(&name)
-                        .blackboard_creator::<Key>()
-                        .max_readers(max_readers)
-                        .max_nodes(max_readers + 1),
-                    |builder, k| builder.add::<BoardSlot>(k as Key, BoardSlot::EMPTY),
-                )
-                .create();
-            match created {
+            ) => match create(node, &name, max_readers) {
                 Ok(service) => return Ok((name, service)),
                 // Someone else is making it or made it since we looked: open it.
                 Err(
                     e @ (BlackboardCreateError::AlreadyExists
                     | BlackboardCreateError::IsBeingCreatedByAnotherInstance),
-                ) => last = format!("{e:?}"),
+                ) => format!("{e:?}"),
                 Err(e) => return Err(IceoryxError::service(&name, format!("{e:?}"))),
-            }
-        }
+            },
+            // Being made or being removed by another process: wait for it.
+            Err(
+                e @ (BlackboardOpenError::HangsInCreation
+                | BlackboardOpenError::IsMarkedForDestruction),
+            ) => format!("{e:?}"),
+            Err(e) => return Err(IceoryxError::service(&name, format!("{e:?}"))),
+        };
         if started.elapsed() >= patience {
             break;
         }
@@ -159,6 +145,23 @@ fn open(
         &name,
         format!("still being created by another process after {patience:?} ({last})"),
     ))
+}
+
+/// Creates robot `name`'s board for `max_readers` readers, both lives empty.
+fn create(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    max_readers: usize,
+) -> Result<BoardService, BlackboardCreateError> {
+    (0..LIVES)
+        .fold(
+            node.service_builder(name)
+                .blackboard_creator::<Key>()
+                .max_readers(max_readers)
+                .max_nodes(max_readers + 1),
+            |builder, k| builder.add::<BoardSlot>(k as Key, BoardSlot::EMPTY),
+        )
+        .create()
 }
 
 /// A robot's end of its own board.
