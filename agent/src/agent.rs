@@ -22,7 +22,7 @@ use crate::formation::slot_index;
 use crate::grape::{ClusteringProblem, GrapeState, LeaderWeights, Partition, UtilityModel};
 use crate::heard::{Heard, HeardStates};
 use crate::laws::{
-    AdaptiveCoupling, containment_control, containment_error, formation_error,
+    AdaptiveCoupling, ErrorRow, Feedback, containment_control, containment_error, formation_error,
     formation_tracking_control, saturate,
 };
 use crate::liveness::Liveness;
@@ -176,6 +176,13 @@ fn timeout_ticks(config: &AgentConfig) -> u64 {
     (config.section.heartbeat_timeout_s / config.dt).ceil() as u64
 }
 
+/// Puts a law's error row and applied gain into the robot's diagnostics.
+fn note_row(control: &mut ControlMsg, row: ErrorRow, gain: f64) {
+    control.error = [row.error.x, row.error.y];
+    control.weight = row.weight.min(u32::MAX as usize) as u32;
+    control.gain = gain;
+}
+
 fn vec2(p: [f64; 2]) -> Vector2<f64> {
     Vector2::new(p[0], p[1])
 }
@@ -263,7 +270,7 @@ impl Agent {
                 heard_targets(config, &self.heard, input.tick, &mut scratch.targets);
                 let targets = &scratch.targets;
                 leader.cluster(config, input.tick, x, targets);
-                let (u, xi, h, cluster) = leader.track(
+                let (law, xi, h, cluster) = leader.track(
                     config,
                     t,
                     x,
@@ -272,7 +279,7 @@ impl Agent {
                     &mut scratch.members,
                 );
                 offset = h;
-                control.error = [xi.x, xi.y];
+                note_row(&mut control, xi, law.gain);
                 control.coupling = leader.coupling.value();
                 control.cluster = cluster.map_or(NO_CLUSTER, |k| k as i32);
                 control.evolution = leader.grape.evolution();
@@ -288,13 +295,13 @@ impl Agent {
                     partition: leader.wire.1.clone(),
                     liveness: leader.liveness.gossip(input.tick),
                 }));
-                u
+                law.u
             }
             RoleState::Follower(follower) => {
                 let sensed = &mut self.scratch.sensed;
-                let (u, varsigma) =
+                let (law, varsigma) =
                     follower.contain(&self.config, x, &self.heard, input.tick, sensed);
-                control.error = [varsigma.x, varsigma.y];
+                note_row(&mut control, varsigma, law.gain);
                 control.coupling = follower.coupling.value();
                 control.cluster = follower.cluster.map_or(NO_CLUSTER, |k| k as i32);
                 if follower.cluster.is_some() {
@@ -303,7 +310,7 @@ impl Agent {
                 if follower.found_by.is_some() {
                     control.flags |= ControlMsg::FLAG_DETECTED;
                 }
-                u
+                law.u
             }
         };
         let limit = self.config.actuator_limit;
@@ -491,8 +498,9 @@ impl LeaderState {
 
     /// Choose the law: formation tracking of eq. (18) with the error of eq. (15), over the
     /// leaders of this leader's cluster (by its own partition) whose states it has heard and the
-    /// cluster's target, or the centroid of its merged targets (Remark 5), if heard. Returns (u, ξ_i, h_i, cluster).
-    /// `members` keeps the cluster's members between ticks.
+    /// cluster's target, or the centroid of its merged targets (Remark 5), if heard. Returns the
+    /// law's input, ξ_i's row, h_i and the cluster. `members` keeps the cluster's members
+    /// between ticks.
     fn track(
         &mut self,
         config: &AgentConfig,
@@ -501,23 +509,18 @@ impl LeaderState {
         (heard, targets): (&HeardStates, &[Option<[f64; 2]>]),
         tick: u64,
         members: &mut ClusterMembers,
-    ) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>, Option<usize>) {
+    ) -> (Feedback, ErrorRow, Vector2<f64>, Option<usize>) {
         let team = &config.team;
         let section = &config.section;
         let Some(k) = self.grape.partition().cluster_of(self.slot) else {
-            return (Vector2::zeros(), Vector2::zeros(), Vector2::zeros(), None);
+            return (Feedback::NONE, ErrorRow::NONE, Vector2::zeros(), None);
         };
         let members = members.of(&self.grape, k, team);
         let me = team.leader_id(self.slot);
         let formation = team.formation_of(k, &section.formation);
         let slot = slot_index(me, members).and_then(|s| formation.slot(s, members.len(), t).ok());
         let Some(slot) = slot else {
-            return (
-                Vector2::zeros(),
-                Vector2::zeros(),
-                Vector2::zeros(),
-                Some(k),
-            );
+            return (Feedback::NONE, ErrorRow::NONE, Vector2::zeros(), Some(k));
         };
         let timeout = timeout_ticks(config);
         let neighbours = members
@@ -528,11 +531,12 @@ impl LeaderState {
         let target = self.groups.centroid(k, targets).map(vec2);
         let xi = formation_error(x - slot.h, neighbours, target);
         if section.clustering_only {
-            return (Vector2::zeros(), xi, slot.h, Some(k));
+            return (Feedback::NONE, xi, slot.h, Some(k));
         }
-        let u = formation_tracking_control(xi, self.coupling.value(), &section.gains, slot.dh);
-        self.coupling.advance(xi, section.gains.q, config.dt);
-        (u, xi, slot.h, Some(k))
+        let gains = &section.gains;
+        let law = formation_tracking_control(xi, self.coupling.value(), gains, slot.dh, config.dt);
+        self.coupling.advance(xi, gains, config.dt);
+        (law, xi, slot.h, Some(k))
     }
 }
 
@@ -542,7 +546,8 @@ impl FollowerState {
     /// (Assumption 4). The cluster is kept while any of its leaders is heard; otherwise it is the
     /// cluster of the explorer that found this robot if one of its leaders is heard, else the
     /// nearest heard leader's. A lost robot holds still until an explorer has found it (heard
-    /// within the detection radius). Returns (u, ς_i). `sensed` is scratch space.
+    /// within the detection radius). Returns the law's input and ς_i's row. `sensed` is scratch
+    /// space.
     fn contain(
         &mut self,
         config: &AgentConfig,
@@ -550,7 +555,7 @@ impl FollowerState {
         heard: &HeardStates,
         tick: u64,
         sensed: &mut Vec<StateMsg>,
-    ) -> (Vector2<f64>, Vector2<f64>) {
+    ) -> (Feedback, ErrorRow) {
         let section = &config.section;
         let timeout = timeout_ticks(config);
         let range2 = section.sensing_range * section.sensing_range;
@@ -567,7 +572,7 @@ impl FollowerState {
         if self.lost && self.found_by.is_none() {
             self.found_by = self.explorer_in_reach(config, x, heard, tick);
             if self.found_by.is_none() {
-                return (Vector2::zeros(), Vector2::zeros());
+                return (Feedback::NONE, ErrorRow::NONE);
             }
         }
         let leaders = || sensed.iter().filter(|s| s.role == Role::Leader as u8);
@@ -584,7 +589,7 @@ impl FollowerState {
             });
         }
         let Some(k) = self.cluster else {
-            return (Vector2::zeros(), Vector2::zeros());
+            return (Feedback::NONE, ErrorRow::NONE);
         };
         let neighbours = sensed
             .iter()
@@ -592,9 +597,10 @@ impl FollowerState {
             .filter(|s| s.role == Role::Leader as u8 || s.flags & StateMsg::FLAG_ACTIVE != 0)
             .map(|s| vec2(s.position));
         let varsigma = containment_error(x, neighbours);
-        let u = containment_control(varsigma, self.coupling.value(), &section.gains);
-        self.coupling.advance(varsigma, section.gains.q, config.dt);
-        (u, varsigma)
+        let gains = &section.gains;
+        let law = containment_control(varsigma, self.coupling.value(), gains, config.dt);
+        self.coupling.advance(varsigma, gains, config.dt);
+        (law, varsigma)
     }
 
     /// The nearest explorer heard within the detection radius, if any (lowest id on a tie).

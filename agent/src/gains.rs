@@ -3,29 +3,27 @@
 //!
 //! # Defaults
 //!
-//! The defaults are for robots with an actuator limit of about 0.5–1 m/s, integrated with forward
-//! Euler at dt = 0.01 s:
+//! The defaults are for robots with an actuator limit of about 0.5–1 m/s, stepped at dt = 0.01 s
+//! with the bounded discretization ([`crate::discrete`]):
 //!
 //! - `q = 0.01`, `r = 0.1`: Q/R = 0.1, in the range the paper's Fig. 10(b) explores (0.01–0.2),
 //!   beyond which faster responses stop paying off because the actuators saturate; so
-//!   k = −sqrt(Q/R) ≈ −0.32. Q itself is kept small because the coupling gain integrates
-//!   ċ = Q ξᵀξ over the whole approach, while the robots are saturated and ξ is large, and c then
-//!   stays: six leaders starting up to 7 m from their slots (all hearing each other and the
-//!   target) end with c up to ≈ 25. The linear part of (18) then has the gain g = (c + ρ)|k| ≈ 8,
-//!   and forward Euler on a cluster whose Laplacian eigenvalues reach λ = 7 is stable while
-//!   g λ dt < 2 (here 0.56). The ρ part is harmless: ρ|k| = Q ξᵀξ is only large while ξ is, and
-//!   then the world saturates ‖u‖ anyway. The same ratio with Q = 0.1, R = 1 lets c reach ≈ 200,
-//!   g λ dt ≈ 4.4: the discrete loop is held only by the saturation and the residual ‖ξ_L‖ is 2.5
-//!   times larger.
+//!   k = −sqrt(Q/R) ≈ −0.32. The coupling gain integrates ċ = Q ξᵀξ over the whole approach,
+//!   while the robots are saturated and ξ is large; the bounded discretization stops it where
+//!   one explicit step can no longer apply it (c_i |k| = 1/(4 dt w_i)), the literal one lets it
+//!   grow (to c ≈ 25 for six leaders starting 7 m from their slots, far more with ten).
 //! - `target_speed_bound = 0.2` m/s (σ), `mu = 0.3` m/s (μ > σ, Theorem 2), `eta = 0.4` m/s
 //!   (η > μ, Theorem 3): each robust term stays below the actuator limit, so the linear part still
-//!   has authority, and the discontinuous terms chatter by at most μ dt = 3 mm and η dt = 4 mm per
-//!   step.
+//!   has authority. Literally stepped, the discontinuous terms chatter by μ dt = 3 mm and
+//!   η dt = 4 mm per step; bounded, they act linearly inside a boundary layer.
 //! - `initial_coupling = 1`: c_i(0) = ĉ_i(0) ≥ 0 (Theorems 2, 3). A positive start gives the linear
 //!   part a gain of |k| ≈ 0.3 /s from the first tick instead of waiting for ċ to build it up.
+//! - `discretization = "bounded"`; `"literal"` steps the laws as written.
 
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
+
+use crate::discrete::Discretization;
 
 /// Gains of the leaders' CFT protocol (eq. 18) and the followers' containment protocol (eq. 24).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -45,6 +43,8 @@ pub struct Gains {
     pub initial_coupling: f64,
     /// Run with gains that violate η > μ > σ (outside what Theorems 2 and 3 prove).
     pub allow_unproven_gains: bool,
+    /// How the laws are stepped at the world's dt: `"bounded"` (default) or `"literal"`.
+    pub discretization: Discretization,
 }
 
 impl Default for Gains {
@@ -57,6 +57,7 @@ impl Default for Gains {
             target_speed_bound: 0.2,
             initial_coupling: 1.0,
             allow_unproven_gains: false,
+            discretization: Discretization::Bounded,
         }
     }
 }

@@ -8,6 +8,7 @@
 pub mod agent;
 pub mod avoidance;
 pub mod config;
+pub mod discrete;
 pub mod formation;
 pub mod gains;
 pub mod grape;

@@ -2,13 +2,16 @@
 //! (24) brings every follower into the convex hull of its cluster's leaders, and eq. (63)'s
 //! prediction of where in the hull each follower settles, x_F → −L_ff⁻¹ L_fl x_L.
 
+mod chatter;
 mod common;
 mod linear_blocks;
 
+use chatter::reversals;
 use common::{DT, SplitMix, euler_step};
+use corral_agent::discrete::{Discretization, StepBound};
 use corral_agent::formation::FormationShape;
 use corral_agent::gains::Gains;
-use corral_agent::laws::{AdaptiveCoupling, containment_control, containment_error};
+use corral_agent::laws::{AdaptiveCoupling, ErrorRow, containment_control, containment_error};
 use linear_blocks::linear_blocks;
 use nalgebra::{DMatrix, Vector2};
 
@@ -47,7 +50,7 @@ impl FollowerGraph {
     }
 
     /// ς_i of eq. (23) for every follower.
-    fn errors(&self, x_f: &[Vector2<f64>], x_l: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    fn errors(&self, x_f: &[Vector2<f64>], x_l: &[Vector2<f64>]) -> Vec<ErrorRow> {
         (0..x_f.len())
             .map(|i| {
                 let sensed = self.leaders[i].iter().map(|&j| x_l[j]);
@@ -63,7 +66,7 @@ impl FollowerGraph {
     /// time.
     fn laplacian_blocks(&self, leaders: usize) -> (DMatrix<f64>, DMatrix<f64>) {
         linear_blocks(self.leaders.len(), leaders, |x_f, x_l| {
-            self.errors(x_f, x_l)
+            self.errors(x_f, x_l).iter().map(|r| r.error).collect()
         })
     }
 }
@@ -105,152 +108,204 @@ fn starts(n: usize, seed: u64) -> Vec<Vector2<f64>> {
     (0..n).map(|_| rng.point(-9.0, 9.0)).collect()
 }
 
-/// Simulates the followers of `graph` under eq. (24) with the default gains for `seconds`, from
+/// Simulates the followers of `graph` under eq. (24) with `gains` for `seconds`, from
 /// `starts(.., seed)`, while every leader moves at `leader_velocity` from `leaders`.
-/// Returns the followers' and the leaders' final positions.
+/// Returns the followers' and the leaders' final positions, and the followers' input reversals
+/// (u_i(t) · u_i(t − dt) < 0) over the last 10 s.
 fn run_containment(
     graph: &FollowerGraph,
     leaders: &[Vector2<f64>],
-    leader_velocity: Vector2<f64>,
-    seconds: f64,
-    seed: u64,
-) -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>) {
-    let gains = Gains::default();
-    gains.validate().expect("default gains satisfy Theorem 3");
+    (leader_velocity, seconds, seed): (Vector2<f64>, f64, u64),
+    gains: &Gains,
+) -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>, usize) {
+    gains.validate().expect("the gains satisfy Theorem 3");
     let n = graph.leaders.len();
     let mut x_f = starts(n, seed);
     let mut x_l = leaders.to_vec();
     let mut c = vec![AdaptiveCoupling::new(gains.initial_coupling); n];
-    for _ in 0..(seconds / DT) as usize {
+    let steps = (seconds / DT) as usize;
+    let (mut last_u, mut reversed) = (vec![Vector2::zeros(); n], 0);
+    for step in 0..steps {
         let varsigma = graph.errors(&x_f, &x_l);
         let u: Vec<_> = (0..n)
-            .map(|i| containment_control(varsigma[i], c[i].value(), &gains))
+            .map(|i| containment_control(varsigma[i], c[i].value(), gains, DT).u)
             .collect();
         for (c, e) in c.iter_mut().zip(&varsigma) {
-            c.advance(*e, gains.q, DT);
+            c.advance(*e, gains, DT);
         }
-        euler_step(&mut x_f, &u);
+        let applied = euler_step(&mut x_f, &u);
+        if step + (10.0 / DT) as usize >= steps {
+            reversed += reversals(&last_u, &applied);
+        }
+        last_u = applied;
         x_l.iter_mut().for_each(|x| *x += leader_velocity * DT);
     }
-    (x_f, x_l)
+    (x_f, x_l, reversed)
 }
 
-/// Chatter of the followers under forward Euler: the discontinuous term −η f(ς_i) moves each
-/// follower by η dt per step, and one step of all followers changes ς_i by up to ‖L_ff‖_∞ η dt;
-/// twice that bounds ‖ς_i‖ once settled (the factor 2 covers the linear part's steps and, with
-/// moving leaders, their step). Through ς = L_ff (x_F − x_F*) the followers then lie within
-/// ‖L_ff⁻¹‖_∞ of that from the point x_F* of eq. (63), which is inside the hull.
-fn chatter_bound(graph: &FollowerGraph, leaders: usize) -> (f64, f64) {
+/// How far from their settling point x_F* of eq. (63) (inside the hull) the followers may end,
+/// for leaders moving at `speed`: (‖ς_i‖ bound, distance bound). Through ς = L_ff (x_F − x_F*)
+/// a bound b on ‖ς_i‖ keeps them within ‖L_ff⁻¹‖_∞ b of x_F*.
+///
+/// Literal step: the discontinuous term −η f(ς_i) moves each follower by η dt per step, and one
+/// step of all followers changes ς_i by up to ‖L_ff‖_∞ η dt; twice that bounds ‖ς_i‖ once
+/// settled (the factor 2 covers the linear part's steps and, with moving leaders, their step).
+/// Bounded step: near the settling point the law is linear with the gain γ_i of the step's
+/// budget, so following leaders at `speed` takes ‖ς_i‖ ≤ speed / γ_i, plus one step of the
+/// leaders felt through ‖L_ff‖_∞ terms.
+fn settling_bound(graph: &FollowerGraph, leaders: usize, gains: &Gains, speed: f64) -> (f64, f64) {
     let (l_ff, _) = graph.laplacian_blocks(leaders);
     let inv = l_ff
         .clone()
         .try_inverse()
         .expect("Assumption 5 makes L_ff non-singular");
-    let varsigma_tol = 2.0 * inf_norm(&l_ff) * Gains::default().eta * DT;
+    let varsigma_tol = match gains.discretization {
+        Discretization::Literal => 2.0 * inf_norm(&l_ff) * gains.eta * DT,
+        Discretization::Bounded => {
+            let smallest = (0..graph.leaders.len())
+                .map(|i| graph.leaders[i].len() + graph.followers[i].len())
+                .map(|w| StepBound::new(DT, w).budget)
+                .fold(f64::INFINITY, f64::min);
+            speed / smallest + inf_norm(&l_ff) * speed * DT + 1e-6
+        }
+    };
     (varsigma_tol, inf_norm(&inv) * varsigma_tol)
+}
+
+/// Both discretizations: the literal one, and the bounded default.
+fn both() -> [Gains; 2] {
+    [
+        Gains {
+            discretization: Discretization::Literal,
+            ..Gains::default()
+        },
+        Gains::default(),
+    ]
+}
+
+/// The bounded step settles without reversing its followers' inputs.
+fn assert_smooth(gains: &Gains, reversed: usize, what: &str) {
+    if gains.discretization == Discretization::Bounded {
+        assert_eq!(reversed, 0, "{what}: inputs reversed in the last 10 s");
+    }
 }
 
 #[test]
 fn followers_end_inside_their_clusters_hull() {
-    let mut rng = SplitMix(0xc0417a1);
-    for (trial, leader_velocity) in [
-        Vector2::zeros(),
-        Vector2::new(0.2, 0.0),
-        Vector2::new(-0.1, 0.15),
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        // Leaders moving with their target: ‖ẋ_l‖ ≤ σ = 0.2 < μ < η.
-        let leaders = hexagon(Vector2::new(1.0, -1.0));
-        let mut graph = FollowerGraph {
-            leaders: vec![],
-            followers: vec![],
-        };
-        graph.add_cluster(&mut rng, &(0..6).collect::<Vec<_>>(), 5);
-        let starts_outside = starts(5, trial as u64)
-            .iter()
-            .filter(|x| outside_distance(**x, &leaders) > 0.5)
-            .count();
-        assert!(
-            starts_outside >= 2,
-            "some followers must start well outside the hull"
-        );
-        let (x_f, x_l) = run_containment(&graph, &leaders, leader_velocity, 40.0, trial as u64);
-        let (_, tol) = chatter_bound(&graph, 6);
-        for (i, x) in x_f.iter().enumerate() {
-            let out = outside_distance(*x, &x_l);
-            println!("trial {trial}: follower {i} outside by {out:.4} m (tol {tol:.3})");
+    for gains in both() {
+        let mut rng = SplitMix(0xc0417a1);
+        for (trial, leader_velocity) in [
+            Vector2::zeros(),
+            Vector2::new(0.2, 0.0),
+            Vector2::new(-0.1, 0.15),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            // Leaders moving with their target: ‖ẋ_l‖ ≤ σ = 0.2 < μ < η.
+            let leaders = hexagon(Vector2::new(1.0, -1.0));
+            let mut graph = FollowerGraph {
+                leaders: vec![],
+                followers: vec![],
+            };
+            graph.add_cluster(&mut rng, &(0..6).collect::<Vec<_>>(), 5);
+            let starts_outside = starts(5, trial as u64)
+                .iter()
+                .filter(|x| outside_distance(**x, &leaders) > 0.5)
+                .count();
             assert!(
-                out <= tol,
-                "trial {trial}: follower {i} is {out} m outside the hull"
+                starts_outside >= 2,
+                "some followers must start well outside the hull"
             );
+            let run = (leader_velocity, 40.0, trial as u64);
+            let (x_f, x_l, reversed) = run_containment(&graph, &leaders, run, &gains);
+            let what = format!("{:?} trial {trial}", gains.discretization);
+            let (_, tol) = settling_bound(&graph, 6, &gains, leader_velocity.norm());
+            for (i, x) in x_f.iter().enumerate() {
+                let out = outside_distance(*x, &x_l);
+                println!("{what}: follower {i} outside by {out:.4} m (tol {tol:.3})");
+                assert!(
+                    out <= tol,
+                    "{what}: follower {i} is {out} m outside the hull"
+                );
+            }
+            assert_smooth(&gains, reversed, &what);
         }
     }
 }
 
 #[test]
 fn followers_settle_where_eq63_predicts() {
-    let mut rng = SplitMix(0x63);
-    for trial in 0..4 {
-        let leaders = hexagon(Vector2::new(-1.0, 2.0));
-        let mut graph = FollowerGraph {
-            leaders: vec![],
-            followers: vec![],
-        };
-        graph.add_cluster(&mut rng, &(0..6).collect::<Vec<_>>(), 6);
-        let (x_f, _) = run_containment(&graph, &leaders, Vector2::zeros(), 40.0, 100 + trial);
-        let (l_ff, l_fl) = graph.laplacian_blocks(6);
-        let inv = l_ff
-            .try_inverse()
-            .expect("Assumption 5 makes L_ff non-singular");
-        // eq. (63) per coordinate: x_F* = −L_ff⁻¹ L_fl x_L.
-        let weights = -(inv * l_fl);
-        let (_, tol) = chatter_bound(&graph, 6);
-        for (i, x) in x_f.iter().enumerate() {
-            let predicted: Vector2<f64> = (0..6).map(|j| leaders[j] * weights[(i, j)]).sum();
-            let miss = (x - predicted).norm();
-            println!("trial {trial}: follower {i} {miss:.4} m from eq. (63) (tol {tol:.3})");
-            assert!(
-                miss <= tol,
-                "trial {trial}: follower {i} is {miss} m from {predicted}"
-            );
+    for gains in both() {
+        let mut rng = SplitMix(0x63);
+        for trial in 0..4 {
+            let leaders = hexagon(Vector2::new(-1.0, 2.0));
+            let mut graph = FollowerGraph {
+                leaders: vec![],
+                followers: vec![],
+            };
+            graph.add_cluster(&mut rng, &(0..6).collect::<Vec<_>>(), 6);
+            let run = (Vector2::zeros(), 40.0, 100 + trial);
+            let (x_f, _, reversed) = run_containment(&graph, &leaders, run, &gains);
+            let (l_ff, l_fl) = graph.laplacian_blocks(6);
+            let inv = l_ff
+                .try_inverse()
+                .expect("Assumption 5 makes L_ff non-singular");
+            // eq. (63) per coordinate: x_F* = −L_ff⁻¹ L_fl x_L.
+            let weights = -(inv * l_fl);
+            let what = format!("{:?} trial {trial}", gains.discretization);
+            let (_, tol) = settling_bound(&graph, 6, &gains, 0.0);
+            for (i, x) in x_f.iter().enumerate() {
+                let predicted: Vector2<f64> = (0..6).map(|j| leaders[j] * weights[(i, j)]).sum();
+                let miss = (x - predicted).norm();
+                println!("{what}: follower {i} {miss:.2e} m from eq. (63) (tol {tol:.2e})");
+                assert!(
+                    miss <= tol,
+                    "{what}: follower {i} is {miss} m from {predicted}"
+                );
+            }
+            assert_smooth(&gains, reversed, &what);
         }
     }
 }
 
 #[test]
 fn followers_of_two_clusters_end_in_their_own_hull() {
-    let mut rng = SplitMix(0x2c1);
-    let hulls = [
-        hexagon(Vector2::new(-4.0, 0.0)),
-        hexagon(Vector2::new(4.0, 1.0)),
-    ];
-    let leaders: Vec<_> = hulls.concat();
-    let mut graph = FollowerGraph {
-        leaders: vec![],
-        followers: vec![],
-    };
-    graph.add_cluster(&mut rng, &[0, 1, 2, 3, 4, 5], 4);
-    graph.add_cluster(&mut rng, &[6, 7, 8, 9, 10, 11], 4);
-    let (x_f, _) = run_containment(&graph, &leaders, Vector2::zeros(), 40.0, 7);
-    let (_, tol) = chatter_bound(&graph, leaders.len());
-    for (i, x) in x_f.iter().enumerate() {
-        let (own, other) = if i < 4 {
-            (&hulls[0], &hulls[1])
-        } else {
-            (&hulls[1], &hulls[0])
+    for gains in both() {
+        let mut rng = SplitMix(0x2c1);
+        let hulls = [
+            hexagon(Vector2::new(-4.0, 0.0)),
+            hexagon(Vector2::new(4.0, 1.0)),
+        ];
+        let leaders: Vec<_> = hulls.concat();
+        let mut graph = FollowerGraph {
+            leaders: vec![],
+            followers: vec![],
         };
-        let out = outside_distance(*x, own);
-        println!("follower {i}: outside its hull by {out:.4} m (tol {tol:.3})");
-        assert!(
-            out <= tol,
-            "follower {i} is {out} m outside its own cluster's hull"
-        );
-        // The two hexagons are 8 m apart: 4 m gap between them.
-        assert!(
-            outside_distance(*x, other) > 3.0,
-            "follower {i} ended near the other cluster"
-        );
+        graph.add_cluster(&mut rng, &[0, 1, 2, 3, 4, 5], 4);
+        graph.add_cluster(&mut rng, &[6, 7, 8, 9, 10, 11], 4);
+        let run = (Vector2::zeros(), 40.0, 7);
+        let (x_f, _, reversed) = run_containment(&graph, &leaders, run, &gains);
+        let (_, tol) = settling_bound(&graph, leaders.len(), &gains, 0.0);
+        let what = format!("{:?}", gains.discretization);
+        for (i, x) in x_f.iter().enumerate() {
+            let (own, other) = if i < 4 {
+                (&hulls[0], &hulls[1])
+            } else {
+                (&hulls[1], &hulls[0])
+            };
+            let out = outside_distance(*x, own);
+            println!("{what}: follower {i}: outside its hull by {out:.4} m (tol {tol:.3})");
+            assert!(
+                out <= tol,
+                "{what}: follower {i} is {out} m outside its own cluster's hull"
+            );
+            // The two hexagons are 8 m apart: 4 m gap between them.
+            assert!(
+                outside_distance(*x, other) > 3.0,
+                "{what}: follower {i} ended near the other cluster"
+            );
+        }
+        assert_smooth(&gains, reversed, &what);
     }
 }

@@ -247,6 +247,11 @@ impl Graph {
         }
     }
 
+    /// Whether every pair of nodes is joined.
+    pub fn is_complete(&self) -> bool {
+        matches!(self.topology, Topology::Fixed(Fixed::Complete))
+    }
+
     /// Sorted neighbours of node `i` if they do not depend on positions; `None` for a disk graph.
     /// An index >= n has no neighbours.
     pub fn neighbours_static(&self, i: usize) -> Option<Vec<usize>> {
@@ -350,10 +355,20 @@ pub struct CompiledSchedule {
 impl CompiledSchedule {
     /// The graph in force at `tick`: that of the last switch taking effect at or before it.
     pub fn graph_at(&self, tick: u64) -> &Graph {
-        match self.switches.partition_point(|&(from, _)| from <= tick) {
+        match self.index_at(tick) {
             0 => &self.initial,
             i => &self.switches[i - 1].1,
         }
+    }
+
+    /// The position in [`CompiledSchedule::graphs`] of the graph in force at `tick`.
+    pub fn index_at(&self, tick: u64) -> usize {
+        self.switches.partition_point(|&(from, _)| from <= tick)
+    }
+
+    /// Every graph of the schedule in the order they come into force, the initial one first.
+    pub fn graphs(&self) -> impl Iterator<Item = &Graph> {
+        std::iter::once(&self.initial).chain(self.switches.iter().map(|(_, g)| g))
     }
 
     /// A node that no path over the union of the schedule's graphs joins to node 0, if the

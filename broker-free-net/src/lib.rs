@@ -1,8 +1,9 @@
 //! broker-free-net: corral's wire.
 //!
 //! Message types as plain `#[repr(C)]` data, the `Transport` trait with its back ends, the link
-//! model applied on the receiving side (delay, jitter, loss, topology and its switching) and the
-//! obstacle shapes that world and agents share.
+//! model applied on the receiving side (delay, jitter, loss, topology and its switching), and what
+//! world and agents share of the arena: obstacle shapes, localization and the targets' merge
+//! groups.
 
 pub mod by_id;
 pub mod geometry;
@@ -14,4 +15,5 @@ pub mod memory;
 pub mod message;
 pub mod net_config;
 pub mod seeded;
+pub mod target_groups;
 pub mod transport;

@@ -228,6 +228,14 @@ pub struct ControlMsg {
     pub link_counts: [u64; 3],
     /// Packets this robot refused so far: malformed, from the future, no link at send time.
     pub reject_counts: [u64; 3],
+    /// The effective gain g_i (1/s) of the feedback −g_i e_i its law applied this tick (eq. 18
+    /// or 24 as stepped; see `corral_agent::discrete`), zero for a target.
+    pub gain: f64,
+    /// w_i: how many terms its error ξ_i or ς_i summed this tick (neighbours heard, plus the
+    /// target for a leader).
+    pub weight: u32,
+    /// Padding, always zero.
+    pub reserved_tail: u32,
 }
 
 impl ControlMsg {
@@ -237,7 +245,7 @@ impl ControlMsg {
     /// Whether every number of the reply is finite (a process's reply is its word: a NaN or an
     /// infinity in it is refused by the world).
     pub fn is_finite(&self) -> bool {
-        let values = [self.coupling, self.stamp];
+        let values = [self.coupling, self.stamp, self.gain];
         (self.control.iter().chain(&self.error).chain(&self.offset))
             .chain(&values)
             .all(|v| v.is_finite())
@@ -261,6 +269,9 @@ impl ControlMsg {
             offset: [0.0; 2],
             link_counts: [0; 3],
             reject_counts: [0; 3],
+            gain: 0.0,
+            weight: 0,
+            reserved_tail: 0,
         }
     }
 }

@@ -222,6 +222,7 @@ pub fn reference_scenario(n: usize, ticks: u64) -> Result<Scenario, InputError> 
             duration_s: ticks as f64 * world.dt,
             seed: 1,
             formation_tolerance: 0.05,
+            settle_hold_s: 1.0,
             hull_margin: 0.02,
             trace_every: 100,
             start_jitter: 0.0,
@@ -266,7 +267,7 @@ pub fn reference_row(n: usize, ticks: u64) -> anyhow::Result<BenchRow> {
     let world = &plan.scenario.world;
     let mut sim = Simulation::new(
         world,
-        world.validate()?,
+        (world.validate()?, &plan.team_errors),
         &plan.bodies,
         std::io::sink(),
         plan.scenario.run.trace_every,

@@ -73,6 +73,9 @@ enum Command {
     Plot {
         /// The run's output directory.
         dir: PathBuf,
+        /// Draw the errors on a logarithmic axis, so the settled part stays readable.
+        #[arg(long)]
+        log: bool,
     },
     /// Validate a scenario without running it.
     Check {
@@ -130,15 +133,20 @@ fn print_summary(summary: &Summary, out: &std::path::Path) {
             r.ticks_behind
         )
     });
+    let metres = |v: Option<f64>| v.map_or("none".to_string(), |v| format!("{v:.4} m"));
+    let f = &summary.formation_error;
+    let settled = f.settling_time_s.map_or("not settled".to_string(), |t| {
+        format!("settled at {t:.2} s")
+    });
     println!(
-        "{} ({}, {}): {} ticks in {:.2} s wall{pacing}; formation error {:.4} -> {:.4}; followers inside hull {}/{}; collisions {}; wrote {}",
+        "{} ({}, {}): {} ticks in {:.2} s wall{pacing}; slot error {} -> {} ({settled}); followers inside hull {}/{}; collisions {}; wrote {}",
         summary.scenario,
         summary.transport,
         summary.clock,
         summary.ticks,
         summary.wall_time_s,
-        summary.formation_error.initial,
-        summary.formation_error.final_,
+        metres(f.slot_initial),
+        metres(f.slot_final),
         summary.containment.followers_inside_hull,
         summary.containment.followers_total,
         summary.safety.collisions,
@@ -146,8 +154,8 @@ fn print_summary(summary: &Summary, out: &std::path::Path) {
     );
 }
 
-fn print_figures(dir: &std::path::Path) -> anyhow::Result<()> {
-    for path in corral::figures::draw_run_figures(dir)? {
+fn print_figures(dir: &std::path::Path, scale: corral::figures::Scale) -> anyhow::Result<()> {
+    for path in corral::figures::draw_run_figures(dir, scale)? {
         println!("wrote {}", path.display());
     }
     Ok(())
@@ -187,9 +195,16 @@ fn execute(command: Command) -> anyhow::Result<()> {
                 )?,
             };
             print_summary(&summary, &out);
-            print_figures(&out)
+            print_figures(&out, corral::figures::Scale::Linear)
         }
-        Command::Plot { dir } => print_figures(&dir),
+        Command::Plot { dir, log } => {
+            let scale = if log {
+                corral::figures::Scale::Log
+            } else {
+                corral::figures::Scale::Linear
+            };
+            print_figures(&dir, scale)
+        }
         Command::Check { scenario } => {
             let plan = plan_run(&scenario, None)?;
             println!(

@@ -259,6 +259,7 @@ pub fn run_processes(
         connect_timeout_s: 30.0 + plan.bodies.len() as f64 * 0.05,
         faults: plan.faults.clone(),
         phases: Some(plan.phases.clone()),
+        team_errors: plan.team_errors.clone(),
         starts: plan.starts.clone(),
         progress_every: progress::report_every(plan.ticks),
         out_dir: out.to_path_buf(),

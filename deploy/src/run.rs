@@ -27,7 +27,7 @@ pub fn run_reference(plan: &RunPlan, out: &Path) -> anyhow::Result<Summary> {
     );
     let mut sim = Simulation::new(
         &plan.scenario.world,
-        obstacles,
+        (obstacles, &plan.team_errors),
         &plan.bodies,
         trace,
         plan.scenario.run.trace_every,
@@ -93,6 +93,19 @@ pub fn run_through_processes(
     Ok(summary)
 }
 
+/// The header of `errors.csv`: time (s); ‖ξ_L‖ of eq. (15), the slot error and ‖ς_F‖ of eq.
+/// (23) from the camera (m); the mean ‖u‖ of the live leaders and of the active followers
+/// (m/s); input reversals per robot and second.
+pub const ERRORS_HEADER: &str =
+    "t,formation,slot,containment,leader_speed,follower_speed,reversals_per_s\n";
+
+/// How many decimals print a multiple of `dt` exactly (a time rounded to the tick).
+pub fn decimals(dt: f64) -> usize {
+    (0..9)
+        .find(|&d| ((dt * 10f64.powi(d as i32)).round() - dt * 10f64.powi(d as i32)).abs() < 1e-9)
+        .unwrap_or(9)
+}
+
 fn create_out(out: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))
 }
@@ -104,16 +117,33 @@ pub fn write_summary(summary: &Summary, out: &Path) -> anyhow::Result<()> {
     std::fs::write(&path, text + "\n").with_context(|| format!("writing {}", path.display()))
 }
 
-/// What `corral plot` draws from besides trace.csv and summary.json: `errors.csv` (‖ξ_L(t)‖ and
-/// ‖ς_F(t)‖ per tick) and `scene.json` (arena, obstacles, base, snapshot times).
+/// What `corral plot` draws from besides trace.csv and summary.json: `errors.csv` (per tick, the
+/// team's errors from the camera and the control effort; an error is empty where it does not
+/// exist) and `scene.json` (arena, obstacles, base, snapshot times).
 pub fn write_plot_inputs(plan: &RunPlan, report: &WorldReport, out: &Path) -> anyhow::Result<()> {
     let path = out.join("errors.csv");
     let mut errors = BufWriter::new(
         File::create(&path).with_context(|| format!("creating {}", path.display()))?,
     );
-    writeln!(errors, "t,formation,containment")?;
+    errors.write_all(ERRORS_HEADER.as_bytes())?;
+    let dt = plan.scenario.world.dt;
+    let value = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
     for s in &report.samples {
-        writeln!(errors, "{},{},{}", s.t, s.formation, s.containment)?;
+        let (l, f) = (&s.effort.leaders, &s.effort.followers);
+        let reversals = (l.reversals + f.reversals) as f64;
+        let robots = (l.robots + f.robots).max(1) as f64;
+        writeln!(
+            errors,
+            "{:.prec$},{},{},{},{},{},{}",
+            s.t,
+            value(s.errors.formation),
+            value(s.errors.slot),
+            value(s.errors.containment),
+            l.mean_speed,
+            f.mean_speed,
+            reversals / robots / dt,
+            prec = decimals(dt),
+        )?;
     }
     errors.flush()?;
     let world = &plan.scenario.world;

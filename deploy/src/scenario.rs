@@ -22,6 +22,7 @@ use corral_world::config::WorldConfig;
 use corral_world::motion::BodySpec;
 use corral_world::phases::{HomeRegion, PhaseSettings};
 use corral_world::plan::{Fault, Start};
+use corral_world::team_error::TeamErrorSpec;
 use serde::Deserialize;
 
 use crate::input_error::InputError;
@@ -35,10 +36,16 @@ pub struct RunSection {
     /// Default seed (the command line's `--seed` overrides it).
     #[serde(default)]
     pub seed: u64,
-    /// ‖ξ_L‖ below this counts as formed; the settling time is the first time after which
-    /// ‖ξ_L‖ stays below it (m). Default 0.05.
+    /// The leaders count as formed once their slot error (the RMS distance of each live leader
+    /// to its formation slot around its target, measured by the world) has stayed below this
+    /// for `settle_hold_s`; the settling time is the first time after which it stays below to
+    /// the end, for at least as long (m). Default 0.05.
     #[serde(default = "default_tolerance")]
     pub formation_tolerance: f64,
+    /// How long the slot error must stay below `formation_tolerance` to count as formed or
+    /// settled (s). Default 1.
+    #[serde(default = "default_settle_hold")]
+    pub settle_hold_s: f64,
     /// A follower within this distance of its leaders' hull counts as inside it (m). Default 0.02.
     #[serde(default = "default_hull_margin")]
     pub hull_margin: f64,
@@ -53,6 +60,9 @@ pub struct RunSection {
 
 fn default_tolerance() -> f64 {
     0.05
+}
+fn default_settle_hold() -> f64 {
+    1.0
 }
 fn default_hull_margin() -> f64 {
     0.02
@@ -397,6 +407,16 @@ impl Scenario {
                 file,
                 "run.formation_tolerance",
                 format!("expected > 0, got {}", r.formation_tolerance),
+            ));
+        }
+        if !(r.settle_hold_s.is_finite() && (0.0..=r.duration_s).contains(&r.settle_hold_s)) {
+            return Err(invalid(
+                file,
+                "run.settle_hold_s",
+                format!(
+                    "expected a time in [0, run.duration_s = {}] s, got {}",
+                    r.duration_s, r.settle_hold_s
+                ),
             ));
         }
         if !(r.hull_margin.is_finite() && r.hull_margin >= 0.0) {
@@ -852,6 +872,8 @@ pub struct RunPlan {
     pub starts: Vec<Start>,
     /// What the world watches for as the mission's phases.
     pub phases: PhaseSettings,
+    /// What the world needs to measure the team's errors from the camera.
+    pub team_errors: TeamErrorSpec,
 }
 
 impl RunPlan {
@@ -953,9 +975,15 @@ impl RunPlan {
         starts.sort_by_key(|s| (s.tick, s.robot));
         let phases = PhaseSettings {
             formation_tolerance: scenario.run.formation_tolerance,
+            settle_hold_s: scenario.run.settle_hold_s,
             hull_margin: scenario.run.hull_margin,
             home: scenario.mission.home.clone(),
             lost_followers: scenario.mission.detection_radius.is_some(),
+        };
+        let team_errors = TeamErrorSpec {
+            leader_graph: scenario.net.topology(),
+            sensing_range: scenario.agent.sensing_range,
+            merge_distance: scenario.mission.merge_distance,
         };
         RunPlan {
             name,
@@ -968,6 +996,7 @@ impl RunPlan {
             faults,
             starts,
             phases,
+            team_errors,
         }
     }
 }

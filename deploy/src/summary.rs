@@ -4,13 +4,14 @@ use std::collections::BTreeMap;
 
 use broker_free_net::localization::Localization;
 use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role};
+use broker_free_net::target_groups::TargetGroups;
 use corral_agent::grape::{
     ClusteringProblem, LeaderWeights, Partition, UtilityModel, aggregate_utility, is_nash_stable,
     suboptimality_bound,
 };
-use corral_agent::mission::TargetGroups;
+use corral_world::effort::EffortSample;
 use corral_world::events::Event;
-use corral_world::observer::{FollowerOutcome, follower_outcomes, settling_time};
+use corral_world::observer::{ErrorSample, FollowerOutcome, follower_outcomes, settling_time};
 use corral_world::pacing::RealtimeTiming;
 use corral_world::simulation::WorldReport;
 use serde::Serialize;
@@ -48,26 +49,64 @@ pub struct GrapeSummary {
     pub clusters: BTreeMap<String, Vec<u32>>,
 }
 
-/// ‖ξ_L(t)‖ at the start and end, and when it settled.
+/// The leaders' errors as the world measured them from the camera (eq. 15 and the slot
+/// error), and when they settled; null where there was no agreed partition to measure against.
 #[derive(Serialize)]
 pub struct FormationSummary {
-    /// When the leaders first agreed on a partition (before that a leader without a cluster
-    /// has no ξ_i).
-    pub initial: f64,
-    /// At the end.
+    /// ‖ξ_L‖ when the leaders first agreed on a partition (m).
+    pub initial: Option<f64>,
+    /// ‖ξ_L‖ at the end (m).
     #[serde(rename = "final")]
-    pub final_: f64,
-    /// The first time after which ‖ξ_L‖ stays below `run.formation_tolerance`, if it does.
+    pub final_: Option<f64>,
+    /// The largest ‖ξ_L‖ from the first agreement on (m).
+    pub max: Option<f64>,
+    /// The RMS distance of the leaders to their slots when they first agreed (m).
+    pub slot_initial: Option<f64>,
+    /// ... at the end (m).
+    pub slot_final: Option<f64>,
+    /// The first time after which the slot error stays below `tolerance` to the end, for at
+    /// least `hold_s` (s).
     pub settling_time_s: Option<f64>,
-    /// The tolerance used.
+    /// `run.formation_tolerance` (m).
     pub tolerance: f64,
+    /// `run.settle_hold_s` (s).
+    pub hold_s: f64,
+}
+
+/// The control effort of one role over the last `window_s` of the run.
+#[derive(Serialize)]
+pub struct EffortSummary {
+    /// Mean ‖u_i‖ over the robot-ticks counted (m/s).
+    pub mean_speed: f64,
+    /// The largest ‖u_i‖ (m/s).
+    pub max_speed: f64,
+    /// Share of the robot-ticks at the actuator limit.
+    pub saturated_share: f64,
+    /// Input reversals (u_i(t) · u_i(t − dt) < 0) per robot and second: 1/dt for a limit
+    /// cycle of period two.
+    pub reversals_per_s: f64,
+}
+
+/// The control effort at the end of the run, and the discrete step's load over all of it.
+#[derive(Serialize)]
+pub struct ControlSummary {
+    /// The final window the effort is measured over (s): the last 10 s, or the whole run if
+    /// shorter.
+    pub window_s: f64,
+    /// The live leaders.
+    pub leaders: Option<EffortSummary>,
+    /// The active followers.
+    pub followers: Option<EffortSummary>,
+    /// The largest share dt·g_i·w_i of one explicit step any robot's law applied (at most 0.5
+    /// under `agent.gains.discretization = "bounded"`).
+    pub max_step_share: f64,
 }
 
 /// Where the followers ended.
 #[derive(Serialize)]
 pub struct ContainmentSummary {
-    /// ‖ς_F‖ at the end.
-    pub error_final: f64,
+    /// ‖ς_F‖ of eq. (23) at the end, from the camera (m); null if no follower is active.
+    pub error_final: Option<f64>,
     /// Followers inside the convex hull of their cluster's live leaders.
     pub followers_inside_hull: usize,
     /// All followers.
@@ -144,6 +183,8 @@ pub struct Summary {
     pub grape: GrapeSummary,
     /// Formation tracking.
     pub formation_error: FormationSummary,
+    /// Control effort.
+    pub control: ControlSummary,
     /// Containment.
     pub containment: ContainmentSummary,
     /// Safety.
@@ -223,7 +264,6 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
     let samples = &report.samples;
     let last = samples.last();
     let outcomes = follower_outcomes(loc, &report.roles, answers, plan.scenario.run.hull_margin);
-    let tolerance = plan.scenario.run.formation_tolerance;
     Summary {
         scenario: plan.name.clone(),
         seed: plan.seed,
@@ -248,17 +288,10 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
             suboptimality_bound: suboptimality_bound(&problem, &partition),
             clusters,
         },
-        formation_error: FormationSummary {
-            initial: report
-                .first_agreed
-                .and_then(|k| samples.get(k as usize))
-                .map_or(0.0, |s| s.formation),
-            final_: last.map_or(0.0, |s| s.formation),
-            settling_time_s: settling_time(samples.iter().map(|s| (s.t, s.formation)), tolerance),
-            tolerance,
-        },
+        formation_error: formation_summary(plan, report),
+        control: control_summary(report, plan.scenario.world.dt),
         containment: ContainmentSummary {
-            error_final: last.map_or(0.0, |s| s.containment),
+            error_final: last.and_then(|s| s.errors.containment),
             followers_inside_hull: outcomes.iter().filter(|o| o.inside_hull).count(),
             followers_total: outcomes.len(),
             outside: outcomes
@@ -273,6 +306,59 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
             .then(|| mission_summary(plan, report, &outcomes, merges)),
         events: report.events.clone(),
         runtime: info.processes,
+    }
+}
+
+fn formation_summary(plan: &RunPlan, report: &WorldReport) -> FormationSummary {
+    let run = &plan.scenario.run;
+    let samples = &report.samples;
+    let first = report.first_agreed.and_then(|k| samples.get(k as usize));
+    let last = samples.last();
+    let from_first = &samples[report.first_agreed.map_or(samples.len(), |k| k as usize)..];
+    FormationSummary {
+        initial: first.and_then(|s| s.errors.formation),
+        final_: last.and_then(|s| s.errors.formation),
+        max: from_first
+            .iter()
+            .filter_map(|s| s.errors.formation)
+            .reduce(f64::max),
+        slot_initial: first.and_then(|s| s.errors.slot),
+        slot_final: last.and_then(|s| s.errors.slot),
+        settling_time_s: settling_time(
+            samples.iter().map(|s| (s.t, s.errors.slot)),
+            run.formation_tolerance,
+            run.settle_hold_s,
+        ),
+        tolerance: run.formation_tolerance,
+        hold_s: run.settle_hold_s,
+    }
+}
+
+/// How long the final window of the control effort is (s).
+const EFFORT_WINDOW_S: f64 = 10.0;
+
+fn control_summary(report: &WorldReport, dt: f64) -> ControlSummary {
+    let samples = &report.samples;
+    let window = ((EFFORT_WINDOW_S / dt).round() as usize).clamp(1, samples.len().max(1));
+    let last = &samples[samples.len().saturating_sub(window)..];
+    let effort = |role: fn(&ErrorSample) -> &EffortSample| {
+        let robot_ticks: u32 = last.iter().map(|s| role(s).robots).sum();
+        (robot_ticks > 0).then(|| {
+            let n = robot_ticks as f64;
+            let sum = |f: fn(&EffortSample) -> f64| last.iter().map(|s| f(role(s))).sum::<f64>();
+            EffortSummary {
+                mean_speed: sum(|e| e.mean_speed * e.robots as f64) / n,
+                max_speed: last.iter().map(|s| role(s).max_speed).fold(0.0, f64::max),
+                saturated_share: sum(|e| e.saturated as f64) / n,
+                reversals_per_s: sum(|e| e.reversals as f64) / (n * dt),
+            }
+        })
+    };
+    ControlSummary {
+        window_s: last.len() as f64 * dt,
+        leaders: effort(|s| &s.effort.leaders),
+        followers: effort(|s| &s.effort.followers),
+        max_step_share: report.max_step_share,
     }
 }
 

@@ -2,9 +2,11 @@
 //!
 //! Single-integrator motion with actuator saturation (eq. 1, ‖u_i‖ ≤ σ_max), static obstacles,
 //! the localization published to the robots, and the observer that measures what the paper
-//! promises (formation error, containment, safety) and records events.
+//! promises (the team's formation and containment errors from the camera, control effort,
+//! safety) and records events.
 
 pub mod config;
+pub mod effort;
 pub mod events;
 pub mod hull;
 pub mod motion;
@@ -15,3 +17,4 @@ pub mod plan;
 pub mod process;
 pub mod recorder;
 pub mod simulation;
+pub mod team_error;

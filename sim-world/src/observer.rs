@@ -1,28 +1,34 @@
 //! The observer: measures, from outside the team, what the paper promises.
 //!
-//! Per tick it takes the bodies' positions and every robot's [`ControlMsg`] diagnostics and keeps
-//! ‖ξ_L(t)‖ (eq. 15 over all leaders), ‖ς_F(t)‖ (eq. 23 over the active followers), whether the
-//! leaders agree on one partition, and safety (closest pair, collisions, obstacle penetrations).
+//! Per tick it takes the bodies' positions and every robot's [`ControlMsg`] and keeps whether the
+//! leaders agree on one partition, the team's actual errors from the camera ([`TeamErrors`]:
+//! ‖ξ_L‖ of eq. 15, the slot error, ‖ς_F‖ of eq. 23), the control effort ([`Effort`]) and safety
+//! (closest pair, collisions, obstacle penetrations).
 
 use std::collections::{BTreeMap, HashSet};
 
 use broker_free_net::geometry::Obstacle;
+use broker_free_net::graph::GraphError;
 use broker_free_net::localization::{Localization, SpatialGrid};
-use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role, StateMsg};
+use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role};
 use serde::{Deserialize, Serialize};
 
+use crate::config::WorldConfig;
+use crate::effort::{Effort, EffortMeter};
 use crate::events::Event;
 use crate::hull::{convex_hull, inside_convex_hull};
+use crate::team_error::{TeamErrorMeter, TeamErrorSpec, TeamErrors};
 
-/// One sample of the error norms.
+/// What the observer measured at one tick.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ErrorSample {
     /// Simulated time (s).
     pub t: f64,
-    /// ‖ξ_L(t)‖ over all live leaders.
-    pub formation: f64,
-    /// ‖ς_F(t)‖ over all active followers.
-    pub containment: f64,
+    /// The team's errors from the camera.
+    #[serde(flatten)]
+    pub errors: TeamErrors,
+    /// The control effort of the leaders and the active followers.
+    pub effort: Effort,
 }
 
 /// Safety over a whole run.
@@ -51,6 +57,8 @@ pub struct FollowerOutcome {
 /// The observer's state.
 pub struct Observer {
     dt: f64,
+    team_errors: TeamErrorMeter,
+    effort: EffortMeter,
     robot_radius: f64,
     search_radius: f64,
     obstacles: Vec<Obstacle>,
@@ -62,18 +70,30 @@ pub struct Observer {
     inside_obstacle: HashSet<(u32, u32)>,
     penetrations: u64,
     agreement: Option<(u32, u64)>,
+    /// The place in the schedule of the leaders' graph in force.
+    graph: usize,
     agreed_since: Option<u64>,
     first_agreed: Option<u64>,
     grid: SpatialGrid,
 }
 
 impl Observer {
-    /// An observer for bodies of `robot_radius` among `obstacles`, sampling every dt; only
-    /// bodies marked in `solid` count for safety.
-    pub fn new(dt: f64, robot_radius: f64, obstacles: Vec<Obstacle>, solid: Vec<bool>) -> Observer {
+    /// An observer of the bodies `roles` in `world` among `obstacles`, sampling every dt, that
+    /// measures the team's errors as `spec` says; only bodies marked in `solid` count for
+    /// safety.
+    pub fn new(
+        world: &WorldConfig,
+        (roles, solid): (&[Role], Vec<bool>),
+        obstacles: Vec<Obstacle>,
+        spec: &TeamErrorSpec,
+    ) -> Result<Observer, GraphError> {
+        let count = |role| roles.iter().filter(|&&r| r == role).count();
+        let (dt, robot_radius) = (world.dt, world.robot_radius);
         let search_radius = (8.0 * robot_radius).max(1.0);
-        Observer {
+        Ok(Observer {
             dt,
+            team_errors: TeamErrorMeter::new(spec, count(Role::Target), count(Role::Leader), dt)?,
+            effort: EffortMeter::new(roles.len(), dt, world.actuator_limit),
             robot_radius,
             search_radius,
             obstacles,
@@ -85,10 +105,11 @@ impl Observer {
             inside_obstacle: HashSet::new(),
             penetrations: 0,
             agreement: None,
+            graph: 0,
             agreed_since: None,
             first_agreed: None,
             grid: SpatialGrid::default(),
-        }
+        })
     }
 
     /// Records one tick: `controls[id]` is robot `id`'s answer, `None` if it gave none.
@@ -100,25 +121,22 @@ impl Observer {
         events: &mut Vec<Event>,
     ) {
         let t = loc.tick as f64 * self.dt;
-        let mut formation = 0.0;
-        let mut containment = 0.0;
-        for (id, c) in controls.iter().enumerate() {
-            let (Some(c), false) = (c, loc.stopped[id]) else {
-                continue;
-            };
-            let e2 = c.error[0] * c.error[0] + c.error[1] * c.error[1];
-            match roles[id] {
-                Role::Leader => formation += e2,
-                Role::Follower if c.flags & StateMsg::FLAG_ACTIVE != 0 => containment += e2,
-                _ => {}
-            }
+        let (graph, spec) = self.team_errors.graph_at(loc.tick);
+        if graph != self.graph {
+            self.graph = graph;
+            let spec = serde_json::to_string(spec).unwrap_or_default();
+            events.push(Event::new(t, "switch", None).with_detail(format!(
+                "the leaders' graph is now {spec} (net.schedule[{}])",
+                graph - 1
+            )));
         }
+        self.track_agreement(loc, roles, controls, t, events);
+        let agreed = self.agreement.is_some();
         self.samples.push(ErrorSample {
             t,
-            formation: formation.sqrt(),
-            containment: containment.sqrt(),
+            errors: self.team_errors.measure(loc, roles, controls, agreed),
+            effort: self.effort.measure(roles, &loc.stopped, controls),
         });
-        self.track_agreement(loc, roles, controls, t, events);
         self.track_safety(loc);
     }
 
@@ -216,23 +234,33 @@ impl Observer {
     pub fn first_agreed(&self) -> Option<u64> {
         self.first_agreed
     }
+
+    /// The largest share dt·g_i·w_i of one explicit step any robot's law applied so far.
+    pub fn max_step_share(&self) -> f64 {
+        self.effort.max_step_share()
+    }
 }
 
-/// The first time after which `series` stays below `tolerance` to its end (None if its last
-/// value is not below).
+/// The first time after which `series` stays below `tolerance` to its end, if it does so for
+/// at least `hold` s (a series that dips below on its last samples has not settled). A missing
+/// value (`None`) is not below.
 pub fn settling_time(
-    series: impl DoubleEndedIterator<Item = (f64, f64)>,
+    series: impl DoubleEndedIterator<Item = (f64, Option<f64>)>,
     tolerance: f64,
+    hold: f64,
 ) -> Option<f64> {
+    let mut series = series.rev().peekable();
+    let end = series.peek()?.0;
     let mut settled = None;
-    for (t, v) in series.rev() {
-        if v < tolerance {
+    for (t, v) in series {
+        if v.is_some_and(|v| v < tolerance) {
             settled = Some(t);
         } else {
             break;
         }
     }
-    settled
+    // A sample stands for the tick it starts: the stretch below lasts to the end of the last one.
+    settled.filter(|&t| end - t >= hold - 1e-9)
 }
 
 /// Whether each active follower lies in the hull of the live leaders of the cluster it reports.
@@ -281,16 +309,31 @@ mod tests {
     use super::*;
 
     #[test]
-    fn settling_time_is_the_start_of_the_final_run_below_tolerance() {
-        let s = [(0.0, 5.0), (1.0, 0.1), (2.0, 2.0), (3.0, 0.5), (4.0, 0.2)];
-        assert_eq!(settling_time(s.iter().copied(), 1.0), Some(3.0));
-        assert_eq!(settling_time(s.iter().copied(), 0.1), None);
+    fn settling_time_is_the_start_of_a_final_run_below_tolerance_held_long_enough() {
+        let s =
+            [(0.0, 5.0), (1.0, 0.1), (2.0, 2.0), (3.0, 0.5), (4.0, 0.2)].map(|(t, v)| (t, Some(v)));
+        assert_eq!(settling_time(s.iter().copied(), 1.0, 1.0), Some(3.0));
+        assert_eq!(settling_time(s.iter().copied(), 1.0, 1.5), None);
+        assert_eq!(settling_time(s.iter().copied(), 0.1, 0.0), None);
+        let gap = [
+            (0.0, Some(0.1)),
+            (1.0, None),
+            (2.0, Some(0.1)),
+            (3.0, Some(0.1)),
+        ];
+        assert_eq!(settling_time(gap.iter().copied(), 1.0, 0.5), Some(2.0));
+        assert_eq!(settling_time(std::iter::empty(), 1.0, 0.0), None);
     }
 
     #[test]
     fn collisions_are_counted_once_per_contact() {
-        let mut obs = Observer::new(0.1, 0.05, Vec::new(), vec![true; 2]);
         let roles = [Role::Leader, Role::Leader];
+        let world = WorldConfig {
+            dt: 0.1,
+            ..WorldConfig::default()
+        };
+        let spec = TeamErrorSpec::default();
+        let mut obs = Observer::new(&world, (&roles, vec![true; 2]), Vec::new(), &spec).unwrap();
         let mut events = Vec::new();
         let mut loc = Localization {
             tick: 0,

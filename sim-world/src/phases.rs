@@ -2,10 +2,12 @@
 //! events `formed`/`reformed`, `detect`, `contained`, `merge` and `home` of the summary, each
 //! once per occasion, in simulated time.
 //!
-//! - `formed`: all live leaders agree on one partition, each is in a cluster, and ‖ξ_L‖ is below
-//!   the formation tolerance. Armed at the start and again by a merge; after a leader's `kill`
-//!   the next one is called `reformed` and waits for a partition agreed after the kill (until
-//!   the survivors notice, the old partition is still agreed and ‖ξ_L‖ still small).
+//! - `formed`: all live leaders agree on one partition, each is in a cluster, and the slot error
+//!   (the RMS distance of the live leaders to their slots, [`crate::team_error`]) has stayed
+//!   below the formation tolerance for the hold window; the event is dated at the start of that
+//!   stretch. Armed at the start and again by a merge, a join or a restart; after a leader's
+//!   `kill` the next one is called `reformed` and waits for a partition agreed after the kill
+//!   (until the survivors notice, the old partition is still agreed and the error still small).
 //! - `detect`: a lost follower reports that an explorer found it.
 //! - `contained`: a follower (once found, if lost) lies in its cluster's hull for the first time.
 //! - `merge`: every live leader reports one more merge of targets (Remark 5) than before.
@@ -34,8 +36,10 @@ pub struct HomeRegion {
 /// What the phases are judged by.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PhaseSettings {
-    /// ‖ξ_L‖ below this counts as formed (m).
+    /// A slot error below this counts as formed (m).
     pub formation_tolerance: f64,
+    /// ... once it has stayed below for this long (s).
+    pub settle_hold_s: f64,
     /// A follower within this distance of its leaders' hull counts as inside it (m).
     pub hull_margin: f64,
     /// The base, if the mission returns to one.
@@ -50,6 +54,18 @@ struct Armed {
     kind: &'static str,
     /// The agreement at a kill: the next formation must be on another partition.
     not_on: Option<(u32, u64)>,
+    /// The tick since which the formation has held, if it holds now.
+    holding_since: Option<u64>,
+}
+
+impl Armed {
+    fn new(kind: &'static str, not_on: Option<(u32, u64)>) -> Armed {
+        Armed {
+            kind,
+            not_on,
+            holding_since: None,
+        }
+    }
 }
 
 /// The phase tracker.
@@ -68,10 +84,7 @@ impl Phases {
     pub fn new(settings: PhaseSettings, n: usize) -> Phases {
         Phases {
             settings,
-            armed: Some(Armed {
-                kind: "formed",
-                not_on: None,
-            }),
+            armed: Some(Armed::new("formed", None)),
             seen_events: 0,
             detected: vec![false; n],
             contained: vec![false; n],
@@ -90,12 +103,10 @@ impl Phases {
         observer: &Observer,
         events: &mut Vec<Event>,
     ) {
-        let t = loc.tick as f64 * observer.dt();
+        let dt = observer.dt();
+        let t = loc.tick as f64 * dt;
         let agreement = observer.agreement();
-        let formation_norm = observer
-            .samples()
-            .last()
-            .map_or(f64::INFINITY, |s| s.formation);
+        let slot_error = observer.samples().last().and_then(|s| s.errors.slot);
         self.note_changes(roles, agreement, events);
         let live_leaders = |f: &dyn Fn(&ControlMsg) -> bool| {
             (0..roles.len())
@@ -114,20 +125,23 @@ impl Phases {
             events.push(Event::new(t, "merge", None).with_detail(format!(
                 "every live leader knows of {m} merge(s) of targets (Remark 5)"
             )));
-            self.armed = Some(Armed {
-                kind: "formed",
-                not_on: None,
-            });
+            self.armed = Some(Armed::new("formed", None));
         }
-        if let (Some(armed), Some(key)) = (self.armed, agreement) {
-            let formed = any_leader
-                && armed.not_on != Some(key)
-                && formation_norm < self.settings.formation_tolerance
+        if let Some(armed) = &mut self.armed {
+            let tolerance = self.settings.formation_tolerance;
+            let holds = any_leader
+                && agreement.is_some_and(|key| armed.not_on != Some(key))
+                && slot_error.is_some_and(|e| e < tolerance)
                 && live_leaders(&|c| c.cluster != NO_CLUSTER);
-            if formed {
-                events.push(Event::new(t, armed.kind, None).with_detail(format!(
-                    "‖ξ_L‖ = {formation_norm:.4} below {}",
-                    self.settings.formation_tolerance
+            armed.holding_since = holds.then(|| armed.holding_since.unwrap_or(loc.tick));
+            let held = armed.holding_since.filter(|&since| {
+                (loc.tick + 1 - since) as f64 * dt >= self.settings.settle_hold_s - 1e-9
+            });
+            if let Some(since) = held {
+                let start = since as f64 * dt;
+                events.push(Event::new(start, armed.kind, None).with_detail(format!(
+                    "slot error below {tolerance} m from t = {start:.2} s for {} s",
+                    self.settings.settle_hold_s
                 )));
                 self.armed = None;
             }
@@ -149,10 +163,7 @@ impl Phases {
                 "join" | "restart" => "formed",
                 _ => continue,
             };
-            self.armed = Some(Armed {
-                kind,
-                not_on: agreement,
-            });
+            self.armed = Some(Armed::new(kind, agreement));
         }
     }
 
@@ -281,9 +292,11 @@ mod tests {
     }
 
     impl Bench {
-        fn new() -> Bench {
+        /// A bench whose formation must hold for `hold` s (ticks of 0.1 s).
+        fn new(hold: f64) -> Bench {
             let settings = PhaseSettings {
                 formation_tolerance: 0.1,
+                settle_hold_s: hold,
                 hull_margin: 0.01,
                 home: Some(HomeRegion {
                     position: [0.0, 0.0],
@@ -291,8 +304,14 @@ mod tests {
                 }),
                 lost_followers: true,
             };
+            let world = crate::config::WorldConfig {
+                dt: 0.1,
+                ..Default::default()
+            };
+            let spec = crate::team_error::TeamErrorSpec::default();
             Bench {
-                observer: Observer::new(0.1, 0.05, Vec::new(), vec![true; 5]),
+                observer: Observer::new(&world, (&ROLES, vec![true; 5]), Vec::new(), &spec)
+                    .unwrap(),
                 phases: Phases::new(settings, 5),
                 loc: Localization {
                     tick: 0,
@@ -303,8 +322,9 @@ mod tests {
             }
         }
 
-        /// One tick: leaders on partition `evolution` with formation error `error` and `merges`,
-        /// the follower found and active in cluster 0 if `found`. Returns the new event kinds.
+        /// One tick: leaders on partition `evolution`, each `error` m from its slot (its
+        /// reported h_i is off by that much), with `merges`, the follower found and active in
+        /// cluster 0 if `found`. Returns the new event kinds.
         fn tick(&mut self, evolution: u32, error: f64, merges: u8, found: bool) -> Vec<String> {
             let before = self.events.len();
             let answers: Vec<Option<ControlMsg>> = (0..5u32)
@@ -315,7 +335,9 @@ mod tests {
                             c.cluster = 0;
                             c.evolution = evolution;
                             c.stamp = 0.5;
-                            c.error = [error, 0.0];
+                            let (x, target) =
+                                (self.loc.positions[id as usize], self.loc.positions[0]);
+                            c.offset = [x[0] - target[0] - error, x[1] - target[1]];
                             c.merges = merges;
                         }
                         Role::Follower if found => {
@@ -346,7 +368,7 @@ mod tests {
 
     #[test]
     fn phases_come_once_each_and_a_kill_waits_for_a_new_agreement() {
-        let mut b = Bench::new();
+        let mut b = Bench::new(0.0);
         assert_eq!(b.tick(1, 1.0, 0, false), ["clustered"]);
         assert_eq!(b.tick(1, 0.01, 0, false), ["formed"]);
         // Found, inside the hull, and the leaders' centroid (0, 0.5) is inside the base: home.
@@ -362,5 +384,22 @@ mod tests {
         // Every live leader knows of one merge: a merge, then a new formation.
         assert_eq!(b.tick(3, 0.5, 1, true), ["clustered", "merge"]);
         assert_eq!(b.tick(3, 0.01, 1, true), ["formed"]);
+    }
+
+    #[test]
+    fn formed_waits_for_the_hold_window_and_is_dated_at_its_start() {
+        // Ticks of 0.1 s, a hold of 0.3 s: three ticks below the tolerance.
+        let mut b = Bench::new(0.3);
+        assert_eq!(b.tick(1, 1.0, 0, false), ["clustered"]);
+        assert!(b.tick(1, 0.01, 0, false).is_empty());
+        assert!(b.tick(1, 0.01, 0, false).is_empty());
+        // A dip above the tolerance starts the window again.
+        assert!(b.tick(1, 0.5, 0, false).is_empty());
+        for _ in 0..2 {
+            assert!(b.tick(1, 0.01, 0, false).is_empty());
+        }
+        assert_eq!(b.tick(1, 0.01, 0, false), ["formed"]);
+        let formed = b.events.iter().find(|e| e.kind == "formed").unwrap();
+        assert!((formed.t - 0.4).abs() < 1e-9, "{}", formed.t);
     }
 }

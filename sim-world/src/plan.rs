@@ -93,6 +93,8 @@ pub struct WorldPlan {
     pub progress_every: u64,
     /// The mission's phases to watch for, if any.
     pub phases: Option<crate::phases::PhaseSettings>,
+    /// What the observer needs to measure the team's errors from the camera.
+    pub team_errors: crate::team_error::TeamErrorSpec,
     /// Where trace.csv, run.mcap and world_report.json go.
     pub out_dir: PathBuf,
 }

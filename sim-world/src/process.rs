@@ -223,11 +223,12 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
     let trace = BufWriter::new(File::create(plan.out_dir.join("trace.csv"))?);
     let mut sim = Simulation::new(
         &plan.world,
-        obstacles,
+        (obstacles, &plan.team_errors),
         &plan.bodies,
         trace,
         plan.trace_every,
-    )?;
+    )
+    .map_err(|e| WorldProcessError::Config(e.to_string()))?;
     sim.record_to(&plan.out_dir.join("run.mcap"), &plan.world)
         .map_err(|e| WorldProcessError::Config(e.to_string()))?;
     if let Some(settings) = &plan.phases {

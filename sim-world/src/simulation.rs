@@ -18,6 +18,7 @@ use crate::motion::{BodySpec, World};
 use crate::observer::Observer;
 use crate::phases::{PhaseSettings, Phases};
 use crate::recorder::{Recorder, RecorderError, SceneInfo};
+use crate::team_error::TeamErrorSpec;
 
 /// Whatever produces the robots' controls for one tick.
 pub trait Robots {
@@ -52,23 +53,21 @@ pub struct Simulation<W: Write> {
 pub const TRACE_HEADER: &str = "t,robot,role,x,y,u_x,u_y,cluster\n";
 
 impl<W: Write> Simulation<W> {
-    /// A simulation of `bodies` writing every `trace_every`-th tick to `trace`.
+    /// A simulation of `bodies` writing every `trace_every`-th tick to `trace`, whose observer
+    /// measures the team's errors as `errors` says.
     pub fn new(
         config: &WorldConfig,
-        obstacles: Vec<Obstacle>,
+        (obstacles, errors): (Vec<Obstacle>, &TeamErrorSpec),
         bodies: &[BodySpec],
         mut trace: W,
         trace_every: u64,
-    ) -> std::io::Result<Self> {
+    ) -> Result<Self, SimulationError> {
         trace.write_all(TRACE_HEADER.as_bytes())?;
+        let roles: Vec<Role> = bodies.iter().map(|b| b.role).collect();
+        let solid = bodies.iter().map(|b| b.solid).collect();
         Ok(Simulation {
             world: World::new(config, bodies),
-            observer: Observer::new(
-                config.dt,
-                config.robot_radius,
-                obstacles,
-                bodies.iter().map(|b| b.solid).collect(),
-            ),
+            observer: Observer::new(config, (&roles, solid), obstacles, errors)?,
             events: Vec::new(),
             answers: vec![None; bodies.len()],
             last_seen: vec![None; bodies.len()],
@@ -211,6 +210,7 @@ impl<W: Write> Simulation<W> {
         WorldReport {
             roles: self.world.roles().to_vec(),
             samples: self.observer.samples().to_vec(),
+            max_step_share: self.observer.max_step_share(),
             safety: self.observer.safety(),
             first_agreed: self.observer.first_agreed(),
             agreed_since: self.observer.agreed_since(),
@@ -239,8 +239,10 @@ impl<W: Write> Simulation<W> {
 pub struct WorldReport {
     /// Each body's role, by id.
     pub roles: Vec<Role>,
-    /// ‖ξ_L‖ and ‖ς_F‖ per tick.
+    /// The team's errors and the control effort, per tick.
     pub samples: Vec<crate::observer::ErrorSample>,
+    /// The largest share dt·g_i·w_i of one explicit step any robot's law applied.
+    pub max_step_share: f64,
     /// Safety over the run.
     pub safety: crate::observer::Safety,
     /// The first tick at which all live leaders agreed on one partition.
@@ -274,6 +276,17 @@ fn refuse_non_finite(
             );
         }
     }
+}
+
+/// Why a simulation cannot start.
+#[derive(Debug, thiserror::Error)]
+pub enum SimulationError {
+    /// The trace could not be started.
+    #[error("trace: {0}")]
+    Trace(#[from] std::io::Error),
+    /// The leaders' graph cannot be compiled for the observer.
+    #[error("the leaders' graph: {0}")]
+    Graph(#[from] broker_free_net::graph::GraphError),
 }
 
 /// Why a tick failed.

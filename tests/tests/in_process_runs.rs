@@ -21,15 +21,14 @@ fn formation_scenario_forms_a_hexagon_and_contains_both_followers() {
     let s = run("formation", "1", &dir);
     assert_eq!(s["transport"], "memory");
     assert_eq!(s["robots"]["leaders"], 6);
-    // Settled: ‖ξ_L‖ stays below the scenario's tolerance from some time on (Theorem 2). The
-    // tolerance, 0.15 m, covers the chatter of μ f(ξ) at dt = 0.01: about 2‖L_ll‖∞ μ dt per
-    // leader (‖L_ll‖∞ = 12 for 6 leaders that all hear each other and the target).
+    // Settled: the slot error stays below the scenario's tolerance (5 cm RMS) from some time on
+    // (Theorem 2); the bounded step converges to the slots without chatter.
     assert!(
         s["formation_error"]["settling_time_s"].is_number(),
         "never settled: {}",
         s["formation_error"]
     );
-    assert!(f(&s, &["formation_error", "final"]) < f(&s, &["formation_error", "tolerance"]));
+    assert!(f(&s, &["formation_error", "slot_final"]) < f(&s, &["formation_error", "tolerance"]));
     assert!(
         f(&s, &["formation_error", "initial"]) > 1.0,
         "the run must start far from the formation"
@@ -115,7 +114,7 @@ fn same_seed_gives_an_identical_trace_and_another_seed_other_drops() {
         "loss rate {} outside 0.2 ± {half}",
         dropped / sent
     );
-    // The impaired formation still settles within its 0.1 m tolerance (Fig. 8: delays under 2 s).
+    // The impaired formation still settles within its tolerance (Fig. 8: delays under 2 s).
     assert!(
         sa["formation_error"]["settling_time_s"].is_number(),
         "{}",

@@ -291,7 +291,8 @@ fn a_killed_leaders_cluster_reclusters_and_reforms_as_a_smaller_polygon() {
         .filter(|e| e["kind"] == "clustered")
         .any(|e| e["t"].as_f64().unwrap() > 15.0);
     assert!(reclustered, "no re-clustering after the kill: {events:?}");
-    // ... and reach the pentagon: ‖ξ_L‖ settles below the scenario's tolerance after the kill.
+    // ... and reach the pentagon: the slot error settles below the scenario's tolerance after
+    // the kill.
     let settled = s["formation_error"]["settling_time_s"]
         .as_f64()
         .expect("formation settles again");

@@ -34,9 +34,15 @@ impl SplitMix {
     }
 }
 
-/// One forward-Euler step of ẋ_i = sat(u_i) for every robot, in index order.
-pub fn euler_step(x: &mut [Vector2<f64>], u: &[Vector2<f64>]) {
-    for (x, u) in x.iter_mut().zip(u) {
-        *x += saturate(*u, ACTUATOR_LIMIT) * DT;
-    }
+/// One forward-Euler step of ẋ_i = sat(u_i) for every robot, in index order; returns the
+/// inputs as applied (saturated).
+pub fn euler_step(x: &mut [Vector2<f64>], u: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    x.iter_mut()
+        .zip(u)
+        .map(|(x, u)| {
+            let applied = saturate(*u, ACTUATOR_LIMIT);
+            *x += applied * DT;
+            applied
+        })
+        .collect()
 }

@@ -17,8 +17,6 @@ use serde::{Deserialize, Serialize};
 
 /// The header line of `trace.csv`.
 const TRACE_HEADER: &str = "t,robot,role,x,y,u_x,u_y,cluster";
-/// The header line of `errors.csv`.
-const ERRORS_HEADER: &str = "t,formation,containment";
 
 /// A robot's role, as `trace.csv` names it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -126,15 +124,24 @@ pub fn samples_between(samples: &[Sample], from: f64, to: f64) -> &[Sample] {
     &samples[start..end]
 }
 
-/// One row of `errors.csv`.
+/// One row of `errors.csv` (see [`crate::run::ERRORS_HEADER`]); a value that does not exist
+/// at that tick (an empty field) is NaN.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ErrorSample {
     /// Simulated time (s).
     pub t: f64,
-    /// ‖ξ_L(t)‖, the leaders' formation error (m); may be NaN.
+    /// ‖ξ_L(t)‖ of eq. (15), the leaders' formation error (m).
     pub formation: f64,
-    /// ‖ς_F(t)‖, the followers' containment error (m); may be NaN.
+    /// The RMS distance of the leaders to their slots (m).
+    pub slot: f64,
+    /// ‖ς_F(t)‖ of eq. (23), the followers' containment error (m).
     pub containment: f64,
+    /// Mean ‖u‖ of the live leaders (m/s).
+    pub leader_speed: f64,
+    /// Mean ‖u‖ of the active followers (m/s).
+    pub follower_speed: f64,
+    /// Input reversals per robot and second.
+    pub reversals_per_s: f64,
 }
 
 /// What the figures need of `summary.json`.
@@ -181,7 +188,7 @@ pub fn read_trace(path: &Path) -> Result<Trace> {
 /// Reads `errors.csv` at `path`.
 pub fn read_errors(path: &Path) -> Result<Vec<ErrorSample>> {
     let mut rows = Vec::new();
-    read_csv(path, ERRORS_HEADER, |line| {
+    read_csv(path, crate::run::ERRORS_HEADER.trim_end(), |line| {
         rows.push(parse_error_row(line)?);
         Ok(())
     })?;
@@ -262,11 +269,30 @@ fn parse_trace_row(line: &str) -> Result<(u32, Sample)> {
 
 /// An `errors.csv` row.
 fn parse_error_row(line: &str) -> Result<ErrorSample> {
-    let [t, formation, containment] = fields(line)?;
+    let [
+        t,
+        formation,
+        slot,
+        containment,
+        leader_speed,
+        follower_speed,
+        reversals,
+    ] = fields(line)?;
+    let optional = |field: &str, name: &str| {
+        if field.is_empty() {
+            Ok(f64::NAN)
+        } else {
+            number(field, name)
+        }
+    };
     Ok(ErrorSample {
         t: finite(t, "t")?,
-        formation: number(formation, "formation")?,
-        containment: number(containment, "containment")?,
+        formation: optional(formation, "formation")?,
+        slot: optional(slot, "slot")?,
+        containment: optional(containment, "containment")?,
+        leader_speed: number(leader_speed, "leader_speed")?,
+        follower_speed: number(follower_speed, "follower_speed")?,
+        reversals_per_s: number(reversals, "reversals_per_s")?,
     })
 }
 

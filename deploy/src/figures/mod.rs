@@ -1,11 +1,14 @@
 //! A run's PNG figures, drawn with plotters from the files of its directory:
-//! `snapshots.png` (the arena at a few times) and `errors.png` (‖ξ_L(t)‖ and ‖ς_F(t)‖ with the
-//! run's events). Text is set in the bundled DejaVu Sans (`deploy/assets/`), so no system font
+//! `snapshots.png` (the arena at a few times) and `errors.png` (the team's errors and control
+//! effort with the run's events). Text is set in the bundled DejaVu Sans (`deploy/assets/`), so no system font
 //! is needed.
 
 mod error_plot;
 mod input;
+mod markers;
 mod snapshots;
+
+pub use error_plot::Scale;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -21,11 +24,12 @@ const FONT: &str = "sans-serif";
 /// DejaVu Sans, registered as [`FONT`].
 static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
-/// Draws the figures of the run in `dir` from its files; returns the PNG paths written.
+/// Draws the figures of the run in `dir` from its files, the error axes on `scale`; returns the
+/// PNG paths written.
 ///
 /// Reads `trace.csv`, `errors.csv`, `summary.json` and `scene.json`; writes `snapshots.png`
 /// and `errors.png` into `dir`.
-pub fn draw_run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
+pub fn draw_run_figures(dir: &Path, scale: Scale) -> Result<Vec<PathBuf>> {
     register_bundled_font()?;
     let summary = input::read_summary(&dir.join("summary.json"))?;
     let scene = input::read_scene(&dir.join("scene.json"))?;
@@ -35,7 +39,7 @@ pub fn draw_run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
     snapshots::draw(&snapshots_png, &summary, &scene, &trace)
         .with_context(|| format!("cannot draw {}", snapshots_png.display()))?;
     let errors_png = dir.join("errors.png");
-    error_plot::draw(&errors_png, &summary, &errors)
+    error_plot::draw(&errors_png, &summary, &errors, scale)
         .with_context(|| format!("cannot draw {}", errors_png.display()))?;
     Ok(vec![snapshots_png, errors_png])
 }
@@ -137,12 +141,18 @@ mod tests {
 
     /// `errors.csv` decaying over `seconds` s at `dt`.
     fn errors(seconds: f64, dt: f64) -> String {
-        let mut csv = String::from("t,formation,containment\n");
+        let mut csv = String::from(crate::run::ERRORS_HEADER);
         let ticks = (seconds / dt).round() as u32;
         for tick in 0..=ticks {
             let t = f64::from(tick) * dt;
             let e = 5.0 * (-t).exp() + 0.05;
-            writeln!(csv, "{t:.2},{e},{}", e * 0.6).unwrap();
+            // No agreed partition before 0.2 s: the leaders' errors are empty there.
+            let xi = if t < 0.2 {
+                String::new()
+            } else {
+                e.to_string()
+            };
+            writeln!(csv, "{t:.2},{xi},{xi},{},0.5,0.2,0", e * 0.6).unwrap();
         }
         csv
     }
@@ -192,7 +202,7 @@ mod tests {
     #[test]
     fn draws_both_figures() {
         let run = synthetic_run("both");
-        let written = draw_run_figures(&run.0).unwrap();
+        let written = draw_run_figures(&run.0, Scale::Linear).unwrap();
         assert_eq!(
             written,
             [run.0.join("snapshots.png"), run.0.join("errors.png")]
@@ -207,7 +217,7 @@ mod tests {
         let scene = r#"{"arena": {"min": [-12,-12], "max": [12,12]}, "robot_radius": 0.05,
             "obstacles": [], "snapshots": [], "home": null}"#;
         run.write("scene.json", scene);
-        let written = draw_run_figures(&run.0).unwrap();
+        let written = draw_run_figures(&run.0, Scale::Linear).unwrap();
         assert_drawn(&run, &written[0], snapshots::SIZE);
     }
 
@@ -217,7 +227,7 @@ mod tests {
         let mut csv = trace(9, 0.2, 0.1);
         csv.push_str("0.30,0,target,1.0,oops,0,0,-1\n");
         run.write("trace.csv", &csv);
-        let err = draw_run_figures(&run.0).unwrap_err();
+        let err = draw_run_figures(&run.0, Scale::Linear).unwrap_err();
         let lines = csv.lines().count();
         let message = err.to_string();
         assert!(message.contains("trace.csv"), "{message}");
@@ -232,7 +242,7 @@ mod tests {
     fn a_missing_scene_names_the_file() {
         let run = synthetic_run("no-scene");
         std::fs::remove_file(run.0.join("scene.json")).unwrap();
-        let err = draw_run_figures(&run.0).unwrap_err();
+        let err = draw_run_figures(&run.0, Scale::Linear).unwrap_err();
         assert!(err.to_string().contains("scene.json"), "{err:#}");
     }
 
@@ -240,7 +250,7 @@ mod tests {
     fn a_bad_errors_header_names_the_file() {
         let run = synthetic_run("errors-header");
         run.write("errors.csv", "t,formation\n0.00,1\n");
-        let err = draw_run_figures(&run.0).unwrap_err();
+        let err = draw_run_figures(&run.0, Scale::Linear).unwrap_err();
         assert!(err.to_string().contains("errors.csv, line 1"), "{err:#}");
     }
 }

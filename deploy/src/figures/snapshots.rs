@@ -16,23 +16,28 @@ use corral_world::config::Arena;
 use corral_world::hull::convex_hull;
 
 use super::input::{Role, Scene, Summary, Trace, sample_at, samples_between};
+use super::markers::{MARKERS, Marker, cluster_colour};
+use super::{FONT, role_colour};
 
 /// A point in the plane, as plotters takes it.
 type Point = (f64, f64);
-use super::{FONT, role_colour};
 
 /// The figure's size in pixels.
-pub const SIZE: (u32, u32) = (1500, 1000);
+pub const SIZE: (u32, u32) = (1500, 1060);
+/// The height of the legend strip under the panels (px).
+const LEGEND_PX: u32 = 46;
+/// Robots are labelled with their ids in panels of at most this many robots.
+const MAX_LABELLED: usize = 60;
 /// How far back a robot's trail reaches (s).
 const TRAIL_S: f64 = 15.0;
 /// Panels when `scene.json` names no snapshot times.
 const DEFAULT_PANELS: usize = 6;
 /// A panel's margin around its chart (px).
 const MARGIN: u32 = 8;
-/// The height of a panel's x-axis labels (px).
-const X_LABELS: u32 = 24;
-/// The width of a panel's y-axis labels (px).
-const Y_LABELS: u32 = 36;
+/// The height of a panel's x-axis labels and description (px).
+const X_LABELS: u32 = 40;
+/// The width of a panel's y-axis labels and description (px).
+const Y_LABELS: u32 = 54;
 /// The smallest marker radius (px); robots are drawn larger when their radius allows.
 const MIN_MARKER_PX: f64 = 5.0;
 /// Vertices of a circle's outline.
@@ -40,6 +45,7 @@ const CIRCLE_VERTICES: usize = 64;
 
 /// A robot as a panel shows it.
 struct Robot {
+    id: u32,
     pos: Point,
     role: Role,
     cluster: Option<u32>,
@@ -64,15 +70,69 @@ pub fn draw(path: &Path, summary: &Summary, scene: &Scene, trace: &Trace) -> Res
         "{} (seed {}): robots, trails (last {TRAIL_S:.0} s) and cluster hulls",
         summary.scenario, summary.seed
     );
-    let body = root.titled(&title, (FONT, 26))?;
+    let (body, strip) = root.split_vertically(SIZE.1 - LEGEND_PX);
+    let body = body.titled(&title, (FONT, 26))?;
     let faults = Faults::of(summary);
     let times = snapshot_times(scene, trace);
-    let panels = body.split_evenly(grid(times.len()));
-    for (i, (area, &t)) in panels.iter().zip(&times).enumerate() {
-        let panel = panel_at(trace, &faults, trace.nearest_tick(t));
-        draw_panel(area, scene, &panel, i == 0)?;
+    let areas = body.split_evenly(grid(times.len()));
+    let panels: Vec<Panel> = times
+        .iter()
+        .map(|&t| panel_at(trace, &faults, trace.nearest_tick(t)))
+        .collect();
+    for (area, panel) in areas.iter().zip(&panels) {
+        draw_panel(area, scene, panel)?;
     }
+    let clusters: std::collections::BTreeSet<u32> = panels
+        .iter()
+        .flat_map(|p| cluster_hulls(p).into_keys())
+        .collect();
+    draw_legend(&strip, scene, &clusters)?;
     root.present()?;
+    Ok(())
+}
+
+/// The legend strip under the panels: the markers, the home region and each cluster's colour.
+fn draw_legend(
+    strip: &DrawingArea<BitMapBackend<'_>, Shift>,
+    scene: &Scene,
+    clusters: &std::collections::BTreeSet<u32>,
+) -> Result<()> {
+    let y = (LEGEND_PX / 2) as i32;
+    let mut x = 40;
+    let font = (FONT, 15).into_font();
+    let label = |strip: &DrawingArea<BitMapBackend<'_>, Shift>, x: &mut i32, text: &str| {
+        strip.draw(&Text::new(text.to_string(), (*x + 14, y - 8), font.clone()))?;
+        *x += 34 + 9 * text.chars().count() as i32;
+        Ok::<(), anyhow::Error>(())
+    };
+    for (marker, text) in MARKERS {
+        let fill = match marker {
+            Marker::Star => role_colour(Role::Target),
+            Marker::Diamond => role_colour(Role::Leader),
+            _ => role_colour(Role::Follower),
+        };
+        strip.draw(&marker.shape((x, y), 7, fill))?;
+        label(strip, &mut x, text)?;
+    }
+    if scene.home.is_some() {
+        let style = RGBColor(230, 120, 0).stroke_width(2);
+        strip.draw(&DashedPathElement::new(
+            [(x - 10, y), (x + 10, y)],
+            5,
+            3,
+            style,
+        ))?;
+        label(strip, &mut x, "home")?;
+    }
+    for &k in clusters {
+        let c = cluster_colour(k);
+        strip.draw(&Rectangle::new(
+            [(x - 9, y - 6), (x + 9, y + 6)],
+            c.mix(0.35).filled(),
+        ))?;
+        strip.draw(&Rectangle::new([(x - 9, y - 6), (x + 9, y + 6)], c))?;
+        label(strip, &mut x, &format!("cluster of target {k}"))?;
+    }
     Ok(())
 }
 
@@ -150,6 +210,7 @@ fn panel_at(trace: &Trace, faults: &Faults, t: f64) -> Panel {
             let now = sample_at(samples, t)?;
             let killed = faults.down(*id, t);
             (now.t == t || killed).then(|| Robot {
+                id: *id,
                 pos: now.pos,
                 role: now.role,
                 cluster: now.cluster,
@@ -168,12 +229,11 @@ fn panel_at(trace: &Trace, faults: &Faults, t: f64) -> Panel {
     }
 }
 
-/// Draws one panel into `area`, with the legend if `legend`.
+/// Draws one panel into `area`.
 fn draw_panel(
     area: &DrawingArea<BitMapBackend<'_>, Shift>,
     scene: &Scene,
     panel: &Panel,
-    legend: bool,
 ) -> Result<()> {
     let area = area.titled(&format!("t = {:.1} s", panel.t), (FONT, 20))?;
     let (w, h) = area.dim_in_pixel();
@@ -191,36 +251,25 @@ fn draw_panel(
         .configure_mesh()
         .x_labels(7)
         .y_labels(7)
+        .x_desc("x (m)")
+        .y_desc("y (m)")
         .disable_mesh()
         .label_style((FONT, 12))
+        .axis_desc_style((FONT, 13))
         .draw()?;
-    draw_scene(&mut chart, scene, legend)?;
-    draw_hulls(&mut chart, panel, legend)?;
+    draw_scene(&mut chart, scene)?;
+    draw_hulls(&mut chart, panel)?;
     for robot in &panel.robots {
-        let colour = role_colour(robot.role).mix(0.55);
+        let colour = Marker::colour(robot.role, robot.cluster).mix(0.55);
         chart.draw_series([PathElement::new(robot.trail.as_slice(), colour)])?;
     }
     let marker = marker_px(scene.robot_radius, px_per_m, plot);
-    draw_markers(&mut chart, panel, marker, legend)?;
-    if legend {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()?;
-    }
+    draw_markers(&mut chart, panel, marker)?;
     Ok(())
 }
 
-/// Draws the arena's border, the obstacles in grey and the home region as a dashed circle
-/// (with a legend entry if `legend`).
-fn draw_scene<'a, 'b: 'a>(
-    chart: &mut PanelChart<'a, 'b>,
-    scene: &Scene,
-    legend: bool,
-) -> Result<()> {
+/// Draws the arena's border, the obstacles in grey and the home region as a dashed circle.
+fn draw_scene<'a, 'b: 'a>(chart: &mut PanelChart<'a, 'b>, scene: &Scene) -> Result<()> {
     let [x0, y0] = scene.arena.min;
     let [x1, y1] = scene.arena.max;
     chart.draw_series([Rectangle::new([(x0, y0), (x1, y1)], BLACK.stroke_width(1))])?;
@@ -233,39 +282,18 @@ fn draw_scene<'a, 'b: 'a>(
     if let Some(home) = &scene.home {
         let outline = closed(circle_outline(home.position, home.radius));
         let style = RGBColor(230, 120, 0).stroke_width(2);
-        let anno = chart.draw_series([DashedPathElement::new(outline, 8, 5, style)])?;
-        if legend {
-            anno.label("home")
-                .legend(move |(x, y)| PathElement::new([(x - 8, y), (x + 8, y)], style));
-        }
+        chart.draw_series([DashedPathElement::new(outline, 8, 5, style)])?;
     }
     Ok(())
 }
 
-/// Shades each cluster's hull translucent green (with a legend entry if `legend`).
-fn draw_hulls<'a, 'b: 'a>(
-    chart: &mut PanelChart<'a, 'b>,
-    panel: &Panel,
-    legend: bool,
-) -> Result<()> {
-    let fill = role_colour(Role::Follower).mix(0.2);
-    let edge = role_colour(Role::Follower).mix(0.6);
-    let hulls = cluster_hulls(panel);
-    let fills = chart.draw_series(
-        hulls
-            .iter()
-            .map(|hull| Polygon::new(hull.as_slice(), fill.filled())),
-    )?;
-    if legend {
-        fills
-            .label("cluster hull")
-            .legend(move |(x, y)| Rectangle::new([(x - 8, y - 5), (x + 8, y + 5)], fill.filled()));
+/// Shades each cluster's hull in the cluster's colour.
+fn draw_hulls<'a, 'b: 'a>(chart: &mut PanelChart<'a, 'b>, panel: &Panel) -> Result<()> {
+    for (k, hull) in cluster_hulls(panel) {
+        let colour = cluster_colour(k);
+        chart.draw_series([Polygon::new(hull.as_slice(), colour.mix(0.2).filled())])?;
+        chart.draw_series([PathElement::new(closed(hull), colour.mix(0.7))])?;
     }
-    chart.draw_series(
-        hulls
-            .into_iter()
-            .map(|hull| PathElement::new(closed(hull), edge)),
-    )?;
     Ok(())
 }
 
@@ -273,108 +301,30 @@ fn draw_hulls<'a, 'b: 'a>(
 type PanelChart<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
-/// How a robot is drawn.
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Marker {
-    /// A target: a red star.
-    Star,
-    /// A leader: a blue diamond.
-    Diamond,
-    /// A follower: a green disc.
-    Disc,
-    /// A killed robot: a black cross.
-    Cross,
-}
-
-/// The markers and their legend labels.
-const MARKERS: [(Marker, &str); 4] = [
-    (Marker::Star, "target"),
-    (Marker::Diamond, "leader"),
-    (Marker::Disc, "follower"),
-    (Marker::Cross, "killed"),
-];
-
-impl Marker {
-    /// A robot's marker: by its role, or a cross once it is killed.
-    fn of(robot: &Robot) -> Marker {
-        match (robot.killed, robot.role) {
-            (true, _) => Marker::Cross,
-            (false, Role::Target) => Marker::Star,
-            (false, Role::Leader) => Marker::Diamond,
-            (false, Role::Follower) => Marker::Disc,
-        }
-    }
-
-    /// The marker of radius `size` px centred on the pixel `(x, y)`.
-    fn shape<DB: DrawingBackend>(
-        self,
-        (x, y): (i32, i32),
-        size: i32,
-    ) -> DynElement<'static, DB, (i32, i32)> {
-        let around = |offsets: Vec<(i32, i32)>| -> Vec<(i32, i32)> {
-            offsets
-                .into_iter()
-                .map(|(dx, dy)| (x + dx, y + dy))
-                .collect()
-        };
-        match self {
-            Marker::Star => {
-                Polygon::new(around(star(size)), role_colour(Role::Target).filled()).into_dyn()
-            }
-            Marker::Diamond => {
-                Polygon::new(around(diamond(size)), role_colour(Role::Leader).filled()).into_dyn()
-            }
-            Marker::Disc => {
-                Circle::new((x, y), size, role_colour(Role::Follower).filled()).into_dyn()
-            }
-            Marker::Cross => Cross::new((x, y), size, BLACK.stroke_width(2)).into_dyn(),
-        }
-    }
-}
-
-/// Draws the robots' markers of radius `size` px, with legend entries if `legend`.
+/// Draws the robots' markers of radius `size` px, each labelled with its id in a panel of at
+/// most [`MAX_LABELLED`] robots.
 fn draw_markers<'a, 'b: 'a>(
     chart: &mut PanelChart<'a, 'b>,
     panel: &Panel,
     size: i32,
-    legend: bool,
 ) -> Result<()> {
-    for (marker, label) in MARKERS {
-        let robots = panel.robots.iter().filter(|r| Marker::of(r) == marker);
-        let anno = chart
-            .draw_series(robots.map(|r| EmptyElement::at(r.pos) + marker.shape((0, 0), size)))?;
-        if legend {
-            anno.label(label).legend(move |p| marker.shape(p, size));
+    let labelled = panel.robots.len() <= MAX_LABELLED;
+    for r in &panel.robots {
+        let marker = Marker::of(r.role, r.killed);
+        let fill = Marker::colour(r.role, r.cluster);
+        chart.draw_series([EmptyElement::at(r.pos) + marker.shape((0, 0), size, fill)])?;
+        if labelled {
+            let text = Text::new(r.id.to_string(), (size + 2, -size - 10), (FONT, 11));
+            chart.draw_series([EmptyElement::at(r.pos) + text])?;
         }
     }
     Ok(())
 }
 
-/// A five-pointed star of outer radius `r` px, pointing up, as pixel offsets.
-fn star(r: i32) -> Vec<(i32, i32)> {
-    let r = f64::from(r) * 1.4;
-    (0..10)
-        .map(|k| {
-            let a = -PI / 2.0 + f64::from(k) * PI / 5.0;
-            let radius = if k % 2 == 0 { r } else { r * 0.45 };
-            (
-                (radius * a.cos()).round() as i32,
-                (radius * a.sin()).round() as i32,
-            )
-        })
-        .collect()
-}
-
-/// A diamond of half-diagonal `r` px, as pixel offsets.
-fn diamond(r: i32) -> Vec<(i32, i32)> {
-    let r = r + r / 3;
-    vec![(0, -r), (r, 0), (0, r), (-r, 0)]
-}
-
-/// The convex hull of each cluster's live leaders.
-fn cluster_hulls(panel: &Panel) -> Vec<Vec<Point>> {
+/// The convex hull of each cluster's live leaders, by cluster.
+fn cluster_hulls(panel: &Panel) -> BTreeMap<u32, Vec<Point>> {
     if !panel.agreed {
-        return Vec::new();
+        return BTreeMap::new();
     }
     let mut clusters: BTreeMap<u32, Vec<Point>> = BTreeMap::new();
     for r in &panel.robots {
@@ -383,13 +333,11 @@ fn cluster_hulls(panel: &Panel) -> Vec<Vec<Point>> {
         }
     }
     clusters
-        .values()
-        .map(|points| {
+        .into_iter()
+        .map(|(k, points)| {
             let corners: Vec<[f64; 2]> = points.iter().map(|&(x, y)| [x, y]).collect();
-            convex_hull(&corners)
-                .into_iter()
-                .map(|[x, y]| (x, y))
-                .collect()
+            let hull = convex_hull(&corners).into_iter().map(|[x, y]| (x, y));
+            (k, hull.collect())
         })
         .collect()
 }
