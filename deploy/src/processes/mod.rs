@@ -1,0 +1,210 @@
+//! The process runtime: one `corral-world` process and one `corral-agent` process per robot,
+//! talking only through iceoryx2 inside the run's own namespace.
+//!
+//! The launcher spawns every child before it touches iceoryx2 (no descriptor can leak into a
+//! child), puts the world and the agents in process groups of their own, and asks the kernel to
+//! end them when the launcher dies (`PR_SET_PDEATHSIG`: agents are killed, the world is told
+//! to clean up). It carries out the scenario's faults with SIGKILL when the world asks, reaps
+//! every child (their peak RSS comes from `wait4`), and removes the run's shared memory.
+
+mod child;
+mod supervise;
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicI32, Ordering};
+
+use anyhow::{Context, bail};
+use broker_free_net::iceoryx::RunNamespace;
+use corral_world::plan::{Clock, WorldPlan};
+use corral_world::process::ProcessReport;
+use serde::Serialize;
+
+pub(crate) use child::spawn;
+use supervise::{Launch, Supervisor};
+
+use crate::progress;
+use crate::scenario::RunPlan;
+
+/// Process group of the agents and pid of the world, for the signal handler.
+static AGENTS_GROUP: AtomicI32 = AtomicI32::new(0);
+static WORLD_PID: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn on_interrupt(signal: libc::c_int) {
+    let (group, world) = (
+        AGENTS_GROUP.load(Ordering::SeqCst),
+        WORLD_PID.load(Ordering::SeqCst),
+    );
+    // SAFETY: kill and _exit are async-signal-safe.
+    unsafe {
+        if group > 0 {
+            libc::kill(-group, libc::SIGKILL);
+        }
+        if world > 0 {
+            libc::kill(world, libc::SIGTERM);
+        }
+        libc::_exit(128 + signal);
+    }
+}
+
+/// How the processes of a run ended.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ProcessCounts {
+    /// Children started: the world and every agent.
+    pub spawned: usize,
+    /// Children that exited with status 0.
+    pub exited_clean: usize,
+    /// Children ended by SIGKILL (faults, or a child that ignored SIGTERM at shutdown).
+    pub killed: usize,
+}
+
+/// What the launcher measured about the processes of a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct ProcessStats {
+    /// How the children ended.
+    pub processes: ProcessCounts,
+    /// Peak resident set of each robot's process (KiB), by robot id.
+    pub agent_peak_rss_kib: Vec<u64>,
+    /// Proportional set of each robot's process as it ended (KiB), by robot id; none for a
+    /// robot whose process did not end cleanly.
+    pub agent_pss_kib: Vec<Option<u64>>,
+    /// Peak resident set of the world process (KiB).
+    pub world_peak_rss_kib: u64,
+    /// Proportional set of the world process at the end of the run (KiB).
+    pub world_pss_kib: Option<u64>,
+    /// Wall time from the first spawn until every agent was connected (s).
+    pub startup_s: f64,
+    /// Wall time from the world's end of the run until every child was reaped (s).
+    pub shutdown_s: f64,
+}
+
+/// Options of a process run.
+#[derive(Clone, Copy, Debug)]
+pub struct ProcessOptions {
+    /// The clock.
+    pub clock: Clock,
+    /// Lockstep deadline per tick (ms).
+    pub deadline_ms: u64,
+}
+
+/// Replaces robot `robot`'s process with another program (misbehaving peers in tests, the idle
+/// agents of `corral bench`).
+#[derive(Clone, Debug)]
+pub struct AgentOverride {
+    /// The robot.
+    pub robot: u32,
+    /// The program run instead of `corral-agent`, with the same arguments and input.
+    pub program: PathBuf,
+}
+
+/// Programs that take a robot's place or join the run beside the robots (misbehaving peers in
+/// tests, the idle agents of `corral bench`).
+#[derive(Clone, Debug, Default)]
+pub struct Intruders {
+    /// Robots whose process is another program.
+    pub overrides: Vec<AgentOverride>,
+    /// Extra programs started with the arguments `RUN ROBOTS LEADER_SLOTS TARGETS`, ended
+    /// with the agents.
+    pub extra: Vec<PathBuf>,
+}
+
+/// A directory of the binaries: the one `corral` itself was started from.
+pub(crate) fn sibling(name: &str) -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the corral binary")?;
+    let path = exe
+        .parent()
+        .map(|d| d.join(name))
+        .context("corral has no directory")?;
+    if !path.exists() {
+        bail!(
+            "{} not found next to corral (build the workspace's binaries)",
+            path.display()
+        );
+    }
+    Ok(path)
+}
+
+/// Raises the open-file limit to its hard maximum: every iceoryx2 connection costs descriptors.
+fn raise_open_file_limit() {
+    // SAFETY: getrlimit/setrlimit with a valid struct.
+    unsafe {
+        let mut lim: libc::rlimit = std::mem::zeroed();
+        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 {
+            lim.rlim_cur = lim.rlim_max;
+            libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
+        }
+    }
+}
+
+/// Whether the launcher that named `run` (see [`unique_run_name`]) is still running: a run
+/// being started or cleaned up by a live launcher is not stale.
+fn launcher_alive(run: &str) -> bool {
+    let pid = run
+        .strip_prefix('r')
+        .and_then(|r| r.split('-').next())
+        .and_then(|h| u32::from_str_radix(h, 16).ok());
+    pid.is_some_and(|pid| Path::new(&format!("/proc/{pid}")).exists())
+}
+
+/// A run name that no other run on this machine has: `r<launcher pid, hex>-<ns, hex>`.
+pub(crate) fn unique_run_name() -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    format!("r{:x}-{:x}", std::process::id(), nanos)
+}
+
+/// Runs `plan` through processes; writes trace.csv and world_report.json into `out`.
+pub fn run_processes(
+    plan: &RunPlan,
+    out: &Path,
+    options: ProcessOptions,
+    intruders: &Intruders,
+) -> anyhow::Result<(ProcessReport, ProcessStats)> {
+    let world_bin = sibling("corral-world")?;
+    let agent_bin = sibling("corral-agent")?;
+    for stale in RunNamespace::remove_stale_runs(launcher_alive) {
+        eprintln!("corral: removed the files left by crashed run {stale}");
+    }
+    raise_open_file_limit();
+    let run = unique_run_name();
+    let ns = RunNamespace::new(&run)?;
+    let world_plan = WorldPlan {
+        run: run.clone(),
+        world: plan.scenario.world.clone(),
+        bodies: plan.bodies.clone(),
+        ticks: plan.ticks,
+        trace_every: plan.scenario.run.trace_every,
+        clock: options.clock,
+        deadline_ms: options.deadline_ms,
+        connect_timeout_s: 30.0 + plan.bodies.len() as f64 * 0.05,
+        faults: plan.faults.clone(),
+        phases: Some(plan.phases.clone()),
+        starts: plan.starts.clone(),
+        progress_every: progress::report_every(plan.ticks),
+        out_dir: out.to_path_buf(),
+    };
+    let plan_path = out.join("world_plan.json");
+    std::fs::write(&plan_path, serde_json::to_string(&world_plan)?)
+        .context("writing world_plan.json")?;
+    let outcome = supervise(Launch {
+        plan,
+        world_plan: &world_plan,
+        plan_path: &plan_path,
+        world_bin: &world_bin,
+        agent_bin: &agent_bin,
+        intruders,
+    });
+    // Every child has been reaped: what is left is garbage, deleted as plain files (iceoryx2's
+    // dead-node cleanup could wait forever on a file a killed child was still creating).
+    ns.remove_leftovers()
+        .context("removing the run's shared memory")?;
+    outcome
+}
+
+/// Supervises the run `launch` describes, step by step, to its end.
+fn supervise(launch: Launch<'_>) -> anyhow::Result<(ProcessReport, ProcessStats)> {
+    let (mut run, pipes) = Supervisor::launch(launch)?;
+    run.serve(pipes)?;
+    let shutdown_s = run.shut_down();
+    run.report(shutdown_s)
+}

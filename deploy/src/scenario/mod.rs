@@ -1,0 +1,93 @@
+//! Scenario files: the TOML an experimenter writes, parsed into typed sections with defaults
+//! and checked before anything starts.
+//!
+//! A scenario is the sections of the crates side by side — `[world]` (corral-world),
+//! `[net]` (broker-free-net), `[agent]` (corral-agent) — plus `[run]` and the team:
+//! `[[targets]]`, `[[leaders]]`, `[[followers]]` and `[[spawn]]` groups placed at random.
+//! Unknown fields are errors, and every error names the file, the field and what was expected.
+
+mod built_in;
+mod placement;
+mod plan;
+mod sections;
+mod validate;
+
+use std::path::Path;
+
+pub use built_in::BUILT_IN;
+pub use plan::RunPlan;
+pub use sections::{
+    FaultEntry, FollowerEntry, JoinEntry, LeaderEntry, MissionSection, RestartEntry, RunSection,
+    Scenario, SpawnEntry, TargetEntry,
+};
+
+use crate::input_error::InputError;
+
+/// How errors name the scenario `spec` (a path or a built-in name).
+fn scenario_label(spec: &str) -> String {
+    if BUILT_IN.iter().any(|(n, _, _)| *n == spec) {
+        format!("built-in scenario '{spec}'")
+    } else {
+        spec.to_string()
+    }
+}
+
+/// Reads a scenario from a path or a built-in name. Returns (name, scenario).
+pub fn load(spec: &str) -> Result<(String, Scenario), InputError> {
+    let file = scenario_label(spec);
+    if let Some((name, _, text)) = BUILT_IN.iter().find(|(n, _, _)| *n == spec) {
+        return parse(text, &file).map(|s| (name.to_string(), s));
+    }
+    let path = Path::new(spec);
+    let text = std::fs::read_to_string(path).map_err(|reason| {
+        if reason.kind() == std::io::ErrorKind::NotFound {
+            InputError::UnknownScenario {
+                spec: spec.to_string(),
+                built_in: BUILT_IN
+                    .iter()
+                    .map(|(name, _, _)| *name)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            }
+        } else {
+            InputError::Read {
+                file: file.clone(),
+                reason,
+            }
+        }
+    })?;
+    let name = path
+        .file_stem()
+        .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
+    parse(&text, &file).map(|s| (name, s))
+}
+
+/// Reads the scenario `spec` (a path or a built-in name) and lays it out for a run with `seed`,
+/// or with its own `run.seed`: every check, the seeded ones included
+/// ([`Scenario::check_layout`]), passes before the plan exists.
+pub fn plan_run(spec: &str, seed: Option<u64>) -> Result<RunPlan, InputError> {
+    let (name, scenario) = load(spec)?;
+    let seed = seed.unwrap_or(scenario.run.seed);
+    scenario.check_layout(&scenario_label(spec), seed)?;
+    Ok(RunPlan::new(name, scenario, seed))
+}
+
+/// Parses and validates scenario text; `file` names it in errors.
+pub fn parse(text: &str, file: &str) -> Result<Scenario, InputError> {
+    let scenario: Scenario = toml::from_str(text).map_err(|e| InputError::Parse {
+        file: file.into(),
+        message: e.to_string(),
+    })?;
+    scenario.validate(file)?;
+    Ok(scenario)
+}
+
+/// The largest team a scenario may describe: robot ids and GRAPE's leader slots (16 bits, one
+/// value reserved for "no target") must fit.
+pub const MAX_ROBOTS: usize = u16::MAX as usize;
+
+/// The most ticks a run may have. The observer keeps 24 bytes of formation and containment
+/// error per tick for the summary and the plots (10⁸ ticks: 2.4 GB, 11.6 days at dt = 10 ms),
+/// and with dt ≤ 10 s a tick's simulated time in nanoseconds, the recording's log time, stays
+/// below 10¹⁸, inside a u64.
+pub const MAX_TICKS: u64 = 100_000_000;
