@@ -2,7 +2,7 @@
 //! an agreed Nash-stable partition (Definition 1) on any connected graph, Theorem 1's bound
 //! brackets the true suboptimality, eq. (3) shares leaders in proportion to importance, and the
 //! same code reproduces the original GRAPE demo (Jang et al. 2018, Fig. 7 data in
-//! `shared/data/grape-demo/`) under that demo's logarithmic reward.
+//! `deploy/data/grape-demo/`) under that demo's logarithmic reward.
 
 use std::path::PathBuf;
 
@@ -297,8 +297,7 @@ fn load_demo(name: &str) -> Demo {
     let path: PathBuf = [
         env!("CARGO_MANIFEST_DIR"),
         "..",
-        "..",
-        "shared",
+        "deploy",
         "data",
         "grape-demo",
         name,

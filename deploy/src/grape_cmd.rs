@@ -1,5 +1,5 @@
 //! `corral grape INSTANCE.json`: GRAPE clustering alone (Algorithm 1 in synchronous rounds) on
-//! an instance in the format of the original GRAPE demo (`shared/data/grape-demo/*.json`), with
+//! an instance in the format of the original GRAPE demo (`deploy/data/grape-demo/*.json`), with
 //! the outcome as JSON: the partition Π, rounds, max evolution number, cluster sizes, J (eq. 4),
 //! Theorem 1's bound (eq. 6) and Nash stability (Definition 1).
 

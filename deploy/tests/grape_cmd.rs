@@ -1,5 +1,5 @@
 //! `corral grape` on the original GRAPE demo's three deployments (Jang et al. 2018, Fig. 7;
-//! `shared/data/grape-demo/`): under the demo's reward, Algorithm 1 ends with every leader
+//! `deploy/data/grape-demo/`): under the demo's reward, Algorithm 1 ends with every leader
 //! agreeing on a Nash-stable partition (Definition 1) of all 320 agents whose Theorem 1 bound
 //! (eq. 6) is a ratio in (0, 1]; malformed instances are refused with the field named.
 
@@ -9,17 +9,9 @@ use corral::grape_cmd::{GrapeArgs, UtilityChoice, run};
 use serde_json::Value;
 
 fn demo_path(name: &str) -> PathBuf {
-    [
-        env!("CARGO_MANIFEST_DIR"),
-        "..",
-        "..",
-        "shared",
-        "data",
-        "grape-demo",
-        name,
-    ]
-    .iter()
-    .collect()
+    [env!("CARGO_MANIFEST_DIR"), "data", "grape-demo", name]
+        .iter()
+        .collect()
 }
 
 fn read_json(path: &PathBuf) -> Value {
