@@ -135,10 +135,11 @@ impl<W: Write> Simulation<W> {
         if tick.is_multiple_of(self.trace_every) {
             self.write_trace().map_err(StepError::Trace)?;
         }
-        if let Some(recorder) = &mut self.recorder {
+        if let (Some(recorder), Some(sample)) = (&mut self.recorder, self.observer.samples().last())
+        {
             let loc = self.world.localization();
             recorder
-                .record_tick(loc, &self.answers)
+                .record_tick(loc, &self.answers, sample)
                 .map_err(StepError::Record)?;
             for e in &self.events[self.recorded_events..] {
                 recorder.record_event(e).map_err(StepError::Record)?;

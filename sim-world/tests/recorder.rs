@@ -8,7 +8,9 @@ use broker_free_net::localization::Localization;
 use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role};
 use corral_world::config::Arena;
 use corral_world::events::Event;
+use corral_world::observer::ErrorSample;
 use corral_world::recorder::{Recorder, RecorderError, SceneInfo};
+use corral_world::team_error::TeamErrors;
 use serde_json::Value;
 
 const DT: f64 = 0.01;
@@ -91,12 +93,29 @@ fn answers(loc: &Localization) -> Vec<Option<ControlMsg>> {
         .collect()
 }
 
+/// What the observer measured at `tick`: no leaders' error before the partition is agreed at
+/// tick 10.
+fn errors(tick: u64) -> ErrorSample {
+    let agreed = tick >= 10;
+    ErrorSample {
+        t: tick as f64 * DT,
+        errors: TeamErrors {
+            formation: agreed.then_some(2.0),
+            slot: agreed.then_some(0.5),
+            containment: Some(0.25),
+        },
+        effort: Default::default(),
+    }
+}
+
 /// Records the whole run with two events and returns the file's bytes.
 fn record() -> Vec<u8> {
     let mut recorder = Recorder::create(Cursor::new(Vec::new()), scene_info()).unwrap();
     for tick in 0..TICKS {
         let loc = localization(tick);
-        recorder.record_tick(&loc, &answers(&loc)).unwrap();
+        recorder
+            .record_tick(&loc, &answers(&loc), &errors(tick))
+            .unwrap();
         if tick == 10 {
             recorder
                 .record_event(&Event::new(tick as f64 * DT, "clustered", None))
@@ -173,7 +192,14 @@ fn every_channel_is_declared_with_its_schema_and_written_at_its_cadence() {
     let topics: Vec<&str> = declared.keys().map(String::as_str).collect();
     assert_eq!(
         topics,
-        ["/controls", "/events", "/link", "/localization", "/scene"]
+        [
+            "/controls",
+            "/errors",
+            "/events",
+            "/link",
+            "/localization",
+            "/scene"
+        ]
     );
     for (topic, (schema, schema_encoding, encoding)) in &declared {
         assert_eq!(schema_encoding, "jsonschema", "{topic}");
@@ -186,7 +212,7 @@ fn every_channel_is_declared_with_its_schema_and_written_at_its_cadence() {
     let all = messages(&bytes);
     let count = |topic: &str| all.iter().filter(|(t, _, _)| t == topic).count() as u64;
     // Ticks 0..50: every 2nd for the data channels, every 10th for the scene.
-    for topic in ["/localization", "/controls", "/link"] {
+    for topic in ["/localization", "/controls", "/link", "/errors"] {
         assert_eq!(count(topic), TICKS / EVERY, "{topic}");
     }
     assert_eq!(count("/scene"), TICKS / SCENE_EVERY);
@@ -238,6 +264,37 @@ fn controls_and_links_carry_every_answering_robot() {
     assert_eq!(ids(&link), [0, 1, 2, 3]);
     assert_eq!(link["robots"][0]["offered"], 40);
     assert_eq!(link["robots"][0]["dropped"], 0);
+    assert!(controls["robots"][1]["gain"].is_number());
+    assert!(controls["robots"][1]["weight"].is_number());
+}
+
+#[test]
+fn errors_are_null_before_the_partition_is_agreed() {
+    let bytes = record();
+    let all = messages(&bytes);
+    let at = |t: f64| {
+        all.iter()
+            .find(|(topic, _, json)| {
+                topic == "/errors" && (json["t"].as_f64().unwrap() - t).abs() < 1e-9
+            })
+            .map(|(_, _, json)| json.clone())
+            .unwrap()
+    };
+    let before = at(0.04);
+    assert!(
+        before["formation"].is_null() && before["slot"].is_null(),
+        "{before}"
+    );
+    assert_eq!(before["containment"], 0.25);
+    let after = at(0.2);
+    assert_eq!(
+        (after["formation"].as_f64(), after["slot"].as_f64()),
+        (Some(2.0), Some(0.5))
+    );
+    assert!(
+        after["effort"]["leaders"]["mean_speed"].is_number(),
+        "{after}"
+    );
 }
 
 #[test]
@@ -315,15 +372,17 @@ fn a_recording_to_a_file_is_a_complete_mcap() {
     let mut recorder = Recorder::create(BufWriter::new(file), scene_info()).unwrap();
     for tick in 0..20 {
         let loc = localization(tick);
-        recorder.record_tick(&loc, &answers(&loc)).unwrap();
+        recorder
+            .record_tick(&loc, &answers(&loc), &errors(tick))
+            .unwrap();
     }
     drop(recorder.finish().unwrap());
     let bytes = std::fs::read(&path).unwrap();
     std::fs::remove_file(&path).unwrap();
     assert!(bytes.starts_with(MAGIC), "MCAP files open with the magic");
     assert!(bytes.ends_with(MAGIC), "and close with it");
-    // Ticks 0..20: 10 ticks of three data channels and 2 scenes.
-    assert_eq!(messages(&bytes).len(), 10 * 3 + 2);
+    // Ticks 0..20: 10 ticks of four data channels and 2 scenes.
+    assert_eq!(messages(&bytes).len(), 10 * 4 + 2);
 }
 
 #[test]
@@ -332,7 +391,9 @@ fn a_tick_with_the_wrong_number_of_robots_is_an_error() {
     let mut loc = localization(0);
     let answers = answers(&loc);
     loc.positions.pop();
-    let err = recorder.record_tick(&loc, &answers).unwrap_err();
+    let err = recorder
+        .record_tick(&loc, &answers, &errors(0))
+        .unwrap_err();
     assert!(matches!(
         err,
         RecorderError::TeamSize {

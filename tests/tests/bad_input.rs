@@ -351,3 +351,63 @@ fn impossible_run_options_are_named() {
         "{err}"
     );
 }
+
+#[test]
+fn an_unknown_discretization_and_a_negative_hold_are_named() {
+    rejected(
+        &format!("{GOOD}\n[agent.gains]\ndiscretization = \"euler\"\n"),
+        &["discretization", "euler"],
+    );
+    rejected(
+        &GOOD.replace("duration_s = 1.0", "duration_s = 1.0\nsettle_hold_s = -2.0"),
+        &["run.settle_hold_s"],
+    );
+    assert!(
+        check(&format!(
+            "{GOOD}\n[agent.gains]\ndiscretization = \"literal\"\n"
+        ))
+        .0
+    );
+}
+
+#[test]
+fn a_heartbeat_timeout_that_news_cannot_beat_across_the_graph_is_refused() {
+    // Twelve leaders on a line (11 hops), 60 s: news from the far end is 1 + 10 (1 + 10) ticks
+    // old with the default 1 s timeout's gossip every 0.1 s, more than the timeout's 100 ticks,
+    // and no timeout is enough over more than 10 hops.
+    let line = |duration: f64, timeout: f64| {
+        format!(
+            "[run]\nduration_s = {duration}\n[agent]\nheartbeat_timeout_s = {timeout}\n\
+             [net]\ngraph = {{ kind = \"harary\", k = 1 }}\n[[targets]]\nposition = [0.0, 0.0]\n\
+             [[spawn]]\nrole = \"leader\"\ncount = 12\nmin = [-9.0, -9.0]\nmax = [9.0, 9.0]\n"
+        )
+    };
+    rejected(
+        &line(60.0, 1.0),
+        &["agent.heartbeat_timeout_s", "D = 11 hops"],
+    );
+    // A run no longer than the timeout never times anyone out.
+    assert!(check(&line(0.9, 1.0)).0);
+    // Two leaders with a 2 s delay need a timeout of at least 2 s.
+    let delayed = |timeout: f64| {
+        format!(
+            "{}\n[[leaders]]\nposition = [-1.0, 1.0]\n[agent]\nheartbeat_timeout_s = {timeout}\n\
+             [net.link]\ndelay_s = 2.0\n",
+            GOOD.replace("duration_s = 1.0", "duration_s = 30.0")
+        )
+    };
+    rejected(
+        &delayed(1.5),
+        &["agent.heartbeat_timeout_s", "at least 2.00 s"],
+    );
+    assert!(check(&delayed(2.5)).0);
+}
+
+#[test]
+fn robots_that_start_inside_each_other_are_refused_naming_both() {
+    let text = format!("{GOOD}\n[[leaders]]\nposition = [1.05, 1.0]\n");
+    rejected(
+        &text,
+        &["leaders[1].position", "robots 1", "and 2", "0.050 m apart"],
+    );
+}

@@ -70,7 +70,10 @@ pub fn reference_scenario(n: usize, ticks: u64) -> Result<Scenario, InputError> 
             rotation_rate: 0.0,
             radius_rate: 0.0,
         },
-        heartbeat_timeout_s: 30.0,
+        // No leader falls silent in the bench, and news crosses its sparse ring of leaders
+        // (diameter n/10) slower than any timeout could allow (`corral check` refuses such a
+        // timeout for runs longer than it): the timeout outlasts the run.
+        heartbeat_timeout_s: (ticks as f64 * world.dt).max(30.0),
         ..AgentSection::default()
     };
     let cell = |i: usize| -half + spacing * (i as f64 + 0.5);

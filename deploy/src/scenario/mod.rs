@@ -7,6 +7,7 @@
 //! Unknown fields are errors, and every error names the file, the field and what was expected.
 
 mod built_in;
+mod feasibility;
 mod placement;
 mod plan;
 mod sections;
@@ -86,8 +87,18 @@ pub fn parse(text: &str, file: &str) -> Result<Scenario, InputError> {
 /// value reserved for "no target") must fit.
 pub const MAX_ROBOTS: usize = u16::MAX as usize;
 
-/// The most ticks a run may have. The observer keeps 24 bytes of formation and containment
-/// error per tick for the summary and the plots (10⁸ ticks: 2.4 GB, 11.6 days at dt = 10 ms),
-/// and with dt ≤ 10 s a tick's simulated time in nanoseconds, the recording's log time, stays
-/// below 10¹⁸, inside a u64.
-pub const MAX_TICKS: u64 = 100_000_000;
+/// The most ticks a run may have. The observer keeps 120 bytes of errors and effort per tick for
+/// the summary and the plots (`corral_world::observer::ErrorSample`; 2·10⁷ ticks: 2.4 GB, 2.3
+/// days at dt = 10 ms), and with dt ≤ 10 s a tick's simulated time in nanoseconds, the
+/// recording's log time, stays below 10¹⁸, inside a u64.
+pub const MAX_TICKS: u64 = 20_000_000;
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn max_ticks_bounds_what_the_observer_keeps() {
+        let sample = std::mem::size_of::<corral_world::observer::ErrorSample>();
+        assert_eq!(sample, 120, "update MAX_TICKS' memory figure");
+        assert!(super::MAX_TICKS as usize * sample <= 2_400_000_000);
+    }
+}

@@ -41,10 +41,11 @@ pub struct RunPlan {
 impl RunPlan {
     /// Lays out `scenario` for a run with `seed`.
     pub fn new(name: String, scenario: Scenario, seed: u64) -> RunPlan {
-        let mut leaders = scenario.jittered(scenario.leader_positions(seed), seed);
+        let layout = scenario.layout(seed);
+        let mut leaders = layout.leaders;
         let first_joiner = leaders.len();
         leaders.extend(scenario.joins.iter().map(|j| j.position));
-        let followers = scenario.follower_positions(seed);
+        let followers = layout.followers;
         let team = Arc::new(Team {
             targets: scenario
                 .targets

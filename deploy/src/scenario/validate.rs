@@ -73,6 +73,7 @@ impl Scenario {
         self.check_targets(file)?;
         self.check_leaders_and_spawn(file)?;
         let leaders = self.check_leader_graph(file)?;
+        self.check_heartbeat(file)?;
         self.check_followers_and_joins(file, &obstacles)?;
         self.check_restarts_and_faults(file, leaders)
     }
@@ -112,14 +113,11 @@ impl Scenario {
                 format!("expected > 0, got {}", r.formation_tolerance),
             ));
         }
-        if !(r.settle_hold_s.is_finite() && (0.0..=r.duration_s).contains(&r.settle_hold_s)) {
+        if !(r.settle_hold_s.is_finite() && r.settle_hold_s >= 0.0) {
             return Err(invalid(
                 file,
                 "run.settle_hold_s",
-                format!(
-                    "expected a time in [0, run.duration_s = {}] s, got {}",
-                    r.duration_s, r.settle_hold_s
-                ),
+                format!("expected a finite time >= 0 s, got {}", r.settle_hold_s),
             ));
         }
         if !(r.hull_margin.is_finite() && r.hull_margin >= 0.0) {
@@ -272,7 +270,7 @@ impl Scenario {
     /// At least one leader, and a graph (with its schedule) that connects them all. Returns
     /// how many leaders start the run.
     fn check_leader_graph(&self, file: &str) -> Result<usize, InputError> {
-        let leaders = self.leader_positions(0).len();
+        let leaders = self.team_size().0;
         if leaders == 0 {
             return Err(invalid(file, "leaders", "expected at least one leader"));
         }
@@ -337,8 +335,7 @@ impl Scenario {
     /// fault names a robot of the team within the run; `leaders` start the run.
     fn check_restarts_and_faults(&self, file: &str, leaders: usize) -> Result<(), InputError> {
         let r = &self.run;
-        let robots =
-            self.targets.len() + leaders + self.joins.len() + self.follower_positions(0).len();
+        let robots = self.targets.len() + leaders + self.joins.len() + self.team_size().1;
         for (i, s) in self.restarts.iter().enumerate() {
             let killed_before = self.faults.iter().any(|f| f.robot == s.robot && f.t < s.t);
             if !killed_before {
@@ -381,13 +378,16 @@ impl Scenario {
 
     /// The part of validation that depends on the run's seed: every follower that `[[spawn]]`
     /// places for `seed` must be reachable by a leader (the `[[followers]]` entries are checked
-    /// by [`Scenario::validate`]).
+    /// by [`Scenario::validate`]), and no two robots may start within a robot diameter of each
+    /// other ([`Scenario::check_spacing`]).
     pub fn check_layout(&self, file: &str, seed: u64) -> Result<(), InputError> {
         let obstacles = self
             .world
             .validate()
             .map_err(|e| invalid(file, "world", e.to_string()))?;
-        for (g, p) in self.spawned_by_entry(Role::Follower, seed, &obstacles) {
+        let layout = self.layout(seed);
+        let spawned = layout.followers[self.followers.len()..].iter();
+        for (&g, &p) in layout.follower_groups.iter().zip(spawned) {
             check_reachable(file, &format!("spawn[{g}]"), p, &obstacles, &self.world).map_err(
                 |e| match e {
                     InputError::Invalid {
@@ -399,7 +399,7 @@ impl Scenario {
                 },
             )?;
         }
-        Ok(())
+        self.check_spacing(file, seed, &layout)
     }
 }
 

@@ -4,8 +4,9 @@
 //! | topic | schema | content | cadence |
 //! | --- | --- | --- | --- |
 //! | `/localization` | `corral.Localization` | tick, t, positions, stopped | every `every` ticks |
-//! | `/controls` | `corral.Controls` | per answering robot: u_i, ξ_i or ς_i, c_i, cluster, σ^i, τ^i, h_i, flags | every `every` ticks |
+//! | `/controls` | `corral.Controls` | per answering robot: u_i, ξ_i or ς_i, c_i, cluster, σ^i, τ^i, h_i, flags, the effective gain g_i and the row weight w_i | every `every` ticks |
 //! | `/link` | `corral.Link` | per answering robot: link-model and rejection counters | every `every` ticks |
+//! | `/errors` | `corral.Errors` | the team's errors from the camera (‖ξ_L‖, slot error, ‖ς_F‖; null where none) and the control effort of leaders and followers | every `every` ticks |
 //! | `/events` | `corral.Event` | one message per [`Event`] | as recorded |
 //! | `/scene` | `foxglove.SceneUpdate` | robots, target labels, obstacles, arena, cluster hulls | every `scene_every` ticks |
 //!
@@ -27,6 +28,7 @@ use mcap::McapError;
 
 use crate::config::Arena;
 use crate::events::Event;
+use crate::observer::ErrorSample;
 use foxglove::Time;
 use rows::{ControlRow, LinkRow, LocalizationMsg, per_robot};
 use scene::Scene;
@@ -129,12 +131,13 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     /// Records tick `loc.tick` at t = tick·dt: `answers[id]` is robot `id`'s answer (this tick's,
-    /// or its latest), `None` if it has none. Writes the data channels on every `every`-th tick
-    /// and the scene on every `scene_every`-th.
+    /// or its latest), `None` if it has none, and `errors` what the observer measured. Writes the
+    /// data channels on every `every`-th tick and the scene on every `scene_every`-th.
     pub fn record_tick(
         &mut self,
         loc: &Localization,
         answers: &[Option<ControlMsg>],
+        errors: &ErrorSample,
     ) -> Result<(), RecorderError> {
         let robots = self.scene.roles.len();
         check_len("localization positions", robots, loc.positions.len())?;
@@ -160,6 +163,7 @@ impl<W: Write + Seek> Recorder<W> {
             self.sink.write(Topic::Controls, log_time, &controls)?;
             let link = per_robot(loc.tick, t, answers, LinkRow::new);
             self.sink.write(Topic::Link, log_time, &link)?;
+            self.sink.write(Topic::Errors, log_time, errors)?;
         }
         if scene {
             let update = self.scene.update(loc, answers, Time::from_nanos(log_time));

@@ -47,6 +47,8 @@ pub(super) struct ControlRow {
     stamp: f64,
     h: [f64; 2],
     flags: u8,
+    gain: f64,
+    weight: u32,
 }
 
 impl ControlRow {
@@ -61,6 +63,8 @@ impl ControlRow {
             stamp: c.stamp,
             h: c.offset,
             flags: c.flags,
+            gain: c.gain,
+            weight: c.weight,
         }
     }
 }

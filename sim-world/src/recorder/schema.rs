@@ -74,9 +74,38 @@ pub(super) fn controls() -> Value {
             "stamp": typed("number"),
             "h": pair(),
             "flags": typed("integer"),
+            "gain": typed("number"),
+            "weight": typed("integer"),
         }),
     );
     per_robot("corral.Controls", row)
+}
+
+pub(super) fn errors() -> Value {
+    let effort = || {
+        let names = [
+            "robots",
+            "mean_speed",
+            "max_speed",
+            "saturated",
+            "reversals",
+        ];
+        fields("corral.Effort", &names, "number")
+    };
+    let maybe = || json!({ "type": ["number", "null"] });
+    object(
+        "corral.Errors",
+        json!({
+            "t": typed("number"),
+            "formation": maybe(),
+            "slot": maybe(),
+            "containment": maybe(),
+            "effort": object(
+                "corral.TeamEffort",
+                json!({ "leaders": effort(), "followers": effort() }),
+            ),
+        }),
+    )
 }
 
 pub(super) fn link() -> Value {

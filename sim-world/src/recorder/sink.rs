@@ -17,15 +17,17 @@ pub(super) enum Topic {
     Localization,
     Controls,
     Link,
+    Errors,
     Events,
     Scene,
 }
 
 impl Topic {
-    const ALL: [Topic; 5] = [
+    const ALL: [Topic; 6] = [
         Topic::Localization,
         Topic::Controls,
         Topic::Link,
+        Topic::Errors,
         Topic::Events,
         Topic::Scene,
     ];
@@ -35,6 +37,7 @@ impl Topic {
             Topic::Localization => "/localization",
             Topic::Controls => "/controls",
             Topic::Link => "/link",
+            Topic::Errors => "/errors",
             Topic::Events => "/events",
             Topic::Scene => "/scene",
         }
@@ -45,6 +48,7 @@ impl Topic {
             Topic::Localization => "corral.Localization",
             Topic::Controls => "corral.Controls",
             Topic::Link => "corral.Link",
+            Topic::Errors => "corral.Errors",
             Topic::Events => "corral.Event",
             Topic::Scene => "foxglove.SceneUpdate",
         }
@@ -55,6 +59,7 @@ impl Topic {
             Topic::Localization => schema::localization(),
             Topic::Controls => schema::controls(),
             Topic::Link => schema::link(),
+            Topic::Errors => schema::errors(),
             Topic::Events => schema::event(),
             Topic::Scene => schema::scene_update(),
         }

@@ -1,0 +1,218 @@
+//! Parameters that are each in range but together cannot work: a heartbeat timeout that news of
+//! a live leader cannot beat across the leaders' graph, and robots that start inside each other.
+
+use std::collections::VecDeque;
+
+use broker_free_net::graph::Graph;
+use broker_free_net::link::Jitter;
+
+use super::Scenario;
+use super::placement::Layout;
+use crate::input_error::InputError;
+
+/// Up to this many leaders the graph's diameter is found exactly (a search from every leader);
+/// beyond, one search from leader 0 gives its eccentricity, a lower bound of the diameter.
+const EXACT_DIAMETER_UP_TO: usize = 2_000;
+
+/// A normal jitter counts at this many standard deviations as the largest extra delay.
+const NORMAL_JITTER_SIGMAS: f64 = 3.0;
+
+fn invalid(file: &str, field: impl Into<String>, message: impl Into<String>) -> InputError {
+    InputError::Invalid {
+        file: file.into(),
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+/// How many hops separate the farthest two leaders of `graph`, if it is connected and its edges
+/// do not depend on positions (a disk graph's do); see [`EXACT_DIAMETER_UP_TO`].
+fn hops_across(graph: &Graph) -> Option<usize> {
+    let n = graph.node_count();
+    if n < 2 {
+        return Some(0);
+    }
+    if graph.is_complete() {
+        return Some(1);
+    }
+    let lists: Vec<Vec<usize>> = (0..n)
+        .map(|i| graph.neighbours_static(i))
+        .collect::<Option<_>>()?;
+    let sources = if n <= EXACT_DIAMETER_UP_TO { n } else { 1 };
+    let mut widest = 0;
+    for source in 0..sources {
+        let mut hops = vec![usize::MAX; n];
+        hops[source] = 0;
+        let mut queue = VecDeque::from([source]);
+        while let Some(i) = queue.pop_front() {
+            for &j in &lists[i] {
+                if hops[j] == usize::MAX {
+                    hops[j] = hops[i] + 1;
+                    queue.push_back(j);
+                }
+            }
+        }
+        widest = widest.max(*hops.iter().max()?);
+        if widest == usize::MAX {
+            return None;
+        }
+    }
+    Some(widest)
+}
+
+impl Scenario {
+    /// A leader takes another for gone after `agent.heartbeat_timeout_s` without news of it
+    /// (Remark 7). News comes directly from a neighbour, a link delay d after it was sent, or
+    /// gossiped, every tenth of the timeout (g), one hop at a time: from a leader D hops away it
+    /// is up to d + (D − 1)(d + g) old. If that is more than the timeout, live leaders far
+    /// apart take each other for gone and edit each other out of the partition: refused, for
+    /// every graph of the schedule whose diameter D is known (not a disk graph, connected on
+    /// its own), unless the run is no longer than the timeout (then nobody can time out). Loss
+    /// is not counted: it delays news further, by chance.
+    pub(super) fn check_heartbeat(&self, file: &str) -> Result<(), InputError> {
+        let dt = self.world.dt;
+        let timeout = (self.agent.heartbeat_timeout_s / dt).ceil();
+        if self.duration_ticks() <= timeout {
+            return Ok(());
+        }
+        let link = &self.net.link;
+        let jitter = match link.jitter {
+            Jitter::None {} => 0.0,
+            Jitter::Uniform { half_width_s } => half_width_s,
+            Jitter::Normal { std_s } => NORMAL_JITTER_SIGMAS * std_s,
+        };
+        let delay = ((link.delay_s + jitter) / dt).round().max(1.0);
+        let gossip = (timeout / 10.0).floor().max(1.0);
+        let leaders = self.team_size().0 + self.joins.len();
+        let Ok(schedule) = self.net.topology().compile(leaders, dt) else {
+            // check_leader_graph has reported it.
+            return Ok(());
+        };
+        for (i, graph) in schedule.graphs().enumerate() {
+            let Some(hops) = hops_across(graph) else {
+                continue;
+            };
+            let age = delay + hops.saturating_sub(1) as f64 * (delay + gossip);
+            if hops > 0 && age > timeout {
+                let place = match i {
+                    0 => "net.graph".to_string(),
+                    i => format!("net.schedule[{}].graph", i - 1),
+                };
+                // The gossip period grows with the timeout T: T is enough once
+                // d D + (D - 1) T / 10 <= T, i.e. T >= d D / (1 - (D - 1) / 10).
+                let room = 1.0 - hops.saturating_sub(1) as f64 / 10.0;
+                let expected = if room > 0.0 {
+                    format!(
+                        "expected a timeout of at least {:.2} s (or a run no longer than the timeout)",
+                        delay * hops as f64 / room * dt
+                    )
+                } else {
+                    "no timeout is enough over more than 10 hops (each may wait a tenth of it): \
+                     expected a graph of smaller diameter, or a run no longer than the timeout"
+                        .to_string()
+                };
+                return Err(invalid(
+                    file,
+                    "agent.heartbeat_timeout_s",
+                    format!(
+                        "news that a leader is alive takes up to d + (D - 1)(d + g) = {:.2} s to \
+                         cross {place} (diameter D = {hops} hops, link delay d = {:.2} s, \
+                         gossip every g = {:.2} s, a tenth of the timeout), more than the \
+                         timeout of {} s, so live leaders would take each other for gone: \
+                         {expected}",
+                        age * dt,
+                        delay * dt,
+                        gossip * dt,
+                        self.agent.heartbeat_timeout_s
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// No two robots with a body start within a robot diameter of each other: the drawn
+    /// positions keep clear of each other ([`Scenario::layout`]), so this refuses listed
+    /// positions that overlap, or a draw that found no free place.
+    pub(super) fn check_spacing(
+        &self,
+        file: &str,
+        seed: u64,
+        layout: &Layout,
+    ) -> Result<(), InputError> {
+        let diameter = 2.0 * self.world.robot_radius;
+        let p = self.targets.len();
+        let leaders = layout.leaders.len();
+        let joins = self.joins.len();
+        // Every body with its robot id and the field it comes from.
+        let label = |id: usize| -> String {
+            let slot = id - p;
+            match id {
+                _ if id < p => format!("targets[{id}].position"),
+                _ if slot < self.leaders.len() => format!("leaders[{slot}].position"),
+                _ if slot < leaders => "spawn (leaders), with run.start_jitter".into(),
+                _ if slot < leaders + joins => format!("joins[{}].position", slot - leaders),
+                _ if slot - leaders - joins < self.followers.len() => {
+                    format!("followers[{}].position", slot - leaders - joins)
+                }
+                _ => "spawn (followers)".into(),
+            }
+        };
+        let bodies: Vec<(usize, [f64; 2])> = (self.targets.iter().enumerate())
+            .filter(|(_, t)| t.physical)
+            .map(|(k, t)| (k, t.position))
+            .chain(layout.leaders.iter().enumerate().map(|(s, &q)| (p + s, q)))
+            .chain((self.joins.iter().enumerate()).map(|(j, e)| (p + leaders + j, e.position)))
+            .chain(
+                (layout.followers.iter().enumerate()).map(|(f, &q)| (p + leaders + joins + f, q)),
+            )
+            .collect();
+        let mut order: Vec<usize> = (0..bodies.len()).collect();
+        order.sort_by(|&a, &b| bodies[a].1[0].total_cmp(&bodies[b].1[0]));
+        // A sweep along x: only bodies within a diameter in x can clash.
+        for (k, &a) in order.iter().enumerate() {
+            for &b in &order[k + 1..] {
+                let (pa, pb) = (bodies[a].1, bodies[b].1);
+                if pb[0] - pa[0] >= diameter {
+                    break;
+                }
+                let d = (pa[0] - pb[0]).hypot(pa[1] - pb[1]);
+                if d < diameter {
+                    let (first, second) =
+                        (bodies[a].0.min(bodies[b].0), bodies[a].0.max(bodies[b].0));
+                    return Err(invalid(
+                        file,
+                        label(second),
+                        format!(
+                            "robots {first} ({}) and {second} start {d:.3} m apart, closer than a \
+                             robot diameter (2 × world.robot_radius = {diameter} m; placed with \
+                             seed {seed}): expected starts at least a diameter apart",
+                            label(first)
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use broker_free_net::graph::GraphSpec;
+
+    #[test]
+    fn hops_across_known_graphs() {
+        let hops = |spec: GraphSpec, n| hops_across(&spec.compile(n).unwrap());
+        assert_eq!(hops(GraphSpec::Complete {}, 10), Some(1));
+        assert_eq!(hops(GraphSpec::Ring {}, 10), Some(5));
+        assert_eq!(hops(GraphSpec::Harary { k: 1 }, 10), Some(9), "a line");
+        assert_eq!(hops(GraphSpec::Disk { radius: 1.0 }, 10), None);
+        let split = GraphSpec::Edges {
+            edges: vec![[0, 1], [2, 3]],
+        };
+        assert_eq!(hops(split, 4), None, "not connected on its own");
+        assert_eq!(hops(GraphSpec::Complete {}, 1), Some(0));
+    }
+}
