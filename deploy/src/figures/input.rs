@@ -394,11 +394,16 @@ mod tests {
     }
 
     #[test]
-    fn parses_error_rows_with_nan() {
-        let row = parse_error_row("2.00,0.5,NaN").unwrap();
-        assert_eq!((row.t, row.formation), (2.0, 0.5));
+    fn parses_error_rows_with_empty_values() {
+        let row = parse_error_row("2.00,0.5,0.1,,0.3,0,0").unwrap();
+        assert_eq!((row.t, row.formation, row.slot), (2.0, 0.5, 0.1));
         assert!(row.containment.is_nan());
+        assert_eq!(row.leader_speed, 0.3);
         assert!(parse_error_row("2.00,0.5").is_err());
+        assert!(
+            parse_error_row("2.00,,,,,0,0").is_err(),
+            "a speed is never empty"
+        );
     }
 
     #[test]
