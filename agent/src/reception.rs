@@ -11,6 +11,7 @@ use std::sync::Arc;
 use broker_free_net::graph::CompiledSchedule;
 use broker_free_net::link::{Delivered, Inbox, LinkModel};
 use broker_free_net::message::{Packet, RobotId, Role};
+use broker_free_net::net_config::TargetLinks;
 
 use crate::config::{AgentConfig, Team};
 
@@ -34,6 +35,7 @@ pub struct Reception {
     role: Option<Role>,
     slot: Option<usize>,
     schedule: CompiledSchedule,
+    target_links: TargetLinks,
     sensing_range: f64,
     /// How far an explorer's broadcast reaches a lost follower, if followers are lost.
     detection_radius: Option<f64>,
@@ -57,6 +59,7 @@ impl Reception {
             role: config.team.role_of(config.id),
             slot: config.team.leader_slot(config.id),
             schedule,
+            target_links: config.net.target_links,
             sensing_range: config.section.sensing_range,
             detection_radius: config.mission.detection_radius,
             inbox: Inbox::new(model),
@@ -160,7 +163,9 @@ impl Reception {
         let s = &packet.state;
         let team = &self.team;
         match (team.role_of(s.sender), self.role) {
-            (Some(Role::Target), Some(Role::Leader)) => true,
+            (Some(Role::Target), Some(Role::Leader)) => self.slot.is_some_and(|slot| {
+                (self.target_links).hears(s.sender as usize, slot, team.leaders)
+            }),
             (Some(Role::Leader), Some(Role::Leader)) => {
                 let (Some(a), Some(b)) = (team.leader_slot(s.sender), self.slot) else {
                     return false;

@@ -6,6 +6,7 @@
 //! groups.
 
 pub mod by_id;
+pub mod flapping;
 pub mod geometry;
 pub mod graph;
 pub mod iceoryx;

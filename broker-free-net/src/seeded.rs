@@ -33,6 +33,8 @@ pub enum Purpose {
     Placement = 5,
     /// The random displacement of the leaders' starts between trials (`run.start_jitter`).
     StartJitter = 6,
+    /// The random graphs of a flapping leaders' graph (`net.flapping`).
+    Flapping = 7,
 }
 
 impl Purpose {

@@ -68,8 +68,17 @@ enum Command {
         /// Also start PROGRAM inside the run's namespace (for testing misbehaving peers).
         #[arg(long = "extra-program", hide = true)]
         extra: Vec<PathBuf>,
+        /// Do not draw snapshots.png and errors.png (`corral plot DIR` draws them later).
+        #[arg(long)]
+        no_figures: bool,
     },
-    /// Redraw the figures (snapshots.png, errors.png) of a run directory.
+    /// Sweep a scenario over one or two axes of values, many trials each, every trial a real
+    /// run; writes trials.csv, curves.csv, experiment.json and experiment.png.
+    Experiment(corral::experiment::ExperimentArgs),
+    /// List the built-in experiments.
+    Experiments,
+    /// Redraw the figures of a run directory (snapshots.png, errors.png) or of an experiment's
+    /// (experiment.png).
     Plot {
         /// The run's output directory.
         dir: PathBuf,
@@ -172,6 +181,7 @@ fn execute(command: Command) -> anyhow::Result<()> {
             deadline_ms,
             overrides,
             extra,
+            no_figures,
         } => {
             let plan = plan_run(&scenario, seed)?;
             let clock = match clock {
@@ -195,7 +205,40 @@ fn execute(command: Command) -> anyhow::Result<()> {
                 )?,
             };
             print_summary(&summary, &out);
+            if no_figures {
+                return Ok(());
+            }
             print_figures(&out, corral::figures::Scale::Linear)
+        }
+        Command::Experiment(args) => {
+            let outcome = corral::experiment::run(&args)?;
+            for path in &outcome.written {
+                println!("wrote {}", path.display());
+            }
+            if outcome.interrupted {
+                bail!(
+                    "interrupted: the trials not yet run run when the same command is given again"
+                );
+            }
+            if outcome.failed > 0 {
+                bail!(
+                    "{} trial(s) failed (status in {}): the others are recorded",
+                    outcome.failed,
+                    args.out.join("trials.csv").display()
+                );
+            }
+            println!("{} trials run now", outcome.ran);
+            Ok(())
+        }
+        Command::Experiments => {
+            for (name, about, _) in corral::experiment::BUILT_IN {
+                println!("{name:<13} {about}");
+            }
+            Ok(())
+        }
+        Command::Plot { dir, .. } if corral::experiment::is_sweep(&dir) => {
+            println!("wrote {}", corral::experiment::redraw(&dir)?.display());
+            Ok(())
         }
         Command::Plot { dir, log } => {
             let scale = if log {

@@ -280,7 +280,7 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
             followers: team.followers,
         },
         grape: GrapeSummary {
-            rounds: converged_tick,
+            rounds: report.final_agreed_from,
             converged_tick,
             partition_agreed: converged_tick.is_some(),
             nash_stable: is_nash_stable(&problem, &partition),

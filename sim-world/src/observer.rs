@@ -74,6 +74,8 @@ pub struct Observer {
     graph: usize,
     agreed_since: Option<u64>,
     first_agreed: Option<u64>,
+    /// Each partition the leaders agreed on, with the first tick they did.
+    agreed_on: Vec<((u32, u64), u64)>,
     grid: SpatialGrid,
 }
 
@@ -108,6 +110,7 @@ impl Observer {
             graph: 0,
             agreed_since: None,
             first_agreed: None,
+            agreed_on: Vec::new(),
             grid: SpatialGrid::default(),
         })
     }
@@ -156,6 +159,9 @@ impl Observer {
             self.agreement = agreed;
             self.agreed_since = agreed.map(|_| loc.tick);
             self.first_agreed = self.first_agreed.or(self.agreed_since);
+            if let Some(key) = agreed.filter(|k| self.agreed_on.iter().all(|(seen, _)| seen != k)) {
+                self.agreed_on.push((key, loc.tick));
+            }
             if let Some((evolution, _)) = agreed {
                 events.push(Event::new(t, "clustered", None).with_detail(format!(
                     "all leaders agree on the partition of evolution {evolution}"
@@ -233,6 +239,17 @@ impl Observer {
     /// The first tick at which all live leaders agreed on one partition.
     pub fn first_agreed(&self) -> Option<u64> {
         self.first_agreed
+    }
+
+    /// The first tick at which all live leaders agreed on the partition they agree on now, if
+    /// they do: a tick at which some leader's answer is missing (a missed deadline) interrupts
+    /// an agreement without starting another.
+    pub fn agreed_on_now_since(&self) -> Option<u64> {
+        let now = self.agreement?;
+        self.agreed_on
+            .iter()
+            .find(|(k, _)| *k == now)
+            .map(|&(_, tick)| tick)
     }
 
     /// The largest share dt·g_i·w_i of one explicit step any robot's law applied so far.

@@ -215,6 +215,7 @@ impl<W: Write> Simulation<W> {
             safety: self.observer.safety(),
             first_agreed: self.observer.first_agreed(),
             agreed_since: self.observer.agreed_since(),
+            final_agreed_from: self.observer.agreed_on_now_since(),
             events,
             localization: self.world.localization().clone(),
             last_answers: self.answers.clone(),
@@ -250,6 +251,8 @@ pub struct WorldReport {
     pub first_agreed: Option<u64>,
     /// The tick since which they agree, if they do at the end.
     pub agreed_since: Option<u64>,
+    /// The first tick at which they agreed on the partition they agree on at the end.
+    pub final_agreed_from: Option<u64>,
     /// Events in time order.
     pub events: Vec<Event>,
     /// The bodies at the end.

@@ -2,7 +2,8 @@
 //! partition rather than from what the robots report of their own (delayed) view:
 //!
 //! - ‖ξ_L‖ as eq. (15) defines it, over every live leader of every cluster, with the leaders'
-//!   graph in force (a_ij; node = leader slot) and a_ik = 1 (every leader hears its target);
+//!   graph in force (a_ij; node = leader slot) and the target links of `net.target_links`
+//!   (a_ik);
 //! - the slot error: the RMS distance of each live leader to its formation slot x_k + h_i,
 //!   graph-free, with h_i the slot the leader reports and x_k its cluster's target, or the
 //!   centroid of the targets merged with it (Remark 5, by the camera's positions);
@@ -15,6 +16,7 @@
 use broker_free_net::graph::{CompiledSchedule, Graph, GraphError, GraphSchedule, GraphSpec};
 use broker_free_net::localization::{Localization, SpatialGrid};
 use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role, StateMsg};
+use broker_free_net::net_config::TargetLinks;
 use broker_free_net::target_groups::TargetGroups;
 use serde::{Deserialize, Serialize};
 
@@ -27,6 +29,8 @@ pub struct TeamErrorSpec {
     pub sensing_range: f64,
     /// Remark 5: targets closer than this (m) act as one, at their centroid.
     pub merge_distance: Option<f64>,
+    /// Which leaders hear which target (a_ik of eq. 15).
+    pub target_links: TargetLinks,
 }
 
 /// The team's errors at one tick.
@@ -47,6 +51,7 @@ pub struct TeamErrorMeter {
     graph_specs: Vec<GraphSpec>,
     sensing_range: f64,
     merge_distance: Option<f64>,
+    target_links: TargetLinks,
     groups: TargetGroups,
     /// For each graph of the schedule, how a leader's neighbours are found.
     adjacency: Vec<Adjacency>,
@@ -75,6 +80,7 @@ impl TeamErrorMeter {
             leader_graph,
             sensing_range: spec.sensing_range,
             merge_distance: spec.merge_distance,
+            target_links: spec.target_links,
             groups: TargetGroups::new(targets),
             adjacency,
             grid: SpatialGrid::default(),
@@ -170,7 +176,9 @@ impl TeamErrorMeter {
                         .fold([0.0; 2], |e, b| add(e, sub(z[a], z[b]))),
                 };
                 let off = sub(z[a], x_k);
-                let xi = add(among, off);
+                let leaders = graph.node_count();
+                let hears_target = self.target_links.hears(k, i - p, leaders);
+                let xi = if hears_target { add(among, off) } else { among };
                 xi2 += norm2(xi);
                 slot2 += norm2(off);
                 counted += 1;
@@ -317,6 +325,7 @@ mod tests {
             },
             sensing_range: 10.0,
             merge_distance: None,
+            target_links: TargetLinks::All,
         }
     }
 

@@ -20,7 +20,7 @@ use input::Role;
 pub(crate) use input::Scene;
 
 /// The font family every text of the figures is set in.
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 /// DejaVu Sans, registered as [`FONT`].
 static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
@@ -45,7 +45,7 @@ pub fn draw_run_figures(dir: &Path, scale: Scale) -> Result<Vec<PathBuf>> {
 }
 
 /// Registers the bundled font with plotters, once per process.
-fn register_bundled_font() -> Result<()> {
+pub(crate) fn register_bundled_font() -> Result<()> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let registered =
         *REGISTERED.get_or_init(|| register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok());

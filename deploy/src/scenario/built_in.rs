@@ -13,6 +13,11 @@ pub const BUILT_IN: &[(&str, &str, &str)] = &[
         include_str!("../../scenarios/rescue5.toml"),
     ),
     (
+        "rescue10",
+        "Section IV with 10 rescuers around a still explorer: the base of Figs. 8-10",
+        include_str!("../../scenarios/rescue10.toml"),
+    ),
+    (
         "reinforced",
         "rescue5, then a killed rescuer restarts and a new one joins: back to a pentagon",
         include_str!("../../scenarios/reinforced.toml"),

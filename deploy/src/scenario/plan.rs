@@ -4,6 +4,7 @@
 use std::sync::Arc;
 
 use broker_free_net::message::Role;
+use broker_free_net::net_config::NetConfig;
 use corral_agent::config::{AgentConfig, TargetInfo, Team};
 use corral_world::motion::BodySpec;
 use corral_world::phases::PhaseSettings;
@@ -36,6 +37,16 @@ pub struct RunPlan {
     pub phases: PhaseSettings,
     /// What the world needs to measure the team's errors from the camera.
     pub team_errors: TeamErrorSpec,
+}
+
+/// The scenario's `[net]` with a flapping graph (`net.flapping`) written out, for `leaders`
+/// leaders and `seed`, as the schedule every robot and the world follow.
+fn flapped(scenario: &Scenario, leaders: usize, seed: u64) -> NetConfig {
+    let mut net = scenario.net.clone();
+    if let Some(flapping) = net.flapping.take() {
+        net.schedule = flapping.schedule(leaders, scenario.run.duration_s, seed);
+    }
+    net
 }
 
 impl RunPlan {
@@ -78,7 +89,7 @@ impl RunPlan {
         bodies.extend(followers.iter().map(|p| body(Role::Follower, *p, true)));
         let section = Arc::new(scenario.agent.clone());
         let start_positions = Arc::new(bodies.iter().map(|b| b.position).collect::<Vec<_>>());
-        let net = Arc::new(scenario.net.clone());
+        let net = Arc::new(flapped(&scenario, leaders.len(), seed));
         let obstacles = Arc::new(scenario.world.obstacles.clone());
         let agents = (0..bodies.len())
             .map(|id| {
@@ -144,9 +155,10 @@ impl RunPlan {
             lost_followers: scenario.mission.detection_radius.is_some(),
         };
         let team_errors = TeamErrorSpec {
-            leader_graph: scenario.net.topology(),
+            leader_graph: net.topology(),
             sensing_range: scenario.agent.sensing_range,
             merge_distance: scenario.mission.merge_distance,
+            target_links: net.target_links,
         };
         RunPlan {
             name,

@@ -70,6 +70,19 @@ impl Scenario {
             .link
             .validate()
             .map_err(|e| invalid(file, "net.link", e.to_string()))?;
+        if let Some(flapping) = &self.net.flapping {
+            flapping.check(self.world.dt).map_err(|e| {
+                let (field, message) = e.split_once(": ").unwrap_or(("net.flapping", &e));
+                invalid(file, field, message)
+            })?;
+            if !self.net.schedule.is_empty() {
+                return Err(invalid(
+                    file,
+                    "net.flapping",
+                    "expected either net.flapping or [[net.schedule]], not both",
+                ));
+            }
+        }
         self.check_targets(file)?;
         self.check_leaders_and_spawn(file)?;
         let leaders = self.check_leader_graph(file)?;

@@ -1,0 +1,373 @@
+//! `corral experiment`: a sweep of one scenario over one or two axes of values, many trials
+//! each, every trial a real run (through processes unless asked otherwise), aggregated into
+//! `trials.csv`, `curves.csv`, `experiment.json` and a figure in the paper's form.
+//!
+//! Trials are paired: trial i of every variant runs with the same seed (the seed moves the
+//! leaders' starts), so a difference between two values is the values', not the starts'.
+
+mod edit;
+mod figure;
+mod results;
+mod spec;
+mod trials;
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use serde::{Deserialize, Serialize};
+
+pub use results::{CURVE_HEADER, TRIAL_COLUMNS, TrialResult};
+pub use spec::{Experiment, resolve};
+use trials::{Ending, TrialJob, TrialOptions};
+
+use crate::input_error::InputError;
+
+/// The experiments that ship with corral: (name, one-line description, TOML).
+pub const BUILT_IN: &[(&str, &str, &str)] = &[
+    (
+        "delay",
+        "Fig. 8: the formation error over time for delays of 0, 1, 2 and 3 s",
+        include_str!("../../experiments/delay.toml"),
+    ),
+    (
+        "connectivity",
+        "Figs. 9, 10a: settling time on Harary graphs of edge connectivity 1, 3, 5, 7, 9",
+        include_str!("../../experiments/connectivity.toml"),
+    ),
+    (
+        "qr",
+        "Fig. 10b: settling time for Q/R = 0.01, 0.05, 0.1, 0.15, 0.2",
+        include_str!("../../experiments/qr.toml"),
+    ),
+    (
+        "loss",
+        "settling time under Bernoulli and Gilbert-Elliott loss of the same mean, 0 to 70 %",
+        include_str!("../../experiments/loss.toml"),
+    ),
+    (
+        "switching",
+        "settling time as the leaders' graph switches among random connected graphs",
+        include_str!("../../experiments/switching.toml"),
+    ),
+    (
+        "jitter",
+        "settling time with uniform delay jitter of 0 to 0.4 s around a 0.2 s delay",
+        include_str!("../../experiments/jitter.toml"),
+    ),
+    (
+        "scale",
+        "settling time and GRAPE rounds for 5 to 200 rescuers, through processes",
+        include_str!("../../experiments/scale.toml"),
+    ),
+];
+
+/// `corral experiment`'s arguments.
+#[derive(Args, Clone, Debug)]
+pub struct ExperimentArgs {
+    /// A built-in experiment's name (see `corral experiments`) or an experiment file.
+    pub experiment: String,
+    /// Trials per variant (default: the experiment's).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub trials: Option<u32>,
+    /// Trials run at once (default: the machine's cores).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub jobs: Option<u64>,
+    /// How robots talk in every trial.
+    #[arg(long, default_value = "iceoryx2", value_parser = ["iceoryx2", "memory"])]
+    pub transport: String,
+    /// The first trial's seed; trial i runs with seed + i.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output directory; running into one that holds some trials runs only the others.
+    #[arg(long, default_value = "runs/experiment")]
+    pub out: PathBuf,
+    /// A trial still running after this long (s) is ended and recorded as failed.
+    #[arg(long, default_value_t = 900, value_parser = clap::value_parser!(u64).range(1..))]
+    pub trial_timeout_s: u64,
+    /// Lockstep deadline of a robot's answer in every trial through processes (ms). Longer
+    /// than `corral run`'s: with several trials at once on a few cores, a robot that is only
+    /// slow must not be held still, or the results would depend on the machine's load.
+    #[arg(long, default_value_t = 5000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub deadline_ms: u64,
+    /// Keep every trial's run directory (trace, recording, summary) under OUT/runs.
+    #[arg(long)]
+    pub keep_runs: bool,
+}
+
+/// `experiment.json`: the experiment as run and what came of it.
+#[derive(Serialize, Deserialize)]
+pub struct ExperimentReport {
+    /// Its name.
+    pub name: String,
+    /// What it measures.
+    pub description: String,
+    /// The base scenario.
+    pub base: String,
+    /// The figure's metric.
+    pub metric: String,
+    /// Each axis's name and its values' labels.
+    pub axes: Vec<(String, Vec<String>)>,
+    /// Trials per variant.
+    pub trials: u32,
+    /// The seed of each trial, the same for every variant.
+    pub seeds: Vec<u64>,
+    /// How robots talked.
+    pub transport: String,
+    /// corral's version.
+    pub corral_version: String,
+    /// Each variant's scenario as run (TOML).
+    pub scenarios: Vec<String>,
+    /// Each variant's outcome.
+    pub variants: Vec<results::VariantSummary>,
+    /// Trials that failed, over all variants.
+    pub failed: usize,
+}
+
+/// What a finished sweep reports.
+pub struct SweepOutcome {
+    /// The files written.
+    pub written: Vec<PathBuf>,
+    /// Trials that failed (each recorded with its reason).
+    pub failed: usize,
+    /// Trials that ran now (the others were kept from an earlier run into the same directory).
+    pub ran: usize,
+    /// Whether it was interrupted before every trial ran.
+    pub interrupted: bool,
+}
+
+/// Reads an experiment: a built-in's name or a file.
+pub fn load(spec: &str, trials: Option<u32>, seed: u64) -> Result<Experiment, InputError> {
+    if let Some((name, _, text)) = BUILT_IN.iter().find(|(n, _, _)| *n == spec) {
+        let file = format!("built-in experiment '{name}'");
+        return resolve(name, text, (&file, Path::new(".")), trials, seed);
+    }
+    let path = Path::new(spec);
+    let text = std::fs::read_to_string(path).map_err(|reason| {
+        if reason.kind() == std::io::ErrorKind::NotFound {
+            InputError::UnknownScenario {
+                spec: spec.to_string(),
+                built_in: BUILT_IN
+                    .iter()
+                    .map(|(n, _, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            }
+        } else {
+            InputError::Read {
+                file: spec.to_string(),
+                reason,
+            }
+        }
+    })?;
+    let name = path
+        .file_stem()
+        .map_or("experiment".into(), |s| s.to_string_lossy().into_owned());
+    let dir = path.parent().unwrap_or(Path::new("."));
+    resolve(&name, &text, (spec, dir), trials, seed)
+}
+
+/// Runs the experiment of `args` into `args.out` and writes its outputs.
+pub fn run(args: &ExperimentArgs) -> Result<SweepOutcome> {
+    let experiment = load(&args.experiment, args.trials, args.seed)?;
+    let out = &args.out;
+    for sub in ["variants", "results", "runs"] {
+        std::fs::create_dir_all(out.join(sub))
+            .with_context(|| format!("creating {}", out.join(sub).display()))?;
+    }
+    let seeds: Vec<u64> = (0..experiment.trials as u64)
+        .map(|i| args.seed + i)
+        .collect();
+    let mut jobs = Vec::new();
+    let mut keys = Vec::new();
+    for (v, variant) in experiment.variants.iter().enumerate() {
+        let scenario = out.join("variants").join(format!("{v}.toml"));
+        std::fs::write(&scenario, &variant.toml)
+            .with_context(|| format!("writing {}", scenario.display()))?;
+        for (trial, &seed) in seeds.iter().enumerate() {
+            let key = format!("{v}-{trial}");
+            jobs.push(TrialJob {
+                scenario: scenario.clone(),
+                seed,
+                run_dir: out.join("runs").join(&key),
+                result: out.join("results").join(format!("{key}.json")),
+            });
+            keys.push((v, trial as u32));
+        }
+    }
+    let options = TrialOptions {
+        transport: args.transport.clone(),
+        jobs: args.jobs.map_or_else(
+            || std::thread::available_parallelism().map_or(2, |n| n.get()),
+            |j| j as usize,
+        ),
+        timeout: Duration::from_secs(args.trial_timeout_s),
+        deadline_ms: args.deadline_ms,
+        keep_runs: args.keep_runs,
+    };
+    let bar = sweep_bar(&experiment.name, jobs.len() as u64);
+    let labels = |v: usize| experiment.variants[v].labels.clone();
+    let ran = trials::run_all(
+        &jobs,
+        &options,
+        |index, ending, wall| {
+            let (v, trial) = keys[index];
+            let job = &jobs[index];
+            let result = match ending {
+                Ending::Done => {
+                    TrialResult::read(v, labels(v), (trial, job.seed), &job.run_dir, wall)
+                        .unwrap_or_else(|e| {
+                            TrialResult::failed(
+                                v,
+                                labels(v),
+                                (trial, job.seed),
+                                format!("{e:#}"),
+                                wall,
+                            )
+                        })
+                }
+                Ending::Failed(why) => {
+                    TrialResult::failed(v, labels(v), (trial, job.seed), why, wall)
+                }
+            };
+            trials::keep(&job.result, &result)
+        },
+        &bar,
+    )?;
+    bar.finish();
+    let interrupted = trials::interrupted();
+    let results: Vec<TrialResult> = jobs
+        .iter()
+        .filter_map(|j| trials::kept(&j.result))
+        .collect();
+    let written = write_outputs(&experiment, args, &seeds, &results)?;
+    let failed = results.iter().filter(|r| !r.ok()).count();
+    Ok(SweepOutcome {
+        written,
+        failed,
+        ran,
+        interrupted,
+    })
+}
+
+/// One bar for the whole sweep (trials done of all, time left), drawn on a terminal only.
+fn sweep_bar(name: &str, trials: u64) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(trials);
+    let style = indicatif::ProgressStyle::with_template(
+        "{prefix} [{bar:40}] {pos}/{len} trials ({elapsed} wall, about {eta} left)",
+    )
+    .map(|s| s.progress_chars("=> "))
+    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+    bar.set_style(style);
+    bar.set_prefix(name.to_string());
+    bar.with_finish(indicatif::ProgressFinish::AndClear)
+}
+
+/// Writes every output of the sweep from the trials kept so far; returns the paths.
+fn write_outputs(
+    experiment: &Experiment,
+    args: &ExperimentArgs,
+    seeds: &[u64],
+    results: &[TrialResult],
+) -> Result<Vec<PathBuf>> {
+    let out = &args.out;
+    let variant_labels: Vec<Vec<String>> = experiment
+        .variants
+        .iter()
+        .map(|v| v.labels.clone())
+        .collect();
+    let summaries = results::summarize(results, &variant_labels);
+    let report = ExperimentReport {
+        name: experiment.name.clone(),
+        description: experiment.description.clone(),
+        base: experiment.base.clone(),
+        metric: experiment.metric.clone(),
+        axes: (experiment.axes.iter())
+            .map(|a| {
+                (
+                    a.name.clone(),
+                    a.points.iter().map(|p| p.label.clone()).collect(),
+                )
+            })
+            .collect(),
+        trials: experiment.trials,
+        seeds: seeds.to_vec(),
+        transport: args.transport.clone(),
+        corral_version: env!("CARGO_PKG_VERSION").to_string(),
+        scenarios: experiment.variants.iter().map(|v| v.toml.clone()).collect(),
+        failed: results.iter().filter(|r| !r.ok()).count(),
+        variants: summaries,
+    };
+    let mut written = Vec::new();
+    let mut put = |name: &str, text: String| -> Result<()> {
+        let path = out.join(name);
+        let tmp = out.join(format!("{name}.tmp"));
+        std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+        written.push(path);
+        Ok(())
+    };
+    put("trials.csv", results::trials_csv(results))?;
+    put("curves.csv", results::curves_csv(results))?;
+    put(
+        "experiment.json",
+        serde_json::to_string_pretty(&report)? + "\n",
+    )?;
+    written.push(draw_figure(out, &report, results)?);
+    Ok(written)
+}
+
+/// Draws `experiment.png` in `dir` from `results` as `report` describes them.
+fn draw_figure(dir: &Path, report: &ExperimentReport, results: &[TrialResult]) -> Result<PathBuf> {
+    let variants: Vec<Vec<String>> = report.variants.iter().map(|v| v.labels.clone()).collect();
+    let spec = figure::FigureSpec {
+        title: format!("{}: {}", report.name, report.description),
+        axis: report
+            .axes
+            .iter()
+            .map(|a| a.0.as_str())
+            .collect::<Vec<_>>()
+            .join(" / "),
+        metric: &report.metric,
+        curve: spec::CURVE_METRICS.contains(&report.metric.as_str()),
+        variants: &variants,
+    };
+    let path = dir.join("experiment.png");
+    figure::draw(&path, &spec, results).with_context(|| format!("drawing {}", path.display()))?;
+    Ok(path)
+}
+
+/// Whether `dir` holds a sweep's outputs (rather than a run's).
+pub fn is_sweep(dir: &Path) -> bool {
+    dir.join("experiment.json").exists()
+}
+
+/// `corral plot DIR` of a sweep: redraws `experiment.png` from its CSV files.
+pub fn redraw(dir: &Path) -> Result<PathBuf> {
+    let path = dir.join("experiment.json");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let report: ExperimentReport =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let results = results::read_csvs(dir)?;
+    draw_figure(dir, &report, &results)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_built_in_experiment_resolves_with_every_variant_checked() {
+        for (name, _, _) in BUILT_IN {
+            let e = load(name, Some(3), 1).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(
+                e.variants.len() >= 4,
+                "{name}: {} variants",
+                e.variants.len()
+            );
+            assert_eq!(e.trials, 3);
+        }
+    }
+}
