@@ -138,9 +138,34 @@ fn serve(
     }
 }
 
-/// The `main` of an agent program, `PROGRAM RUN < CONFIG.json` (corral's own and the test
-/// peers that stand in for one): reads the configuration and runs `body` (e.g. [`run`]); exits
-/// with 2 on bad arguments or configuration, 1 if `body` fails.
+/// The argument by which an agent's command line names its robot: `r5` for robot 5, as in
+/// `corral-agent r5 RUN`, so that `ps` tells which process is which robot.
+pub fn robot_arg(id: RobotId) -> String {
+    format!("r{id}")
+}
+
+/// The process name (`/proc/PID/comm`, what `top` and `ps -o comm` show) an agent program
+/// gives itself: `corral-r5` for robot 5. The kernel keeps 15 bytes of it; this form stays
+/// within them for every robot id a scenario may have (`corral-r65534` is 13), where
+/// `corral-agent-r5` would be cut short from robot 10 on.
+pub fn process_name(id: RobotId) -> String {
+    format!("corral-{}", robot_arg(id))
+}
+
+/// Sets this process's name (`PR_SET_NAME`; the kernel keeps its first 15 bytes). A name it
+/// cannot take (one with a NUL byte) is left unset: the name only helps a person find the
+/// process.
+fn set_process_name(name: &str) {
+    if let Ok(name) = std::ffi::CString::new(name) {
+        // SAFETY: PR_SET_NAME reads a NUL-terminated string, which `name` outlives the call as.
+        unsafe { libc::prctl(libc::PR_SET_NAME, name.as_ptr() as libc::c_ulong, 0, 0, 0) };
+    }
+}
+
+/// The `main` of an agent program, `PROGRAM rID RUN < CONFIG.json` (corral's own and the test
+/// peers that stand in for one; `rID` is [`robot_arg`] of the configuration's id): reads the
+/// configuration, names the process after its robot ([`process_name`]) and runs `body` (e.g.
+/// [`run`]); exits with 2 on bad arguments or configuration, 1 if `body` fails.
 pub fn agent_main<E: std::fmt::Display>(
     program: &str,
     body: impl FnOnce(&str, AgentConfig) -> Result<(), E>,
@@ -148,8 +173,9 @@ pub fn agent_main<E: std::fmt::Display>(
     use std::io::Read;
     use std::process::ExitCode;
     broker_free_net::iceoryx::quiet_logs();
-    let Some(run) = std::env::args().nth(1) else {
-        eprintln!("usage: {program} RUN < CONFIG.json");
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [robot, run] = args.as_slice() else {
+        eprintln!("usage: {program} rID RUN < CONFIG.json");
         return ExitCode::from(2);
     };
     let mut text = String::new();
@@ -165,11 +191,34 @@ pub fn agent_main<E: std::fmt::Display>(
         }
     };
     let id = config.id;
-    match body(&run, config) {
+    if *robot != robot_arg(id) {
+        eprintln!(
+            "{program}: the command line names robot {robot}, the configuration on stdin robot {}",
+            robot_arg(id)
+        );
+        return ExitCode::from(2);
+    }
+    set_process_name(&process_name(id));
+    match body(run, config) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("{program} {id}: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_robots_process_name_fits_the_kernels_15_bytes_for_every_robot_id() {
+        assert_eq!(robot_arg(5), "r5");
+        assert_eq!(process_name(5), "corral-r5");
+        // The largest id a scenario may have (deploy's MAX_ROBOTS is u16::MAX robots).
+        let longest = process_name(u32::from(u16::MAX) - 1);
+        assert_eq!(longest, "corral-r65534");
+        assert!(longest.len() <= 15, "{longest}");
     }
 }

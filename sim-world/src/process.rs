@@ -3,7 +3,14 @@
 //!
 //! The fault protocol runs over the world's standard streams: before publishing a tick at which
 //! a robot must die, the world writes `kill <id>` to stdout and waits for `killed <id>` on stdin,
-//! so the kill lands between two ticks whatever the machine's timing.
+//! so the kill lands between two ticks whatever the machine's timing. A start (a join or a
+//! restart) is asked for the same way (`start <id>`, answered `started <id>` or `failed <id>`).
+//!
+//! A robot whose process ended without a fault (it crashed, or a user killed it) is found by
+//! both clocks on one path: a robot that gave no answer within the deadline (lockstep: this
+//! tick's; realtime: for the deadline's worth of ticks) is looked up among the run's live
+//! iceoryx2 nodes, and if its node is gone its body stops, a `crashed` event is recorded and
+//! the world tells the launcher `crashed <id>` (no answer), which reaps it.
 
 use std::fs::File;
 use std::io::{BufRead, BufWriter, Write};
@@ -15,7 +22,7 @@ use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::Localization;
 use broker_free_net::memory::MemoryReport;
-use broker_free_net::message::ControlMsg;
+use broker_free_net::message::{ControlMsg, RobotId};
 
 use crate::events::Event;
 use crate::pacing::{RealtimePacing, RealtimeTiming};
@@ -49,20 +56,117 @@ pub enum WorldProcessError {
     Terminated,
 }
 
+/// How the robots' answers are gathered: the clock's own state.
+enum Gathering {
+    /// Wait for every live robot's answer to this tick, up to a deadline.
+    Lockstep {
+        deadline: Duration,
+        /// Whether each robot is awaited this tick (not stopped).
+        awaited: Vec<bool>,
+        /// Robots that missed a deadline before (one `deadline_missed` event each).
+        late_before: Vec<bool>,
+        /// The `deadline_missed` events, added to the run's at its end.
+        late_events: Vec<Event>,
+    },
+    /// Tick on the wall clock and take whatever arrived.
+    Realtime {
+        pacing: RealtimePacing,
+        hearing: Hearing,
+    },
+}
+
+/// On the realtime clock: how long each robot has been silent, to tell one whose process may
+/// have ended (the lockstep clock learns that from a missed deadline).
+struct Hearing {
+    /// Per robot, the newest tick it answered, or the last tick it was stopped at (a robot that
+    /// starts or restarts is silent from then).
+    heard: Vec<u64>,
+    /// A robot silent for more ticks than this is late: the lockstep deadline in ticks.
+    late_after: u64,
+    /// The first tick at which late robots are looked at again: at most once per
+    /// `late_after` ticks, since asking which processes are alive lists every node of the run.
+    next_check: u64,
+}
+
+impl Hearing {
+    /// For `robots` robots, late after `deadline` of silence at `dt` of wall time per tick.
+    fn new(robots: usize, deadline: Duration, dt: f64) -> Hearing {
+        Hearing {
+            heard: vec![0; robots],
+            late_after: ((deadline.as_secs_f64() / dt).ceil() as u64).max(1),
+            next_check: 0,
+        }
+    }
+
+    /// Notes this tick's `answers` (indexed by robot) and returns the live robots silent for
+    /// longer than `late_after` ticks, ascending, if it is time to look at them (else none).
+    fn late(&mut self, loc: &Localization, answers: &[Option<ControlMsg>]) -> Vec<RobotId> {
+        for (id, heard) in self.heard.iter_mut().enumerate() {
+            if loc.stopped.get(id).copied().unwrap_or(true) {
+                *heard = loc.tick;
+            } else if let Some(a) = answers.get(id).copied().flatten() {
+                *heard = (*heard).max(a.tick);
+            }
+        }
+        if loc.tick < self.next_check {
+            return Vec::new();
+        }
+        let late: Vec<RobotId> = (0..self.heard.len())
+            .filter(|&id| {
+                let live = !loc.stopped.get(id).copied().unwrap_or(true);
+                live && loc.tick.saturating_sub(self.heard[id]) > self.late_after
+            })
+            .map(|id| id as RobotId)
+            .collect();
+        if !late.is_empty() {
+            self.next_check = loc.tick + self.late_after;
+        }
+        late
+    }
+}
+
 /// The robots as the world process sees them: iceoryx2 ports.
 struct RemoteRobots {
     ports: WorldPorts,
-    deadline: Duration,
-    /// The wall-clock schedule on the realtime clock; `None` in lockstep.
-    pacing: Option<RealtimePacing>,
-    awaited: Vec<bool>,
-    late_before: Vec<bool>,
-    late_events: Vec<Event>,
+    gathering: Gathering,
     dt: f64,
     /// To ask whether a late robot's process is still there.
     ns: RunNamespace,
     /// Robots found late whose process has ended on its own (not a scenario's fault).
     crashed: Vec<usize>,
+}
+
+impl RemoteRobots {
+    /// Of the `late` robots (no answer within the deadline), those whose process has ended on
+    /// its own answer no tick again: they are noted as crashed, to become stopped bodies instead
+    /// of costing the deadline every tick. Both clocks come here.
+    fn note_crashed(&mut self, late: &[RobotId]) {
+        if late.is_empty() {
+            return;
+        }
+        let alive = self.ns.alive_node_names();
+        for &id in late {
+            if !alive.contains(&agent_node_name(id)) {
+                self.crashed.push(id as usize);
+            }
+        }
+    }
+
+    /// The `deadline_missed` events of the lockstep clock (none on the realtime clock).
+    fn take_late_events(&mut self) -> Vec<Event> {
+        match &mut self.gathering {
+            Gathering::Lockstep { late_events, .. } => std::mem::take(late_events),
+            Gathering::Realtime { .. } => Vec::new(),
+        }
+    }
+
+    /// How closely a realtime run kept to the wall clock (`None` in lockstep).
+    fn realtime_timing(&self) -> Option<RealtimeTiming> {
+        match &self.gathering {
+            Gathering::Lockstep { .. } => None,
+            Gathering::Realtime { pacing, .. } => Some(pacing.timing()),
+        }
+    }
 }
 
 impl Robots for RemoteRobots {
@@ -77,39 +181,32 @@ impl Robots for RemoteRobots {
             return Err(WorldProcessError::Terminated);
         }
         self.ports.publish_tick(loc, 0)?;
-        match &mut self.pacing {
-            None => {
-                for (a, stopped) in self.awaited.iter_mut().zip(&loc.stopped) {
+        let late = match &mut self.gathering {
+            Gathering::Lockstep {
+                deadline,
+                awaited,
+                late_before,
+                late_events,
+            } => {
+                for (a, stopped) in awaited.iter_mut().zip(&loc.stopped) {
                     *a = !stopped;
                 }
-                let collected = self.ports.collect(
-                    loc.tick,
-                    &self.awaited,
-                    Instant::now() + self.deadline,
-                    answers,
-                )?;
-                if !collected.late.is_empty() {
-                    // A robot whose process ended on its own answers no tick again: it
-                    // becomes a stopped body instead of costing the deadline every tick.
-                    let alive = self.ns.alive_node_names();
-                    for &id in &collected.late {
-                        if !alive.contains(&agent_node_name(id)) {
-                            self.crashed.push(id as usize);
-                        }
-                    }
-                }
-                for id in collected.late {
+                let collected =
+                    self.ports
+                        .collect(loc.tick, awaited, Instant::now() + *deadline, answers)?;
+                for &id in &collected.late {
                     let id = id as usize;
-                    if !self.late_before[id] {
-                        self.late_before[id] = true;
+                    if !late_before[id] {
+                        late_before[id] = true;
                         let t = loc.tick as f64 * self.dt;
                         let e = Event::new(t, "deadline_missed", Some(id as u32))
                             .with_detail("no answer within the tick deadline: held still");
-                        self.late_events.push(e);
+                        late_events.push(e);
                     }
                 }
+                collected.late
             }
-            Some(pacing) => {
+            Gathering::Realtime { pacing, hearing } => {
                 pacing.published(Instant::now());
                 pacing.wait_for_next();
                 self.ports.collect_available(answers)?;
@@ -119,8 +216,10 @@ impl Robots for RemoteRobots {
                     }
                 }
                 pacing.count_answers(loc, answers);
+                hearing.late(loc, answers)
             }
-        }
+        };
+        self.note_crashed(&late);
         Ok(())
     }
 }
@@ -233,14 +332,22 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
     if let Some(settings) = &plan.phases {
         sim.watch_phases(settings.clone());
     }
+    let deadline = Duration::from_millis(plan.deadline_ms);
+    let gathering = match plan.clock {
+        Clock::Lockstep => Gathering::Lockstep {
+            deadline,
+            awaited: vec![true; robots],
+            late_before: vec![false; robots],
+            late_events: Vec::new(),
+        },
+        Clock::Realtime => Gathering::Realtime {
+            pacing: RealtimePacing::new(Duration::from_secs_f64(plan.world.dt)),
+            hearing: Hearing::new(robots, deadline, plan.world.dt),
+        },
+    };
     let mut remote = RemoteRobots {
         ports,
-        deadline: Duration::from_millis(plan.deadline_ms),
-        pacing: (plan.clock == Clock::Realtime)
-            .then(|| RealtimePacing::new(Duration::from_secs_f64(plan.world.dt))),
-        awaited: vec![true; robots],
-        late_before: vec![false; robots],
-        late_events: Vec::new(),
+        gathering,
         dt: plan.world.dt,
         ns: ns.clone(),
         crashed: Vec::new(),
@@ -274,6 +381,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         })?;
         for id in remote.crashed.drain(..) {
             sim.stop(id, "crashed");
+            tell_launcher(&format!("crashed {id}"))?;
         }
         if tick.is_multiple_of(plan.progress_every.max(1)) {
             tell_launcher(&format!("tick {tick}"))?;
@@ -283,7 +391,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
     remote
         .ports
         .publish_tick(sim.localization(), TickHeader::FLAG_STOP)?;
-    for e in remote.late_events.drain(..) {
+    for e in remote.take_late_events() {
         sim.push_event(e);
     }
     let report = ProcessReport {
@@ -291,7 +399,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         wall_time_s: wall,
         connect_s: connected.as_secs_f64(),
         memory: MemoryReport::own(),
-        realtime: remote.pacing.as_ref().map(RealtimePacing::timing),
+        realtime: remote.realtime_timing(),
     };
     sim.finish()
         .map_err(|e| WorldProcessError::Config(e.to_string()))?;
@@ -321,6 +429,64 @@ pub struct ProcessReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn localization(tick: u64, stopped: Vec<bool>) -> Localization {
+        Localization {
+            tick,
+            positions: vec![[0.0; 2]; stopped.len()],
+            stopped,
+        }
+    }
+
+    fn answer(robot: u32, tick: u64) -> Option<ControlMsg> {
+        Some(ControlMsg::idle(
+            robot,
+            broker_free_net::message::Role::Leader,
+            tick,
+        ))
+    }
+
+    #[test]
+    fn on_the_realtime_clock_a_robot_silent_past_the_deadline_is_late_and_looked_at_once_per_deadline()
+     {
+        // 50 ms at dt = 10 ms: late after 5 ticks of silence.
+        let mut hearing = Hearing::new(3, Duration::from_millis(50), 0.01);
+        assert_eq!(hearing.late_after, 5);
+        // Robot 0 answers every tick, robot 1 stops answering after tick 2, robot 2 is
+        // stopped (killed by a fault, or not joined yet) and never answers.
+        let mut late_at = Vec::new();
+        for tick in 0..20 {
+            let answers = [
+                answer(0, tick),
+                (tick <= 2).then(|| answer(1, tick)).flatten(),
+                None,
+            ];
+            let late = hearing.late(&localization(tick, vec![false, false, true]), &answers);
+            if !late.is_empty() {
+                assert_eq!(late, [1], "tick {tick}");
+                late_at.push(tick);
+            }
+        }
+        // Silent since tick 2: more than 5 ticks at tick 8, then again once per 5 ticks.
+        assert_eq!(late_at, [8, 13, 18]);
+        // A robot that starts (was stopped until tick 19) gets a whole deadline from then.
+        let mut hearing = Hearing::new(1, Duration::from_millis(50), 0.01);
+        for tick in 0..20 {
+            assert!(
+                hearing
+                    .late(&localization(tick, vec![true]), &[None])
+                    .is_empty()
+            );
+        }
+        let late: Vec<u64> = (20..30)
+            .filter(|&tick| {
+                !hearing
+                    .late(&localization(tick, vec![false]), &[None])
+                    .is_empty()
+            })
+            .collect();
+        assert_eq!(late, [25]);
+    }
 
     #[test]
     fn a_closed_launcher_pipe_counts_as_the_launcher_gone() {

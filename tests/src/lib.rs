@@ -83,6 +83,18 @@ pub fn run_scenario(
     summary(out)
 }
 
+/// Polls `done` every 20 ms for at most `limit`; returns whether it became true.
+pub fn eventually(limit: std::time::Duration, mut done: impl FnMut() -> bool) -> bool {
+    let start = std::time::Instant::now();
+    while start.elapsed() < limit {
+        if done() {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    done()
+}
+
 /// A scratch directory, removed when dropped.
 pub struct Scratch(PathBuf);
 

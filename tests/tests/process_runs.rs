@@ -5,7 +5,9 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use corral_tests::{Scratch, binary, corral, leftovers, run_name, run_scenario, summary};
+use corral_tests::{
+    Scratch, binary, corral, eventually, leftovers, run_name, run_scenario, summary,
+};
 use serde_json::Value;
 
 /// Process tests run one at a time: each starts dozens of processes on a 2-core machine.
@@ -72,18 +74,6 @@ fn answers_counted(timing: &Value) -> u64 {
         .iter()
         .map(|k| timing[k].as_u64().expect("a count"))
         .sum()
-}
-
-/// Polls `done` every 20 ms for at most `limit`; returns whether it became true.
-fn eventually(limit: Duration, mut done: impl FnMut() -> bool) -> bool {
-    let start = Instant::now();
-    while start.elapsed() < limit {
-        if done() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    done()
 }
 
 #[test]

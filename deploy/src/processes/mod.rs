@@ -8,10 +8,11 @@
 //! every child (their peak RSS comes from `wait4`), and removes the run's shared memory.
 
 mod child;
+mod pids;
 mod supervise;
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::atomic::{AtomicI32, AtomicPtr, Ordering};
 
 use anyhow::{Context, bail};
 use broker_free_net::iceoryx::RunNamespace;
@@ -25,22 +26,29 @@ use supervise::{Launch, Supervisor};
 use crate::progress;
 use crate::scenario::RunPlan;
 
-/// Process group of the agents and pid of the world, for the signal handler.
+/// Process group of the agents, pid of the world and path of `pids.json` (a C string, or
+/// null), for the signal handler.
 static AGENTS_GROUP: AtomicI32 = AtomicI32::new(0);
 static WORLD_PID: AtomicI32 = AtomicI32::new(0);
+static PIDS_PATH: AtomicPtr<libc::c_char> = AtomicPtr::new(std::ptr::null_mut());
 
 extern "C" fn on_interrupt(signal: libc::c_int) {
-    let (group, world) = (
+    let (group, world, pids) = (
         AGENTS_GROUP.load(Ordering::SeqCst),
         WORLD_PID.load(Ordering::SeqCst),
+        PIDS_PATH.load(Ordering::SeqCst),
     );
-    // SAFETY: kill and _exit are async-signal-safe.
+    // SAFETY: kill, unlink and _exit are async-signal-safe; `pids` is null or a C string that
+    // is never freed.
     unsafe {
         if group > 0 {
             libc::kill(-group, libc::SIGKILL);
         }
         if world > 0 {
             libc::kill(world, libc::SIGTERM);
+        }
+        if !pids.is_null() {
+            libc::unlink(pids);
         }
         libc::_exit(128 + signal);
     }

@@ -3,6 +3,7 @@
 //! the run, [`Supervisor::shut_down`] reaps every child and [`Supervisor::report`] gathers
 //! what the world and the children reported.
 
+use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
 use std::process::{ChildStdin, ChildStdout, Command, Stdio};
@@ -15,7 +16,10 @@ use corral_world::plan::WorldPlan;
 use corral_world::process::ProcessReport;
 
 use super::child::{Child, Ending, shut_down, spawn};
+use super::pids::{PidFile, RunState};
 use super::{AGENTS_GROUP, Intruders, ProcessCounts, ProcessStats, WORLD_PID, on_interrupt};
+use corral_agent::process::robot_arg;
+
 use crate::progress;
 use crate::scenario::RunPlan;
 
@@ -48,6 +52,9 @@ enum WorldRequest {
     /// `start ID`: start robot ID's process (a join or a restart) and answer `started ID` once
     /// it is ready, or `failed ID`.
     Start(usize),
+    /// `crashed ID`: robot ID's process ended without a fault (the world found its node dead
+    /// and stopped its body); no answer.
+    Crashed(usize),
 }
 
 impl WorldRequest {
@@ -61,6 +68,7 @@ impl WorldRequest {
             "tick" => arg.parse().ok().map(WorldRequest::Tick),
             "kill" => arg.parse().ok().map(WorldRequest::Kill),
             "start" => arg.parse().ok().map(WorldRequest::Start),
+            "crashed" => arg.parse().ok().map(WorldRequest::Crashed),
             _ => None,
         }
     }
@@ -81,6 +89,10 @@ pub(super) struct Supervisor<'a> {
     startup_s: Option<f64>,
     /// Processes killed for a scenario's fault.
     killed_by_fault: usize,
+    /// `pids.json`, removed when the supervisor is dropped at the end of the run.
+    pids: PidFile,
+    /// Whether the world has started ticking, as `pids.json` tells.
+    state: RunState,
 }
 
 /// The world's standard input and output: the launcher's answers and the world's requests.
@@ -115,6 +127,12 @@ impl<'a> Supervisor<'a> {
             group: 0,
             startup_s: None,
             killed_by_fault: 0,
+            pids: PidFile::new(
+                &launch.world_plan.out_dir,
+                &launch.world_plan.run,
+                world_pid,
+            ),
+            state: RunState::Starting,
         };
         let plan = run.launch.plan;
         for body in 0..plan.agents.len() {
@@ -133,6 +151,7 @@ impl<'a> Supervisor<'a> {
             let (_child, pid) = spawn(cmd, run.group, libc::SIGKILL)?;
             run.extras.push(Child::new(pid, None, None));
         }
+        run.write_pids()?;
         Ok((run, pipes))
     }
 
@@ -149,7 +168,8 @@ impl<'a> Supervisor<'a> {
             .find(|o| o.robot == config.id)
             .map_or(launch.agent_bin, |o| o.program.as_path());
         let mut cmd = Command::new(program);
-        cmd.arg(&launch.world_plan.run)
+        cmd.arg(robot_arg(config.id))
+            .arg(&launch.world_plan.run)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped());
         let (mut child, pid) = spawn(cmd, self.group, libc::SIGKILL)?;
@@ -175,18 +195,31 @@ impl<'a> Supervisor<'a> {
         Ok(ready)
     }
 
-    /// SIGKILLs robot `id`'s running process, if it has one, and reaps it.
-    fn kill(&mut self, id: usize) {
+    /// SIGKILLs robot `id`'s running process, if it has one, and reaps it. Returns whether it
+    /// had one.
+    fn end_robot(&mut self, id: usize) -> bool {
         let current = self
             .agents
             .iter_mut()
             .rev()
             .find(|a| a.robot == Some(id as u32) && a.running());
-        if let Some(a) = current {
-            a.signal(libc::SIGKILL);
-            a.reap(true);
-            self.killed_by_fault += 1;
-        }
+        let Some(a) = current else {
+            return false;
+        };
+        a.signal(libc::SIGKILL);
+        a.reap(true);
+        true
+    }
+
+    /// Rewrites `pids.json` with every running agent's pid.
+    fn write_pids(&self) -> anyhow::Result<()> {
+        let robots: BTreeMap<u32, i32> = self
+            .agents
+            .iter()
+            .filter(|a| a.running())
+            .filter_map(|a| Some((a.robot?, a.pid)))
+            .collect();
+        self.pids.write(self.state, &robots)
     }
 
     /// Answers the world's requests until it closes its output (the run is over).
@@ -203,10 +236,15 @@ impl<'a> Supervisor<'a> {
             match WorldRequest::parse(&line) {
                 Some(WorldRequest::Connected) => {
                     self.startup_s = Some(self.launched.elapsed().as_secs_f64());
+                    self.state = RunState::Running;
+                    self.write_pids()?;
                 }
                 Some(WorldRequest::Tick(tick)) => progress::advance(&bar, tick, dt),
                 Some(WorldRequest::Kill(id)) => {
-                    self.kill(id);
+                    if self.end_robot(id) {
+                        self.killed_by_fault += 1;
+                    }
+                    self.write_pids()?;
                     writeln!(to_world, "killed {id}").context("confirming a kill to the world")?;
                     to_world.flush()?;
                 }
@@ -215,8 +253,15 @@ impl<'a> Supervisor<'a> {
                         Ok(true) => "started",
                         Ok(false) | Err(_) => "failed",
                     };
+                    self.write_pids()?;
                     writeln!(to_world, "{answer} {id}").context("answering the world")?;
                     to_world.flush()?;
+                }
+                Some(WorldRequest::Crashed(id)) => {
+                    // Its process is gone, or as good as gone: the world stopped its body and
+                    // will never wait for it again, so a process it took for dead is ended.
+                    self.end_robot(id);
+                    self.write_pids()?;
                 }
                 None => {}
             }
@@ -350,6 +395,10 @@ mod tests {
         assert_eq!(WorldRequest::parse("tick 40"), Some(WorldRequest::Tick(40)));
         assert_eq!(WorldRequest::parse("kill 5"), Some(WorldRequest::Kill(5)));
         assert_eq!(WorldRequest::parse("start 7"), Some(WorldRequest::Start(7)));
+        assert_eq!(
+            WorldRequest::parse("crashed 5"),
+            Some(WorldRequest::Crashed(5))
+        );
         for other in [
             "",
             "kill",

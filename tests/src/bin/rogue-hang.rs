@@ -1,7 +1,7 @@
-//! `rogue-hang RUN < CONFIG.json`: a robot that connects to run RUN like a real agent and then
-//! never answers a tick. It blocks until a signal ends it (SIGTERM's default action does).
-//! With `CORRAL_ROGUE_QUIT` set (see `rogue-quit`) it instead ends on its own, with an error,
-//! as soon as the first tick arrives: a robot whose process dies mid-run without any fault.
+//! `rogue-hang rID RUN < CONFIG.json`: a robot that connects to run RUN like a real agent and then
+//! never answers a tick. It blocks until a signal ends it (SIGTERM's default action does). With
+//! `CORRAL_ROGUE_QUIT` set (see `rogue-quit`) it instead ends on its own, with an error, as soon as
+//! the first tick arrives: a robot whose process dies mid-run without any fault.
 
 use std::convert::Infallible;
 use std::process::ExitCode;

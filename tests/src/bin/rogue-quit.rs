@@ -1,6 +1,6 @@
-//! `rogue-quit RUN < CONFIG.json`: a robot whose process ends on its own, with an error, at its
-//! first tick, without any fault in the scenario. It is `rogue-hang` (found next to itself) told
-//! so through the environment.
+//! `rogue-quit rID RUN < CONFIG.json`: a robot whose process ends on its own, with an error, at its
+//! first tick, without any fault in the scenario. It is `rogue-hang` (found next to itself) told so
+//! through the environment.
 
 use std::os::unix::process::CommandExt;
 use std::process::{Command, ExitCode};

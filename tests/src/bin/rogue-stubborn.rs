@@ -1,6 +1,6 @@
-//! `rogue-stubborn RUN < CONFIG.json`: `rogue-hang` with SIGTERM ignored, so only SIGKILL ends
+//! `rogue-stubborn rID RUN < CONFIG.json`: `rogue-hang` with SIGTERM ignored, so only SIGKILL ends
 //! it. The ignored disposition survives `exec`, so this program sets it and becomes `rogue-hang`
-//! (found next to itself) with the same argument and input.
+//! (found next to itself) with the same arguments and input.
 
 use std::os::unix::process::CommandExt;
 use std::process::{Command, ExitCode};
