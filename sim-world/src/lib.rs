@@ -15,3 +15,4 @@ pub mod plan;
 pub mod process;
 pub mod recorder;
 pub mod simulation;
+pub mod tick_time;

@@ -15,9 +15,10 @@ use broker_free_net::message::{ControlMsg, Role};
 use crate::config::WorldConfig;
 use crate::events::Event;
 use crate::motion::{BodySpec, World};
-use crate::observer::Observer;
+use crate::observer::{ErrorSample, Observer};
 use crate::phases::{PhaseSettings, Phases};
 use crate::recorder::{Recorder, RecorderError, SceneInfo};
+use crate::tick_time::TickTime;
 
 /// Whatever produces the robots' controls for one tick.
 pub trait Robots {
@@ -43,6 +44,10 @@ pub struct Simulation<W: Write> {
     trace_every: u64,
     recorder: Option<Recorder<BufWriter<File>>>,
     recorded_events: usize,
+    /// How times are written: every event's time is rounded to it as it comes in.
+    time: TickTime,
+    /// Events before this index have their times rounded.
+    rounded_events: usize,
     phases: Option<Phases>,
     /// Robots whose replies were refused for a non-finite number at least once.
     refused_before: Vec<bool>,
@@ -77,6 +82,8 @@ impl<W: Write> Simulation<W> {
             trace_every: trace_every.max(1),
             recorder: None,
             recorded_events: 0,
+            time: TickTime::new(config.dt),
+            rounded_events: 0,
             phases: None,
         })
     }
@@ -136,6 +143,7 @@ impl<W: Write> Simulation<W> {
         if tick.is_multiple_of(self.trace_every) {
             self.write_trace().map_err(StepError::Trace)?;
         }
+        self.round_event_times();
         if let Some(recorder) = &mut self.recorder {
             let loc = self.world.localization();
             recorder
@@ -152,7 +160,17 @@ impl<W: Write> Simulation<W> {
             .map(|a| a.as_ref().map(|c| c.control))
             .collect();
         self.world.step(&controls, &mut self.events);
+        self.round_event_times();
         Ok(())
+    }
+
+    /// Rounds the times of the events added since the last call to the decimals of dt
+    /// ([`TickTime`]), before anything writes them.
+    fn round_event_times(&mut self) {
+        for e in &mut self.events[self.rounded_events..] {
+            e.t = self.time.round(e.t);
+        }
+        self.rounded_events = self.events.len();
     }
 
     fn write_trace(&mut self) -> std::io::Result<()> {
@@ -183,7 +201,7 @@ impl<W: Write> Simulation<W> {
     pub fn stop(&mut self, robot: usize, kind: &str) {
         self.world.stop(robot);
         let t = self.world.localization().tick as f64 * self.observer.dt();
-        self.events.push(Event::new(t, kind, Some(robot as u32)));
+        self.push_event(Event::new(t, kind, Some(robot as u32)));
     }
 
     /// Lets `robot` move again and records a `kind` event: a joining rescuer enters the arena at
@@ -191,7 +209,7 @@ impl<W: Write> Simulation<W> {
     pub fn start(&mut self, robot: usize, at: Option<[f64; 2]>, kind: &str) {
         self.world.start(robot, at);
         let t = self.world.localization().tick as f64 * self.observer.dt();
-        self.events.push(Event::new(t, kind, Some(robot as u32)));
+        self.push_event(Event::new(t, kind, Some(robot as u32)));
     }
 
     /// The bodies now.
@@ -202,6 +220,7 @@ impl<W: Write> Simulation<W> {
     /// Adds an event found outside the world (e.g. by the launcher).
     pub fn push_event(&mut self, event: Event) {
         self.events.push(event);
+        self.round_event_times();
     }
 
     /// What the run measured, for the summary.
@@ -210,7 +229,15 @@ impl<W: Write> Simulation<W> {
         events.sort_by(|a, b| a.t.total_cmp(&b.t));
         WorldReport {
             roles: self.world.roles().to_vec(),
-            samples: self.observer.samples().to_vec(),
+            samples: self
+                .observer
+                .samples()
+                .iter()
+                .map(|s| ErrorSample {
+                    t: self.time.round(s.t),
+                    ..*s
+                })
+                .collect(),
             safety: self.observer.safety(),
             first_agreed: self.observer.first_agreed(),
             agreed_since: self.observer.agreed_since(),
@@ -320,5 +347,68 @@ mod tests {
         refuse_non_finite(&mut answers, 0.08, &mut refused_before, &mut events);
         assert_eq!(events.len(), 2);
         assert_eq!(answers, vec![None, None, None]);
+    }
+
+    /// Robots that never answer.
+    struct Silent;
+
+    impl Robots for Silent {
+        type Error = std::convert::Infallible;
+
+        fn answer(
+            &mut self,
+            _: &Localization,
+            _: &mut [Option<ControlMsg>],
+        ) -> Result<(), Self::Error> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn event_and_sample_times_are_written_rounded_to_the_tick() {
+        let config = WorldConfig::default();
+        assert_eq!(config.dt, 0.01);
+        let body = |role| BodySpec {
+            role,
+            position: [0.0, 0.0],
+            solid: true,
+            joins_later: false,
+        };
+        let bodies = [body(Role::Target), body(Role::Leader)];
+        let mut sim = Simulation::new(&config, Vec::new(), &bodies, std::io::sink(), 1).unwrap();
+        let path = std::env::temp_dir().join(format!("corral-times-{}.mcap", std::process::id()));
+        sim.record_to(&path, &config).unwrap();
+        // Tick 70 is at 70 × 0.01 = 0.7000000000000001 s in floating point, and recorded
+        // (every 10th tick is).
+        for _ in 0..70 {
+            sim.step(&mut Silent).unwrap();
+        }
+        sim.stop(1, "kill");
+        sim.push_event(Event::new(70.0 * 0.01, "from_outside", None));
+        sim.step(&mut Silent).unwrap();
+        let report = sim.report();
+        let times: Vec<String> = report.events.iter().map(|e| e.t.to_string()).collect();
+        assert_eq!(times, ["0.7", "0.7"]);
+        assert_eq!(report.samples[70].t.to_string(), "0.7");
+        sim.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        let mut written = Vec::new();
+        for message in mcap::MessageStream::new(&bytes).unwrap() {
+            let message = message.unwrap();
+            let json: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
+            let topic = message.channel.topic.as_str();
+            if topic == "/events" || (topic == "/localization" && json["tick"] == 70) {
+                written.push((topic.to_string(), json["t"].to_string()));
+            }
+        }
+        assert_eq!(
+            written,
+            [
+                ("/localization".to_string(), "0.7".to_string()),
+                ("/events".to_string(), "0.7".to_string()),
+                ("/events".to_string(), "0.7".to_string()),
+            ]
+        );
     }
 }

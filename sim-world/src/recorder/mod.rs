@@ -27,6 +27,7 @@ use mcap::McapError;
 
 use crate::config::Arena;
 use crate::events::Event;
+use crate::tick_time::TickTime;
 use foxglove::Time;
 use rows::{ControlRow, LinkRow, LocalizationMsg, per_robot};
 use scene::Scene;
@@ -108,6 +109,7 @@ pub struct Recorder<W: Write + Seek> {
     sink: Sink<W>,
     scene: Scene,
     dt: f64,
+    time: TickTime,
     every: u64,
     scene_every: u64,
 }
@@ -122,13 +124,15 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(Recorder {
             sink: Sink::open(writer)?,
             dt: scene.dt,
+            time: TickTime::new(scene.dt),
             every: scene.every.max(1),
             scene_every: scene.scene_every.max(1),
             scene: Scene::new(scene),
         })
     }
 
-    /// Records tick `loc.tick` at t = tick·dt: `answers[id]` is robot `id`'s answer (this tick's,
+    /// Records tick `loc.tick` at t = tick·dt (rounded to the decimals of dt, see
+    /// [`TickTime`]): `answers[id]` is robot `id`'s answer (this tick's,
     /// or its latest), `None` if it has none. Writes the data channels on every `every`-th tick
     /// and the scene on every `scene_every`-th.
     pub fn record_tick(
@@ -140,7 +144,7 @@ impl<W: Write + Seek> Recorder<W> {
         check_len("localization positions", robots, loc.positions.len())?;
         check_len("localization stopped", robots, loc.stopped.len())?;
         check_len("answers", robots, answers.len())?;
-        let t = loc.tick as f64 * self.dt;
+        let t = self.time.round(loc.tick as f64 * self.dt);
         let data = loc.tick.is_multiple_of(self.every);
         let scene = loc.tick.is_multiple_of(self.scene_every);
         if !(data || scene) {
