@@ -20,6 +20,14 @@ pub enum InputError {
         /// The built-in scenarios' names, comma-separated.
         built_in: String,
     },
+    /// A name that is not a built-in scenario's.
+    #[error("{name}: not a built-in scenario (one of: {built_in})")]
+    UnknownBuiltIn {
+        /// The name asked for.
+        name: String,
+        /// The built-in scenarios' names, comma-separated.
+        built_in: String,
+    },
     /// The file does not parse (syntax, unknown or missing field, wrong type).
     #[error("{file}: {message}")]
     Parse {

@@ -2,6 +2,7 @@
 //! only parses arguments and calls into these modules.
 
 pub mod bench;
+pub mod check;
 pub mod figures;
 pub mod grape_cmd;
 pub mod input_error;

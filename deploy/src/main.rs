@@ -7,7 +7,7 @@ use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use corral::processes::{AgentOverride, Intruders, ProcessOptions};
 use corral::run::{run_reference, run_through_processes};
-use corral::scenario::{BUILT_IN, plan_run};
+use corral::scenario::{BUILT_IN, built_in_text, plan_run};
 use corral::summary::Summary;
 use corral_world::plan::Clock;
 
@@ -79,8 +79,12 @@ enum Command {
         /// Scenario file or built-in name.
         scenario: String,
     },
-    /// List the built-in scenarios.
-    Scenarios,
+    /// List the built-in scenarios, or print one's TOML to start your own from.
+    Scenarios {
+        /// Print built-in scenario NAME's TOML instead of the list.
+        #[arg(long, value_name = "NAME")]
+        show: Option<String>,
+    },
     /// Run GRAPE clustering alone on an instance of the GRAPE demo's format; prints JSON.
     Grape(corral::grape_cmd::GrapeArgs),
     /// Benchmark the runtime; prints a table and writes bench.json.
@@ -191,18 +195,14 @@ fn execute(command: Command) -> anyhow::Result<()> {
         }
         Command::Plot { dir } => print_figures(&dir),
         Command::Check { scenario } => {
-            let plan = plan_run(&scenario, None)?;
-            println!(
-                "{}: ok ({} targets, {} leaders, {} followers, {} ticks)",
-                plan.name,
-                plan.team.targets.len(),
-                plan.team.leaders,
-                plan.team.followers,
-                plan.ticks
-            );
+            print!("{}", corral::check::describe(&plan_run(&scenario, None)?));
             Ok(())
         }
-        Command::Scenarios => {
+        Command::Scenarios { show: Some(name) } => {
+            print!("{}", built_in_text(&name)?);
+            Ok(())
+        }
+        Command::Scenarios { show: None } => {
             for (name, about, _) in BUILT_IN {
                 println!("{name:<10} {about}");
             }

@@ -1,5 +1,7 @@
 //! The scenarios that ship with corral, by name.
 
+use crate::input_error::InputError;
+
 /// The built-in scenarios: (name, one-line description, TOML).
 pub const BUILT_IN: &[(&str, &str, &str)] = &[
     (
@@ -38,3 +40,45 @@ pub const BUILT_IN: &[(&str, &str, &str)] = &[
         include_str!("../../scenarios/impaired.toml"),
     ),
 ];
+
+/// The built-in scenarios' names, comma-separated (for messages).
+pub(super) fn names() -> String {
+    BUILT_IN
+        .iter()
+        .map(|(name, _, _)| *name)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The TOML of built-in scenario `name` (`corral scenarios --show NAME`), to start one's own
+/// from.
+pub fn text(name: &str) -> Result<&'static str, InputError> {
+    BUILT_IN
+        .iter()
+        .find(|(n, _, _)| *n == name)
+        .map(|(_, _, text)| *text)
+        .ok_or_else(|| InputError::UnknownBuiltIn {
+            name: name.to_string(),
+            built_in: names(),
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::parse;
+
+    #[test]
+    fn every_built_in_shown_parses_back_and_an_unknown_name_is_named() {
+        for (name, _, _) in BUILT_IN {
+            let shown = text(name).expect("a built-in");
+            parse(shown, name).unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+        let error = text("resuce").expect_err("no such built-in").to_string();
+        assert!(
+            error.starts_with("resuce: not a built-in scenario"),
+            "{error}"
+        );
+        assert!(error.contains("rescue, rescue5"), "{error}");
+    }
+}

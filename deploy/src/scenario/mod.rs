@@ -14,7 +14,7 @@ mod validate;
 
 use std::path::Path;
 
-pub use built_in::BUILT_IN;
+pub use built_in::{BUILT_IN, text as built_in_text};
 pub use plan::RunPlan;
 pub use sections::{
     FaultEntry, FollowerEntry, JoinEntry, LeaderEntry, MissionSection, RestartEntry, RunSection,
@@ -43,11 +43,7 @@ pub fn load(spec: &str) -> Result<(String, Scenario), InputError> {
         if reason.kind() == std::io::ErrorKind::NotFound {
             InputError::UnknownScenario {
                 spec: spec.to_string(),
-                built_in: BUILT_IN
-                    .iter()
-                    .map(|(name, _, _)| *name)
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                built_in: built_in::names(),
             }
         } else {
             InputError::Read {
