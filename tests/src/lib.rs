@@ -119,6 +119,13 @@ impl Scratch {
     pub fn join(&self, p: &str) -> PathBuf {
         self.0.join(p)
     }
+
+    /// Writes `text` (a scenario, say) to the file `name` inside it and returns its path.
+    pub fn write(&self, name: &str, text: &str) -> PathBuf {
+        let path = self.join(name);
+        std::fs::write(&path, text).expect("a file in the scratch directory can be written");
+        path
+    }
 }
 
 impl Drop for Scratch {

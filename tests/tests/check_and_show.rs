@@ -45,8 +45,7 @@ fn every_built_in_shown_checks_as_the_built_in_and_an_unknown_name_is_refused() 
     assert!(names.len() >= 7 && names.contains(&"rescue"), "{list}");
     for name in names {
         let shown = stdout(&["scenarios", "--show", name]);
-        let path = dir.join(&format!("{name}.toml"));
-        std::fs::write(&path, &shown).unwrap();
+        let path = dir.write(&format!("{name}.toml"), &shown);
         assert_eq!(
             stdout(&["check", path.to_str().unwrap()]),
             stdout(&["check", name]),

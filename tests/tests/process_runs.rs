@@ -354,8 +354,7 @@ fn the_realtime_clock_runs_on_the_wall_clock_and_still_forms() {
     let dir = Scratch::new("realtime");
     let scenario = include_str!("../../deploy/scenarios/formation.toml")
         .replace("duration_s = 40.0", "duration_s = 15.0");
-    let path = dir.join("formation15.toml");
-    std::fs::write(&path, scenario).unwrap();
+    let path = dir.write("formation15.toml", &scenario);
     let out = dir.join("out");
     let started = Instant::now();
     let o = corral(&[

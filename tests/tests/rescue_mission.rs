@@ -342,8 +342,7 @@ fn a_lost_robot_nobody_finds_stays_put_and_is_reported_as_not_found() {
     // The explorer never leaves its start, 2.9 m from the lost robot: beyond the 2 m reach.
     let text = include_str!("../../deploy/scenarios/rescue5.toml")
         .replace("depart_s = 18.0", "depart_s = 1000.0");
-    let path = dir.join("unfound.toml");
-    std::fs::write(&path, text).expect("scenario written");
+    let path = dir.write("unfound.toml", &text);
     let out = dir.join("out");
     let s = run_scenario(path.to_str().expect("UTF-8"), "1", "memory", &[], &out);
     assert_eq!(s["mission"]["found"], Value::Array(Vec::new()));

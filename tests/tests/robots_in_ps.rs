@@ -47,8 +47,7 @@ fn a_robot_found_by_its_pid_and_killed_by_hand_is_noticed_on_the_realtime_clock(
     // Fig. 5's hexagon of leaders 1 to 6, 15 s on the wall clock.
     let scenario = include_str!("../../deploy/scenarios/formation.toml")
         .replace("duration_s = 40.0", "duration_s = 15.0");
-    let path = dir.join("formation15.toml");
-    std::fs::write(&path, scenario).unwrap();
+    let path = dir.write("formation15.toml", &scenario);
     let out = dir.join("out");
     let run = Background(
         Command::new(binary("corral"))
