@@ -59,7 +59,8 @@ enum Command {
         #[arg(long, value_enum, default_value = "lockstep")]
         clock: ClockChoice,
         /// Lockstep: wall-clock deadline for a robot's answer, after which it holds still for
-        /// that tick (ms, at least 1).
+        /// that tick; realtime: how long a robot may send nothing before the world checks that
+        /// its process is still there (ms, at least 1).
         #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..))]
         deadline_ms: u64,
         /// Run PROGRAM instead of corral-agent for robot ID (ID=PROGRAM; for testing peers).

@@ -82,6 +82,8 @@ pub struct WorldPlan {
     /// The clock.
     pub clock: Clock,
     /// Lockstep: how long to wait for a robot's answer before it counts as stopped for the tick.
+    /// Realtime: how long a robot may stay silent before the world checks that its process is
+    /// still there.
     pub deadline_ms: u64,
     /// How long to wait for every agent to connect (s).
     pub connect_timeout_s: f64,

@@ -90,7 +90,8 @@ pub struct ProcessStats {
 pub struct ProcessOptions {
     /// The clock.
     pub clock: Clock,
-    /// Lockstep deadline per tick (ms).
+    /// Lockstep deadline per tick (ms); on the realtime clock, the silence after which the
+    /// world checks that a robot's process is still there.
     pub deadline_ms: u64,
 }
 
