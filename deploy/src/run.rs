@@ -99,13 +99,6 @@ pub fn run_through_processes(
 pub const ERRORS_HEADER: &str =
     "t,formation,slot,containment,leader_speed,follower_speed,reversals_per_s\n";
 
-/// How many decimals print a multiple of `dt` exactly (a time rounded to the tick).
-pub fn decimals(dt: f64) -> usize {
-    (0..9)
-        .find(|&d| ((dt * 10f64.powi(d as i32)).round() - dt * 10f64.powi(d as i32)).abs() < 1e-9)
-        .unwrap_or(9)
-}
-
 fn create_out(out: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))
 }
@@ -134,7 +127,7 @@ pub fn write_plot_inputs(plan: &RunPlan, report: &WorldReport, out: &Path) -> an
         let robots = (l.robots + f.robots).max(1) as f64;
         writeln!(
             errors,
-            "{:.prec$},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{}",
             s.t,
             value(s.errors.formation),
             value(s.errors.slot),
@@ -142,7 +135,6 @@ pub fn write_plot_inputs(plan: &RunPlan, report: &WorldReport, out: &Path) -> an
             l.mean_speed,
             f.mean_speed,
             reversals / robots / dt,
-            prec = decimals(dt),
         )?;
     }
     errors.flush()?;

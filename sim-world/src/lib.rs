@@ -18,3 +18,4 @@ pub mod process;
 pub mod recorder;
 pub mod simulation;
 pub mod team_error;
+pub mod tick_time;

@@ -83,6 +83,18 @@ pub fn run_scenario(
     summary(out)
 }
 
+/// Polls `done` every 20 ms for at most `limit`; returns whether it became true.
+pub fn eventually(limit: std::time::Duration, mut done: impl FnMut() -> bool) -> bool {
+    let start = std::time::Instant::now();
+    while start.elapsed() < limit {
+        if done() {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    done()
+}
+
 /// A scratch directory, removed when dropped.
 pub struct Scratch(PathBuf);
 
@@ -106,6 +118,13 @@ impl Scratch {
     /// A path inside it.
     pub fn join(&self, p: &str) -> PathBuf {
         self.0.join(p)
+    }
+
+    /// Writes `text` (a scenario, say) to the file `name` inside it and returns its path.
+    pub fn write(&self, name: &str, text: &str) -> PathBuf {
+        let path = self.join(name);
+        std::fs::write(&path, text).expect("a file in the scratch directory can be written");
+        path
     }
 }
 
