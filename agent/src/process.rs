@@ -1,4 +1,5 @@
-//! The agent as its own process: one robot over iceoryx2, woken by the world's tick.
+//! The agent as its own process: one robot over iceoryx2, woken by the world's tick through the
+//! run's clock segment (inherited from the launcher, see [`broker_free_net::broadcast`]).
 //!
 //! Lifecycle: read the configuration, open the peer links and the tick channel (the controls
 //! publisher last: the world counts it as "connected"), then per tick: wait for the world,
@@ -12,6 +13,7 @@
 
 use std::time::Duration;
 
+use broker_free_net::broadcast::{ClockError, ClockSegment};
 use broker_free_net::iceoryx::clock::{AgentPorts, TickWait};
 use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::peer::{PeerLinks, PeerSizing};
@@ -29,6 +31,9 @@ pub enum AgentProcessError {
     /// iceoryx2 failed.
     #[error(transparent)]
     Iceoryx(#[from] IceoryxError),
+    /// The run's clock segment is missing or not the run's.
+    #[error(transparent)]
+    Clock(#[from] ClockError),
     /// The agent could not start.
     #[error(transparent)]
     Runner(#[from] RunnerError),
@@ -78,6 +83,7 @@ fn tell_launcher(line: &str) {
 
 /// Runs robot `config.id` in run `run` until the world stops the run.
 pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
+    let clock = ClockSegment::inherited(config.team.robots())?;
     let ns = RunNamespace::new(run)?;
     let node = ns.node(&agent_node_name(config.id))?;
     let me = config.id;
@@ -91,7 +97,7 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
         peer_sizing(&config.team),
     )?;
     let mut runner = AgentRunner::new(config, links)?;
-    let ports = AgentPorts::new(&node, &ns, me, robots)?;
+    let ports = AgentPorts::new(&node, &ns, me, robots, clock)?;
     // Two neighbour queries a tick: scanning N bodies beats indexing them.
     let grid = SpatialGrid::scanning();
     serve(ports, me, |loc| Ok(runner.step(loc, &grid)?))
@@ -100,11 +106,12 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
 /// Runs robot `config.id`'s place in run `run` without the robot: no peer links, no runner,
 /// a zero control ([`ControlMsg::idle`]) for every tick until the world stops the run.
 pub fn run_idle(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
+    let clock = ClockSegment::inherited(config.team.robots())?;
     let ns = RunNamespace::new(run)?;
     let node = ns.node(&agent_node_name(config.id))?;
     let me = config.id;
     let role = config.team.role_of(me).unwrap_or(Role::Follower);
-    let ports = AgentPorts::new(&node, &ns, me, config.team.robots())?;
+    let ports = AgentPorts::new(&node, &ns, me, config.team.robots(), clock)?;
     serve(ports, me, |loc| Ok(ControlMsg::idle(me, role, loc.tick)))
 }
 

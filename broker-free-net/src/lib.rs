@@ -2,9 +2,12 @@
 //!
 //! Message types as plain `#[repr(C)]` data, the `Transport` trait with its back ends, the link
 //! model applied on the receiving side (delay, jitter, loss, topology and its switching) and the
-//! obstacle shapes that world and agents share.
+//! obstacle shapes that world and agents share; the lockstep clock's wake-up ([`broadcast`]) and
+//! its floor ([`floor`]).
 
+pub mod broadcast;
 pub mod by_id;
+pub mod floor;
 pub mod geometry;
 pub mod graph;
 pub mod iceoryx;

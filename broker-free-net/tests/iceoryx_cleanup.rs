@@ -4,9 +4,11 @@ mod iceoryx_common;
 
 use std::collections::BTreeSet;
 use std::io::{BufRead, BufReader};
+use std::os::fd::AsFd;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
+use broker_free_net::broadcast::{ClockSegment, create_segment};
 use broker_free_net::iceoryx::RunNamespace;
 use broker_free_net::iceoryx::clock::{AgentPorts, WorldPorts};
 use broker_free_net::iceoryx::peer::{PeerLinks, PeerSizing};
@@ -44,8 +46,8 @@ fn clean_exit_leaves_only_what_remove_leftovers_takes() {
     let alive = {
         let world_node = ns.node("world").unwrap();
         let agent_node = ns.node("agent-0").unwrap();
-        let _world = WorldPorts::new(&world_node, ns, 1).unwrap();
-        let _agent = AgentPorts::new(&agent_node, ns, 0, 1).unwrap();
+        let _world = WorldPorts::new(&world_node, ns, 1, run.clock(1)).unwrap();
+        let _agent = AgentPorts::new(&agent_node, ns, 0, 1, run.clock(1)).unwrap();
         let _links = PeerLinks::new(&agent_node, ns, 0, &[0], 0..0, SIZING).unwrap();
         ns.leftover_files()
     };
@@ -97,7 +99,10 @@ fn killed_nodes_are_cleaned_up() {
     if let Ok(name) = std::env::var(CHILD_RUN) {
         let ns = RunNamespace::new(&name).unwrap();
         let node = ns.node("agent-0").unwrap();
-        let _agent = AgentPorts::new(&node, &ns, 0, 1).unwrap();
+        // A segment of its own: nothing in the parent waits on it.
+        let fd = create_segment(&name, 1).unwrap();
+        let clock = ClockSegment::map(fd.as_fd(), 1).unwrap();
+        let _agent = AgentPorts::new(&node, &ns, 0, 1, clock).unwrap();
         let _links = PeerLinks::new(&node, &ns, 0, &[1], 0..0, SIZING).unwrap();
         println!("{READY}");
         // Blocks until the parent kills this process; should the parent vanish instead, leave

@@ -6,6 +6,7 @@ mod iceoryx_common;
 
 use std::time::{Duration, Instant};
 
+use broker_free_net::broadcast::ClockSegment;
 use broker_free_net::iceoryx::clock::{
     AgentPorts, CONTROL_SHARD, TickHeader, TickWait, WorldPorts,
 };
@@ -42,9 +43,9 @@ fn answer(me: RobotId, tick: u64) -> ControlMsg {
 }
 
 /// An agent: answers every tick until the stop flag; returns the ticks it saw.
-fn agent(ns: RunNamespace, me: RobotId) -> Result<Vec<u64>, String> {
+fn agent(ns: RunNamespace, clock: ClockSegment, me: RobotId) -> Result<Vec<u64>, String> {
     let node = ns.node(&format!("agent-{me}")).map_err(|e| e.to_string())?;
-    let mut ports = AgentPorts::new(&node, &ns, me, AGENTS).map_err(|e| e.to_string())?;
+    let mut ports = AgentPorts::new(&node, &ns, me, AGENTS, clock).map_err(|e| e.to_string())?;
     let mut loc = Localization::default();
     let mut seen = Vec::new();
     loop {
@@ -78,11 +79,12 @@ fn lockstep_ticks_reach_every_agent_and_back() {
     {
         let start = Instant::now();
         let node = ns.node("world").unwrap();
-        let mut world = WorldPorts::new(&node, ns, AGENTS).unwrap();
+        let mut world = WorldPorts::new(&node, ns, AGENTS, run.clock(AGENTS)).unwrap();
         let agents: Vec<_> = (0..AGENTS as RobotId)
             .map(|me| {
                 let ns = ns.clone();
-                std::thread::spawn(move || agent(ns, me))
+                let clock = run.clock(AGENTS);
+                std::thread::spawn(move || agent(ns, clock, me))
             })
             .collect();
         world
@@ -153,9 +155,9 @@ fn a_world_without_agents_times_out() {
     let ns = &run.ns;
     {
         let node = ns.node("world").unwrap();
-        let mut world = WorldPorts::new(&node, ns, 2).unwrap();
+        let mut world = WorldPorts::new(&node, ns, 2, run.clock(2)).unwrap();
         let agent_node = ns.node("agent-1").unwrap();
-        let _one = AgentPorts::new(&agent_node, ns, 1, 2).unwrap();
+        let _one = AgentPorts::new(&agent_node, ns, 1, 2, run.clock(2)).unwrap();
         assert!(world.wait_for_agents(1, Duration::ZERO, || false).is_ok());
         let before = Instant::now();
         let err = world
@@ -177,7 +179,7 @@ fn a_world_waiting_for_agents_gives_up_when_told_to() {
     let ns = &run.ns;
     {
         let node = ns.node("world").unwrap();
-        let mut world = WorldPorts::new(&node, ns, 2).unwrap();
+        let mut world = WorldPorts::new(&node, ns, 2, run.clock(2)).unwrap();
         let stop = std::sync::atomic::AtomicBool::new(false);
         let before = Instant::now();
         let err = std::thread::scope(|s| {
@@ -207,9 +209,9 @@ fn replies_are_filtered_by_tick_and_sender() {
     let ns = &run.ns;
     {
         let node = ns.node("world").unwrap();
-        let mut world = WorldPorts::new(&node, ns, 2).unwrap();
+        let mut world = WorldPorts::new(&node, ns, 2, run.clock(2)).unwrap();
         let agent_node = ns.node("agent-1").unwrap();
-        let agent = AgentPorts::new(&agent_node, ns, 1, 2).unwrap();
+        let agent = AgentPorts::new(&agent_node, ns, 1, 2, run.clock(2)).unwrap();
 
         // Lockstep: wrong tick, foreign sender and a repeat are dropped; the deadline has passed
         // already, so collect only drains.
@@ -265,7 +267,7 @@ fn replies_travel_through_their_senders_shard_only() {
     let ns = &run.ns;
     {
         let node = ns.node("world").unwrap();
-        let mut world = WorldPorts::new(&node, ns, robots).unwrap();
+        let mut world = WorldPorts::new(&node, ns, robots, run.clock(robots)).unwrap();
         let nodes: Vec<_> = members
             .iter()
             .map(|me| ns.node(&format!("agent-{me}")).unwrap())
@@ -273,7 +275,7 @@ fn replies_travel_through_their_senders_shard_only() {
         let agents: Vec<AgentPorts> = members
             .iter()
             .zip(&nodes)
-            .map(|(&me, node)| AgentPorts::new(node, ns, me, robots).unwrap())
+            .map(|(&me, node)| AgentPorts::new(node, ns, me, robots, run.clock(robots)).unwrap())
             .collect();
         world
             .wait_for_agents(members.len(), Duration::from_secs(5), || false)
@@ -302,6 +304,98 @@ fn replies_travel_through_their_senders_shard_only() {
         for &me in &members {
             assert_eq!(answers[me as usize], Some(answer(me, 3)));
         }
+    }
+    run.finish();
+}
+
+/// Blocks until thread `tid` of this process sleeps in a futex wait (the world waiting on the
+/// clock segment), at most 10 s: the next step then happens while it sleeps, not before.
+fn until_asleep_in_futex(tid: libc::pid_t) {
+    let path = format!("/proc/self/task/{tid}/wchan");
+    let since = Instant::now();
+    while since.elapsed() < Duration::from_secs(10) {
+        let wchan = std::fs::read_to_string(&path).unwrap_or_default();
+        if wchan.contains("futex") {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    panic!("thread {tid} never slept in a futex wait");
+}
+
+#[test]
+fn an_answer_sent_but_never_counted_is_found_at_the_deadline() {
+    // Robot 1 sends its control and dies before counting it: the count never completes, so the
+    // world sleeps until the deadline, and then finds robot 1's answer with robot 0's.
+    let run = TestRun::new("uncounted");
+    let ns = &run.ns;
+    {
+        let node = ns.node("world").unwrap();
+        let mut world = WorldPorts::new(&node, ns, 2, run.clock(2)).unwrap();
+        let nodes = [ns.node("agent-0").unwrap(), ns.node("agent-1").unwrap()];
+        let zero = AgentPorts::new(&nodes[0], ns, 0, 2, run.clock(2)).unwrap();
+        let one = AgentPorts::new(&nodes[1], ns, 1, 2, run.clock(2)).unwrap();
+        let loc = Localization {
+            tick: 4,
+            positions: vec![[0.0; 2]; 2],
+            stopped: vec![false; 2],
+        };
+        world.publish_tick(&loc, 0).unwrap();
+        zero.reply(&answer(0, 4)).unwrap();
+        one.send_control(&answer(1, 4)).unwrap();
+        let before = Instant::now();
+        let mut answers = [None; 2];
+        let got = world
+            .collect(4, &[true, true], before + SHORT_DEADLINE, &mut answers)
+            .unwrap();
+        assert!(before.elapsed() >= SHORT_DEADLINE, "{:?}", before.elapsed());
+        assert_eq!((got.answered, got.late.as_slice()), (2, &[][..]));
+        assert_eq!(answers, [Some(answer(0, 4)), Some(answer(1, 4))]);
+    }
+    run.finish();
+}
+
+#[test]
+fn a_count_complete_before_the_answers_wakes_the_world_again_for_each_later_answer() {
+    // An answer to an older tick counted after the world's reset completes the count while robot
+    // 1's control is still missing: the world wakes, finds robot 0's alone and sleeps again, and
+    // robot 1's answer, which pushes the count past the robots expected, must wake it again.
+    let run = TestRun::new("overcount");
+    let ns = &run.ns;
+    {
+        let node = ns.node("world").unwrap();
+        let mut world = WorldPorts::new(&node, ns, 2, run.clock(2)).unwrap();
+        let zero_node = ns.node("agent-0").unwrap();
+        let zero = AgentPorts::new(&zero_node, ns, 0, 2, run.clock(2)).unwrap();
+        let loc = Localization {
+            tick: 9,
+            positions: vec![[0.0; 2]; 2],
+            stopped: vec![false; 2],
+        };
+        world.publish_tick(&loc, 0).unwrap();
+        zero.count_answer().unwrap();
+        zero.reply(&answer(0, 9)).unwrap();
+        // SAFETY: gettid has no preconditions.
+        let world_thread = unsafe { libc::gettid() };
+        let (ns_one, clock_one) = (ns.clone(), run.clock(2));
+        let late = std::thread::spawn(move || {
+            let node = ns_one.node("agent-1").unwrap();
+            let one = AgentPorts::new(&node, &ns_one, 1, 2, clock_one).unwrap();
+            until_asleep_in_futex(world_thread);
+            one.reply(&answer(1, 9)).unwrap();
+        });
+        let before = Instant::now();
+        let deadline = before + TICK_DEADLINE;
+        let mut answers = [None; 2];
+        let got = world
+            .collect(9, &[true, true], deadline, &mut answers)
+            .unwrap();
+        late.join().expect("robot 1's thread");
+        assert_eq!((got.answered, got.late.as_slice()), (2, &[][..]));
+        assert!(
+            Instant::now() < deadline,
+            "the world slept until the deadline"
+        );
     }
     run.finish();
 }

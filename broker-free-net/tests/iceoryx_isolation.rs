@@ -57,8 +57,8 @@ fn runs_do_not_see_each_other() {
         assert_eq!(ticks(&mut b1), vec![20, 21]);
 
         // B's agent does not count as connected to A's world.
-        let mut world_a = WorldPorts::new(&nodes_a[0], &a.ns, 1).unwrap();
-        let _agent_b = AgentPorts::new(&nodes_b[1], &b.ns, 0, 1).unwrap();
+        let mut world_a = WorldPorts::new(&nodes_a[0], &a.ns, 1, a.clock(1)).unwrap();
+        let _agent_b = AgentPorts::new(&nodes_b[1], &b.ns, 0, 1, b.clock(1)).unwrap();
         assert!(
             world_a
                 .wait_for_agents(1, Duration::from_millis(20), || false)

@@ -1,5 +1,6 @@
-//! The world as its own process: robots answer over iceoryx2, faults are carried out by the
-//! launcher, and the run's report is written for the launcher to summarize.
+//! The world as its own process: robots answer over iceoryx2 and are woken through the run's
+//! clock segment (inherited from the launcher, see [`broker_free_net::broadcast`]), faults are
+//! carried out by the launcher, and the run's report is written for the launcher to summarize.
 //!
 //! The fault protocol runs over the world's standard streams: before publishing a tick at which
 //! a robot must die, the world writes `kill <id>` to stdout and waits for `killed <id>` on stdin,
@@ -10,6 +11,7 @@ use std::io::{BufRead, BufWriter, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use broker_free_net::broadcast::{ClockError, ClockSegment};
 use broker_free_net::iceoryx::clock::{TickHeader, WorldPorts};
 use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
@@ -35,6 +37,9 @@ pub enum WorldProcessError {
     /// iceoryx2 failed.
     #[error(transparent)]
     Iceoryx(#[from] IceoryxError),
+    /// The run's clock segment is missing or not the run's.
+    #[error(transparent)]
+    Clock(#[from] ClockError),
     /// A file or the launcher's pipe failed.
     #[error("{0}")]
     Io(#[from] std::io::Error),
@@ -206,9 +211,10 @@ pub fn run(plan: &WorldPlan) -> Result<(), WorldProcessError> {
 }
 
 fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> {
-    let node = ns.node("world")?;
     let robots = plan.bodies.len();
-    let mut ports = WorldPorts::new(&node, ns, robots)?;
+    let clock = ClockSegment::inherited(robots)?;
+    let node = ns.node("world")?;
+    let mut ports = WorldPorts::new(&node, ns, robots, clock)?;
     let present = plan.bodies.iter().filter(|b| !b.joins_later).count();
     let connected = ports.wait_for_agents(
         present,

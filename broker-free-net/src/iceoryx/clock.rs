@@ -1,41 +1,42 @@
 //! The tick channel between the world and the robots.
 //!
-//! These services, each sized for the run's robot count:
+//! These services, each sized for the run's robot count, carry the data:
 //!
 //! | service | pattern | who sends → who receives |
 //! | --- | --- | --- |
 //! | `world/localization` | publish-subscribe, `[BodyState]` + [`TickHeader`] | world → every agent |
-//! | `world/tick` | event | world → every agent |
 //! | `world/controls/<s>` | publish-subscribe, [`ControlMsg`] | the agents of shard s → world |
-//! | `world/reply` | event | every agent → world |
+//!
+//! and the run's [`ClockSegment`] the wake-ups: one broadcast of the tick word wakes every
+//! agent, and the answer that completes the count wakes the world.
 //!
 //! The controls go through one service per [`CONTROL_SHARD`] robots (shard s: robots
 //! `s·CONTROL_SHARD ..`), because iceoryx2's subscriber looks through its publishers' connections
 //! from the first one on every receive: one service for all N agents made draining a tick's N
 //! replies cost about N²/2 connection checks, shards about N·CONTROL_SHARD/2.
 //!
-//! Lockstep: the world publishes tick k and notifies ([`WorldPorts::publish_tick`]); every agent
-//! wakes ([`AgentPorts::wait_tick`]), computes and answers ([`AgentPorts::reply`]); the world
-//! blocks until every awaited agent answered tick k or the tick's deadline passed
-//! ([`WorldPorts::collect`]). Realtime: the world ticks on the wall clock and takes whatever
-//! arrived ([`WorldPorts::collect_available`]). Every wait is a timed wait on an event listener.
+//! Lockstep: the world publishes tick k and bumps the tick word ([`WorldPorts::publish_tick`]);
+//! every agent wakes ([`AgentPorts::wait_tick`]), computes, sends its control and counts its
+//! answer ([`AgentPorts::reply`]); the world blocks until every awaited agent's control for tick
+//! k is there or the tick's deadline passed ([`WorldPorts::collect`]), looking for them when
+//! the count says that every robot the tick shows moving answered, and at the deadline.
+//! Realtime: the world ticks on the wall clock and takes whatever arrived
+//! ([`WorldPorts::collect_available`]). Every wait is a timed futex wait on the segment.
 //!
-//! Readiness: an agent creates its controls publisher last and then notifies `world/reply` once,
-//! so [`WorldPorts::wait_for_agents`] can block until enough publishers are connected.
+//! Readiness: an agent creates its controls publisher last and then joins the segment once, so
+//! [`WorldPorts::wait_for_agents`] can block until enough publishers are connected.
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{
     CallbackProgression, Node, PortFactory as _, PortName, ServiceName, ZeroCopySend, ipc,
 };
-use iceoryx2::service::port_factory::{event, publish_subscribe};
+use iceoryx2::service::port_factory::publish_subscribe;
 
-use super::wake::{event_service, wait_notified as wait};
 use super::{IceoryxError, RunNamespace};
+use crate::broadcast::{ClockSegment, Waited};
 use crate::localization::Localization;
 use crate::message::{ControlMsg, RobotId};
 
@@ -115,14 +116,6 @@ pub enum TickWait {
 type LocalizationService = publish_subscribe::PortFactory<ipc::Service, [BodyState], TickHeader>;
 type ControlService = publish_subscribe::PortFactory<ipc::Service, ControlMsg, ()>;
 
-/// The names of the services every side opens.
-#[derive(Clone, Copy)]
-struct Names {
-    localization: ServiceName,
-    tick: ServiceName,
-    reply: ServiceName,
-}
-
 /// One controls service: the replies of the robots `robots`.
 struct ControlShard {
     name: ServiceName,
@@ -161,30 +154,22 @@ impl ControlShard {
     }
 }
 
-/// The services of a run every side opens, with the same sizing on every side.
-struct ClockServices {
-    names: Names,
+/// The localization service of a run, opened or created with the same sizing on every side.
+struct LocalizationChannel {
+    name: ServiceName,
     localization: LocalizationService,
-    tick: event::PortFactory<ipc::Service>,
-    reply: event::PortFactory<ipc::Service>,
 }
 
-impl ClockServices {
+impl LocalizationChannel {
     fn open(
         node: &Node<ipc::Service>,
         ns: &RunNamespace,
         robots: usize,
-    ) -> Result<ClockServices, IceoryxError> {
+    ) -> Result<LocalizationChannel, IceoryxError> {
         let nodes = robots + 1 + 2 * SPARE;
-        let name = |part| ns.service_name(&["world", part]);
-        let names = Names {
-            localization: name("localization")?,
-            tick: name("tick")?,
-            reply: name("reply")?,
-        };
-
+        let name = ns.service_name(&["world", "localization"])?;
         let localization = node
-            .service_builder(&names.localization)
+            .service_builder(&name)
             .publish_subscribe::<[BodyState]>()
             .user_header::<TickHeader>()
             .max_publishers(1 + SPARE)
@@ -196,37 +181,9 @@ impl ClockServices {
             .enable_safe_overflow(true)
             .history_size(0)
             .open_or_create()
-            .map_err(|e| IceoryxError::service(&names.localization, e))?;
-
-        let event =
-            |name, listeners, notifiers| event_service(node, name, listeners, notifiers, nodes);
-        Ok(ClockServices {
-            tick: event(&names.tick, robots + SPARE, 1 + SPARE)?,
-            reply: event(&names.reply, 1 + SPARE, robots + SPARE)?,
-            names,
-            localization,
-        })
+            .map_err(|e| IceoryxError::service(&name, e))?;
+        Ok(LocalizationChannel { name, localization })
     }
-}
-
-fn listener(
-    name: &ServiceName,
-    service: &event::PortFactory<ipc::Service>,
-) -> Result<Listener<ipc::Service>, IceoryxError> {
-    service
-        .listener_builder()
-        .create()
-        .map_err(|e| IceoryxError::port(name, "listener", e))
-}
-
-fn notifier(
-    name: &ServiceName,
-    service: &event::PortFactory<ipc::Service>,
-) -> Result<Notifier<ipc::Service>, IceoryxError> {
-    service
-        .notifier_builder()
-        .create()
-        .map_err(|e| IceoryxError::port(name, "notifier", e))
 }
 
 /// An agent's controls publisher is named this followed by its id, so the world can tell who is
@@ -236,33 +193,35 @@ const AGENT_PORT_PREFIX: &str = "agent-";
 /// How often [`WorldPorts::wait_for_agents`] asks whether to give up.
 pub const GIVE_UP_CHECK: Duration = Duration::from_millis(50);
 
+/// What a wait on the clock segment is called in errors.
+const CLOCK: &str = "the run's clock segment";
+
 /// The world's end of the tick channel.
 pub struct WorldPorts {
     robots: usize,
-    names: Names,
+    localization_name: ServiceName,
     localization: Publisher<ipc::Service, [BodyState], TickHeader>,
-    tick: Notifier<ipc::Service>,
     /// Every controls shard with the world's subscriber to it.
     controls: Vec<(ControlShard, Subscriber<ipc::Service, ControlMsg, ()>)>,
-    reply: Listener<ipc::Service>,
+    segment: ClockSegment,
 }
 
 impl WorldPorts {
     /// The world's ports for a run of `robots` robots (up to 500 and more: every service is sized
-    /// for the count).
+    /// for the count), woken through the run's clock `segment`.
     pub fn new(
         node: &Node<ipc::Service>,
         ns: &RunNamespace,
         robots: usize,
+        segment: ClockSegment,
     ) -> Result<Self, IceoryxError> {
-        let services = ClockServices::open(node, ns, robots)?;
-        let names = services.names;
-        let localization = services
+        let channel = LocalizationChannel::open(node, ns, robots)?;
+        let localization = channel
             .localization
             .publisher_builder()
             .initial_max_slice_len(robots.max(1))
             .create()
-            .map_err(|e| IceoryxError::port(&names.localization, "publisher", e))?;
+            .map_err(|e| IceoryxError::port(&channel.name, "publisher", e))?;
         let controls = (0..control_shard_count(robots))
             .map(|index| {
                 let shard = ControlShard::open(node, ns, index, robots)?;
@@ -277,11 +236,10 @@ impl WorldPorts {
             .collect::<Result<Vec<_>, IceoryxError>>()?;
         Ok(WorldPorts {
             robots,
-            names,
+            localization_name: channel.name,
             localization,
-            tick: notifier(&names.tick, &services.tick)?,
             controls,
-            reply: listener(&names.reply, &services.reply)?,
+            segment,
         })
     }
 
@@ -299,10 +257,10 @@ impl WorldPorts {
         let deadline = start + timeout;
         loop {
             if give_up() {
-                return Err(IceoryxError::Interrupted {
-                    service: self.names.reply.to_string(),
-                });
+                return Err(interrupted());
             }
+            // Read before looking, so that a robot joining after the look ends the wait.
+            let joined = self.segment.joined();
             // Only publishers named after a robot of this run count: a stray process that opens
             // the service cannot make the world start early.
             let mut ids = self.connected_agents();
@@ -321,11 +279,10 @@ impl WorldPorts {
                     waited: now - start,
                 });
             }
-            wait(
-                &self.names.reply,
-                &self.reply,
-                (deadline - now).min(GIVE_UP_CHECK),
-            )?;
+            let wait = (deadline - now).min(GIVE_UP_CHECK);
+            if self.segment.wait_joined(joined, wait)? == Waited::Interrupted {
+                return Err(interrupted());
+            }
         }
     }
 
@@ -349,7 +306,8 @@ impl WorldPorts {
     }
 
     /// Publishes `loc` as tick `loc.tick` with `flags` (e.g. [`TickHeader::FLAG_STOP`]) and wakes
-    /// every agent. `loc` must hold one entry per robot.
+    /// every agent, expecting an answer from every robot `loc` shows moving (an agent answers
+    /// only when it is not stopped). `loc` must hold one entry per robot.
     pub fn publish_tick(&self, loc: &Localization, flags: u32) -> Result<(), IceoryxError> {
         for got in [loc.positions.len(), loc.stopped.len()] {
             if got != self.robots {
@@ -359,7 +317,7 @@ impl WorldPorts {
                 });
             }
         }
-        let name = &self.names.localization;
+        let name = &self.localization_name;
         let mut sample = self
             .localization
             .loan_slice_uninit(self.robots)
@@ -377,15 +335,15 @@ impl WorldPorts {
             })
             .send()
             .map_err(|e| IceoryxError::send(name, e))?;
-        self.tick
-            .notify()
-            .map_err(|e| IceoryxError::send(&self.names.tick, e))?;
+        let moving = loc.stopped.iter().filter(|&&stopped| !stopped).count();
+        self.segment.publish(moving)?;
         Ok(())
     }
 
     /// Lockstep: gathers the answers to `tick` into `answers` (cleared first; indexed by robot)
-    /// until every robot with `awaited[id]` answered or `deadline` passed, blocking on the reply
-    /// event in between.
+    /// until every robot with `awaited[id]` answered or `deadline` passed. It looks for them when
+    /// the segment's count says that every robot the tick showed moving answered (see
+    /// [`WorldPorts::publish_tick`]), and once more at the deadline, and sleeps in between.
     pub fn collect(
         &mut self,
         tick: u64,
@@ -398,21 +356,28 @@ impl WorldPorts {
         let expected = awaited[..robots].iter().filter(|&&a| a).count();
         let mut collected = Collected::default();
         loop {
-            let (stored, dropped) = self.drain(|msg| {
-                let id = msg.sender as usize;
-                if msg.tick != tick || id >= robots || !awaited[id] || answers[id].is_some() {
-                    return false;
-                }
-                answers[id] = Some(msg);
-                true
-            })?;
-            collected.answered += stored;
-            collected.dropped += dropped;
+            let (counted, moving) = self.segment.answers();
             let now = Instant::now();
-            if collected.answered >= expected || now >= deadline {
-                break;
+            if counted >= moving || now >= deadline {
+                let (stored, dropped) = self.drain(|msg| {
+                    let id = msg.sender as usize;
+                    if msg.tick != tick || id >= robots || !awaited[id] || answers[id].is_some() {
+                        return false;
+                    }
+                    answers[id] = Some(msg);
+                    true
+                })?;
+                collected.answered += stored;
+                collected.dropped += dropped;
+                if collected.answered >= expected || now >= deadline {
+                    break;
+                }
             }
-            wait(&self.names.reply, &self.reply, deadline - now)?;
+            // A count that reached the robots moving without their controls all here (an answer
+            // to an older tick was counted): every later answer wakes the world again.
+            if self.segment.wait_answers(counted, deadline - now)? == Waited::Interrupted {
+                return Err(interrupted());
+            }
         }
         collected.late = (0..robots)
             .filter(|&id| awaited[id] && answers[id].is_none())
@@ -463,40 +428,46 @@ impl WorldPorts {
     }
 }
 
+/// A wait on the clock segment cut short by a signal.
+fn interrupted() -> IceoryxError {
+    IceoryxError::Interrupted {
+        service: CLOCK.to_string(),
+    }
+}
+
 /// One robot's end of the tick channel.
 pub struct AgentPorts {
-    names: Names,
+    localization_name: ServiceName,
     /// The name of this robot's controls shard.
     controls_name: ServiceName,
     localization: Subscriber<ipc::Service, [BodyState], TickHeader>,
-    tick: Listener<ipc::Service>,
     controls: Publisher<ipc::Service, ControlMsg, ()>,
-    reply: Notifier<ipc::Service>,
+    segment: ClockSegment,
     last_tick: Option<u64>,
+    /// The tick word when the localization was last looked at.
+    looked_at: Option<u32>,
     /// The run's robot count: a localization of another length is not the world's.
     robots: usize,
 }
 
 impl AgentPorts {
-    /// Robot `me`'s ports for a run of `robots` robots. The controls publisher is created last and
-    /// announced on the reply event, so that [`WorldPorts::wait_for_agents`] sees a robot only
-    /// when it can receive ticks.
+    /// Robot `me`'s ports for a run of `robots` robots, woken through the run's clock `segment`.
+    /// The controls publisher is created last and then announced on the segment, so that
+    /// [`WorldPorts::wait_for_agents`] sees a robot only when it can receive ticks.
     pub fn new(
         node: &Node<ipc::Service>,
         ns: &RunNamespace,
         me: RobotId,
         robots: usize,
+        segment: ClockSegment,
     ) -> Result<Self, IceoryxError> {
-        let services = ClockServices::open(node, ns, robots)?;
-        let names = services.names;
-        let localization = services
+        let channel = LocalizationChannel::open(node, ns, robots)?;
+        let localization = channel
             .localization
             .subscriber_builder()
             .buffer_size(1)
             .create()
-            .map_err(|e| IceoryxError::port(&names.localization, "subscriber", e))?;
-        let tick = listener(&names.tick, &services.tick)?;
-        let reply = notifier(&names.reply, &services.reply)?;
+            .map_err(|e| IceoryxError::port(&channel.name, "subscriber", e))?;
         // A robot outside the run sends through the last shard, where the world refuses it.
         let index = (me as usize / CONTROL_SHARD).min(control_shard_count(robots) - 1);
         let shard = ControlShard::open(node, ns, index, robots)?;
@@ -508,17 +479,15 @@ impl AgentPorts {
             .name(&port_name)
             .create()
             .map_err(|e| IceoryxError::port(&shard.name, "publisher", e))?;
-        reply
-            .notify()
-            .map_err(|e| IceoryxError::send(&names.reply, e))?;
+        segment.join()?;
         Ok(AgentPorts {
-            names,
+            localization_name: channel.name,
             controls_name: shard.name,
             localization,
-            tick,
             controls,
-            reply,
+            segment,
             last_tick: None,
+            looked_at: None,
             robots,
         })
     }
@@ -533,19 +502,22 @@ impl AgentPorts {
         // The clock is read only once there is nothing to read: one read per tick, not two.
         let mut deadline = None;
         loop {
-            if let Some(outcome) = self.read_newest(loc)? {
-                return Ok(outcome);
+            // The world bumps the word after sending the localization: a word not seen before
+            // means a localization to read, and one read after the word cannot miss it.
+            let word = self.segment.tick();
+            if self.looked_at != Some(word) {
+                self.looked_at = Some(word);
+                if let Some(outcome) = self.read_newest(loc)? {
+                    return Ok(outcome);
+                }
             }
             let now = Instant::now();
             let deadline = *deadline.get_or_insert(now + timeout);
             if now >= deadline {
                 return Ok(TickWait::TimedOut);
             }
-            match wait(&self.names.tick, &self.tick, deadline - now) {
-                // A signal the agent does not act on (a debugger attaching, say): wait again.
-                Ok(()) | Err(IceoryxError::Interrupted { .. }) => {}
-                Err(e) => return Err(e),
-            }
+            // A signal the agent does not act on (a debugger attaching, say): wait again.
+            self.segment.wait_tick(word, deadline - now)?;
         }
     }
 
@@ -556,7 +528,7 @@ impl AgentPorts {
         let Some(sample) = self
             .localization
             .receive()
-            .map_err(|e| IceoryxError::receive(&self.names.localization, e))?
+            .map_err(|e| IceoryxError::receive(&self.localization_name, e))?
         else {
             return Ok(None);
         };
@@ -583,8 +555,16 @@ impl AgentPorts {
         }))
     }
 
-    /// Sends `msg` to the world and wakes it.
+    /// Answers the newest tick with `msg`: [`AgentPorts::send_control`], then
+    /// [`AgentPorts::count_answer`].
     pub fn reply(&self, msg: &ControlMsg) -> Result<(), IceoryxError> {
+        self.send_control(msg)?;
+        self.count_answer()
+    }
+
+    /// Sends `msg` to the world without waking it (the first half of [`AgentPorts::reply`];
+    /// test peers call it alone to die between the two halves).
+    pub fn send_control(&self, msg: &ControlMsg) -> Result<(), IceoryxError> {
         let name = &self.controls_name;
         let sample = self
             .controls
@@ -594,9 +574,17 @@ impl AgentPorts {
             .write_payload(*msg)
             .send()
             .map_err(|e| IceoryxError::send(name, e))?;
-        self.reply
-            .notify()
-            .map_err(|e| IceoryxError::send(&self.names.reply, e))?;
         Ok(())
+    }
+
+    /// Counts an answer on the run's clock segment, waking the world if it is the last one the
+    /// newest tick expects (the second half of [`AgentPorts::reply`]).
+    pub fn count_answer(&self) -> Result<(), IceoryxError> {
+        Ok(self.segment.count_answer()?)
+    }
+
+    /// The run's clock segment (test peers watch its count of answers).
+    pub fn segment(&self) -> &ClockSegment {
+        &self.segment
     }
 }

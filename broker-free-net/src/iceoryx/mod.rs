@@ -6,13 +6,14 @@
 //! | [`namespace`] | one run's isolated iceoryx2 instance: config, nodes, service names, clean-up |
 //! | [`peer`] | robot-to-robot packets ([`crate::transport::Transport`] over publish-subscribe and boards) |
 //! | [`board`] | each robot's latest states on a blackboard, for the peers that need no GRAPE message |
-//! | [`clock`] | the world's ticks (localization) and the robots' control replies |
-//! | [`barrier`] | a bare lockstep barrier, the floor the clock's tick cost is measured against |
-//! | [`wake`] | blocking on an event listener in one `poll` |
+//! | [`clock`] | the world's ticks (localization) and the robots' control replies, woken through the run's [`crate::broadcast`] segment |
+//! | [`barrier`] | a bare lockstep barrier over iceoryx2 events, a floor the clock's tick cost is measured against |
+//! | [`wake`] | blocking on an event listener in one `poll` (the barrier's wait) |
 //!
 //! Every service is sized explicitly for the run (iceoryx2's defaults allow only a handful of
-//! ports), every blocking wait is a timed wait on an event listener (no spinning), and every
-//! failure is an [`IceoryxError`] that names the service or port involved.
+//! ports), every blocking wait is a timed wait (on the clock segment's futex words or on an
+//! event listener: no spinning), and every failure is an [`IceoryxError`] that names the
+//! service or port involved.
 
 pub mod barrier;
 pub mod board;
@@ -99,9 +100,9 @@ pub enum IceoryxError {
     },
     /// A signal cut a wait short. The world takes it as the end of the run (its launcher is
     /// gone); an agent just waits again.
-    #[error("waiting on event {service:?} was interrupted by a signal")]
+    #[error("waiting on {service:?} was interrupted by a signal")]
     Interrupted {
-        /// The event service's name.
+        /// What was waited on: an event service's name, or the run's clock segment.
         service: String,
     },
     /// Something awaited did not happen in time.
@@ -112,6 +113,9 @@ pub enum IceoryxError {
         /// How long it was awaited.
         waited: Duration,
     },
+    /// The run's clock segment (the tick's wake-up) failed.
+    #[error(transparent)]
+    Clock(#[from] crate::broadcast::ClockError),
     /// A localization whose body count does not match the run's.
     #[error("localization has {got} bodies, the run has {expected}")]
     BodyCount {

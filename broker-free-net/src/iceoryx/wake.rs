@@ -3,8 +3,10 @@
 //! iceoryx2's `Listener::timed_wait` on its unix-datagram event switches the socket to
 //! blocking mode, sets a receive timeout, receives, then switches it back to non-blocking to
 //! drain what is left: seven system calls per wait (four `fcntl`, a `setsockopt`, two
-//! `recvfrom`). Every robot waits once per tick and the world at least once, so at 500 robots
-//! that is 3,500 system calls per tick. [`wait_notified`] instead drains with `try_wait`, which
+//! `recvfrom`). In the bare barrier ([`super::barrier`]) every peer waits once per tick and the
+//! world at least once, so at 500 peers that is 3,500 system calls per tick. (A run's own
+//! clock no longer waits on events: it is woken through the run's [`crate::broadcast`]
+//! segment.) [`wait_notified`] instead drains with `try_wait`, which
 //! keeps the socket non-blocking, and only if that found nothing blocks in one `poll(2)` on the
 //! listener's file descriptor and drains again: four or five system calls, none of them
 //! `fcntl` or `setsockopt`. The notifications consumed are the same.
@@ -33,8 +35,8 @@ const EVENT_ID_MAX: usize = 0;
 
 /// Opens event service `name`, or creates it for `listeners` listeners and `notifiers`
 /// notifiers on at most `nodes` nodes, as every event service of a run is made: notified with
-/// id 0 alone ([`EVENT_ID_MAX`]) and waited on with [`wait_notified`]. The world's clock and the
-/// bare barrier both make theirs here, so that the barrier times the very wake-up a run uses.
+/// id 0 alone ([`EVENT_ID_MAX`]) and waited on with [`wait_notified`]: the bare barrier's, and
+/// the wake test's.
 pub fn event_service(
     node: &Node<ipc::Service>,
     name: &ServiceName,

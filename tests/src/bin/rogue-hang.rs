@@ -7,6 +7,7 @@ use std::convert::Infallible;
 use std::process::ExitCode;
 use std::time::Duration;
 
+use broker_free_net::broadcast::ClockSegment;
 use broker_free_net::iceoryx::RunNamespace;
 use broker_free_net::iceoryx::clock::AgentPorts;
 use broker_free_net::iceoryx::namespace::agent_node_name;
@@ -35,8 +36,10 @@ fn connect_and_hang(run: &str, config: &AgentConfig) -> Result<Infallible, Strin
         peer_sizing(&config.team),
     )
     .map_err(|e| e.to_string())?;
+    let robots = config.team.robots();
+    let clock = ClockSegment::inherited(robots).map_err(|e| e.to_string())?;
     let mut ports =
-        AgentPorts::new(&node, &ns, config.id, config.team.robots()).map_err(|e| e.to_string())?;
+        AgentPorts::new(&node, &ns, config.id, robots, clock).map_err(|e| e.to_string())?;
     if std::env::var_os(QUIT).is_some() {
         let mut loc = Localization::default();
         ports
