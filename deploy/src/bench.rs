@@ -7,18 +7,23 @@
 //! | `grape` | Algorithm 1 in synchronous rounds ([`run_synchronous`]) until agreement |
 //! | `processes` | the lockstep run through one process per robot ([`run_through_processes`]) |
 //! | `idle` | the same run with every robot's process answering a zero control (`corral-idle-agent`): the run's skeleton |
-//! | `barrier` | the bare iceoryx2 lockstep barrier ([`barrier_world`]) with one process per peer |
+//! | `barrier` | the bare iceoryx2 lockstep barrier ([`barrier_world`]): events one by one, with one process per peer |
+//! | `floor` | the broadcast wake-up alone ([`floor_world`]): one futex wake per tick, with one process per peer and no work |
 //! | `realtime` | the `processes` team on the realtime clock: whether the robots' answers keep up with ticks of dt of wall time |
 //!
-//! The `processes` sizes also get `reference`, `idle` and `barrier` rows of the same scenario and
-//! tick count; the `processes` rows carry their per-tick cost relative to the barrier and to the
-//! reference, the `idle` rows theirs relative to the barrier.
+//! The `processes` sizes also get `reference`, `idle`, `barrier` and `floor` rows of the same
+//! scenario and tick count; the `processes` rows carry their per-tick cost relative to the
+//! barrier, the floor and the reference, the `idle` rows theirs relative to the barrier and the
+//! floor, the `barrier` rows theirs relative to the floor.
 
+use std::os::fd::{AsFd, BorrowedFd};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
 use anyhow::Context;
+use broker_free_net::broadcast::{ClockSegment, create_segment};
+use broker_free_net::floor::floor_world;
 use broker_free_net::graph::GraphSpec;
 use broker_free_net::iceoryx::RunNamespace;
 use broker_free_net::iceoryx::barrier::barrier_world;
@@ -51,15 +56,15 @@ pub struct BenchArgs {
     /// Directory to write bench.json into.
     #[arg(long, default_value = "bench")]
     pub out: PathBuf,
-    /// Which kinds of rows to measure (`processes` also measures its `reference`, `idle` and
-    /// `barrier` rows of the same sizes).
+    /// Which kinds of rows to measure (`processes` also measures its `reference`, `idle`,
+    /// `barrier` and `floor` rows of the same sizes).
     #[arg(long, value_delimiter = ',', default_values_t = BenchKind::ALL)]
     pub kinds: Vec<BenchKind>,
     /// Team sizes of the `processes` and `realtime` rows, instead of 10, 50, 100, 200 and 500
     /// (the first two with `--quick`): 4 (a target and three leaders) to 2,000 robots.
     #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u64).range(4..=2_000))]
     pub sizes: Option<Vec<u64>>,
-    /// Ticks of every `processes` row and of its `reference`, `idle` and `barrier` rows, instead
+    /// Ticks of every `processes` row and of its `reference`, `idle`, `barrier` and `floor` rows, instead
     /// of about 200,000 robot-ticks per size (20,000 with `--quick`), and of every `realtime`
     /// row, instead of 1,000 (200 with `--quick`): 1 to 10,000,000.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
@@ -69,8 +74,8 @@ pub struct BenchArgs {
 /// A group of rows of `corral bench`.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BenchKind {
-    /// Lockstep runs through processes beside the in-process reference, idle agents and the
-    /// bare barrier.
+    /// Lockstep runs through processes beside the in-process reference, idle agents, the bare
+    /// barrier and the floor.
     Processes,
     /// The in-process reference alone, up to 10,000 robots.
     Reference,
@@ -147,6 +152,9 @@ pub struct BenchRow {
     /// Wall time per tick of this row over that of the `barrier` row of the same `n`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vs_barrier: Option<f64>,
+    /// Wall time per tick of this row over that of the `floor` row of the same `n`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vs_floor: Option<f64>,
     /// Wall time per tick of this row over that of the `reference` row of the same `n` and ticks.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vs_reference: Option<f64>,
@@ -416,29 +424,34 @@ fn process_run_row(
     })
 }
 
-/// The peer processes of a barrier run, in one process group; killed if still running when
-/// dropped.
-struct BarrierPeers {
+/// The peer processes of a barrier or floor run, in one process group; killed if still running
+/// when dropped.
+struct BenchPeers {
     children: Vec<std::process::Child>,
     group: i32,
 }
 
-impl BarrierPeers {
-    /// Starts `n` peers of barrier run `run` (`corral barrier-peer`), before this process
-    /// touches the run's iceoryx2 files. The peers run this very binary (`/proc/self/exe`),
-    /// even if its file was replaced by a rebuild since it started.
-    fn start(run: &str, n: usize) -> anyhow::Result<Self> {
+impl BenchPeers {
+    /// Starts `n` peers, peer `id` with the arguments `args(id)` (`barrier-peer …` or
+    /// `floor-peer …`) and the run's `clock` segment if it has one, before this process touches
+    /// the run's iceoryx2 files. The peers run this very binary (`/proc/self/exe`), even if its
+    /// file was replaced by a rebuild since it started.
+    fn start(
+        n: usize,
+        args: impl Fn(usize) -> Vec<String>,
+        clock: Option<BorrowedFd<'_>>,
+    ) -> anyhow::Result<Self> {
         let exe = Path::new("/proc/self/exe");
-        let mut peers = BarrierPeers {
+        let mut peers = BenchPeers {
             children: Vec::with_capacity(n),
             group: 0,
         };
         for id in 0..n {
             let mut cmd = Command::new(exe);
-            cmd.args(["barrier-peer", run, &id.to_string(), &n.to_string()])
+            cmd.args(args(id))
                 .stdin(Stdio::null())
                 .stdout(Stdio::null());
-            let (child, pid) = spawn(cmd, peers.group, libc::SIGKILL)?;
+            let (child, pid) = spawn(cmd, peers.group, libc::SIGKILL, clock)?;
             if peers.group == 0 {
                 peers.group = pid;
             }
@@ -447,24 +460,32 @@ impl BarrierPeers {
         Ok(peers)
     }
 
-    /// Waits for every peer to exit (they do on the world's stop beat); fails if one failed.
+    /// Waits for every peer to exit (they do at the world's last tick); fails if one failed.
     fn join(mut self) -> anyhow::Result<()> {
         let mut failed = 0;
         for mut child in std::mem::take(&mut self.children) {
-            if !child
-                .wait()
-                .context("waiting for a barrier peer")?
-                .success()
-            {
+            if !child.wait().context("waiting for a bench peer")?.success() {
                 failed += 1;
             }
         }
-        anyhow::ensure!(failed == 0, "{failed} barrier peers failed");
+        anyhow::ensure!(failed == 0, "{failed} bench peers failed");
         Ok(())
+    }
+
+    /// Ends the run of the world's `outcome`: on success waits for every peer, on failure kills
+    /// them; returns the first failure.
+    fn end<T>(self, outcome: anyhow::Result<T>) -> anyhow::Result<T> {
+        match outcome {
+            Ok(stats) => self.join().map(|()| stats),
+            Err(e) => {
+                drop(self);
+                Err(e)
+            }
+        }
     }
 }
 
-impl Drop for BarrierPeers {
+impl Drop for BenchPeers {
     fn drop(&mut self) {
         if self.group > 0 && !self.children.is_empty() {
             // SAFETY: signalling our own children's process group.
@@ -480,30 +501,58 @@ impl Drop for BarrierPeers {
 /// run's shared memory.
 pub fn barrier_row(n: usize, ticks: u64) -> anyhow::Result<BenchRow> {
     let run = unique_run_name();
-    let peers = BarrierPeers::start(&run, n)?;
-    let ns = RunNamespace::new(&run)?;
-    let stats = barrier_world(&ns, n, ticks);
-    let joined = match stats {
-        Ok(_) => peers.join(),
-        Err(_) => {
-            drop(peers);
-            Ok(())
-        }
+    let args = |id: usize| {
+        let args = ["barrier-peer", &run, &id.to_string(), &n.to_string()];
+        args.map(String::from).to_vec()
     };
+    let peers = BenchPeers::start(n, args, None)?;
+    let ns = RunNamespace::new(&run)?;
+    let stats = peers.end(barrier_world(&ns, n, ticks).map_err(anyhow::Error::from));
     ns.remove_leftovers()
         .context("removing the barrier's shared memory")?;
     let stats = stats?;
-    joined?;
-    Ok(BenchRow {
-        kind: "barrier".into(),
+    Ok(bare_row(
+        "barrier",
         n,
-        ticks_per_s: Some(stats.ticks_per_s),
-        robot_steps_per_s: Some(n as f64 * stats.ticks_per_s),
-        wall_s: Some(ticks as f64 / stats.ticks_per_s),
+        ticks,
+        stats.ticks_per_s,
+        stats.startup_s,
+    ))
+}
+
+/// Runs the broadcast wake-up alone ([`floor_world`]) with `n` peer processes for `ticks`
+/// ticks: the floor of a lockstep tick through processes on this machine.
+pub fn floor_row(n: usize, ticks: u64) -> anyhow::Result<BenchRow> {
+    let clock = create_segment(&unique_run_name(), n).context("creating the floor's clock")?;
+    let args = |_| {
+        ["floor-peer", &n.to_string(), &ticks.to_string()]
+            .map(String::from)
+            .to_vec()
+    };
+    let peers = BenchPeers::start(n, args, Some(clock.as_fd()))?;
+    let world = ClockSegment::map(clock.as_fd(), n)?;
+    let stats = peers.end(floor_world(&world, n, ticks).map_err(anyhow::Error::from))?;
+    Ok(bare_row(
+        "floor",
+        n,
+        ticks,
+        stats.ticks_per_s,
+        stats.startup_s,
+    ))
+}
+
+/// The row of a bare lockstep (`barrier` or `floor`) of `n` peers that ran `ticks` ticks.
+fn bare_row(kind: &str, n: usize, ticks: u64, ticks_per_s: f64, startup_s: f64) -> BenchRow {
+    BenchRow {
+        kind: kind.into(),
+        n,
+        ticks_per_s: Some(ticks_per_s),
+        robot_steps_per_s: Some(n as f64 * ticks_per_s),
+        wall_s: Some(ticks as f64 / ticks_per_s),
         ticks: Some(ticks),
-        startup_s: Some(stats.startup_s),
+        startup_s: Some(startup_s),
         ..BenchRow::default()
-    })
+    }
 }
 
 /// Wall time per tick of `row` over that of `base`: `base`'s ticks/s over `row`'s.
@@ -512,9 +561,10 @@ fn per_tick_ratio(row: &BenchRow, base: &BenchRow) -> Option<f64> {
 }
 
 /// For every size of `sizes` (by default `PROCESS_SIZES`, the first two with `quick`): a
-/// `reference`, a `processes`, an `idle` and a `barrier` row of the same tick count (`ticks`,
-/// or [`process_ticks`] of the size), the `processes` row with its ratios to the reference and
-/// the barrier, the `idle` row with its ratio to the barrier. Process runs write into `out`/processes-`n` and `out`/idle-`n`.
+/// `reference`, a `processes`, an `idle`, a `barrier` and a `floor` row of the same tick count
+/// (`ticks`, or [`process_ticks`] of the size), the `processes` row with its ratios to the
+/// reference, the barrier and the floor, the `idle` and `barrier` rows with theirs to the floor
+/// (and the `idle` row to the barrier). Process runs write into `out`/processes-`n` and `out`/idle-`n`.
 pub fn process_rows(
     quick: bool,
     sizes: Option<&[u64]>,
@@ -522,7 +572,7 @@ pub fn process_rows(
     out: &Path,
 ) -> anyhow::Result<Vec<BenchRow>> {
     let sizes = process_sizes(quick, sizes);
-    let mut rows = Vec::with_capacity(4 * sizes.len());
+    let mut rows = Vec::with_capacity(5 * sizes.len());
     for n in sizes {
         let ticks = ticks.unwrap_or_else(|| process_ticks(n, quick));
         let reference =
@@ -531,12 +581,16 @@ pub fn process_rows(
             .with_context(|| format!("process benchmark, {n} robots"))?;
         let mut idle = idle_row(n, ticks, &out.join(format!("idle-{n}")))
             .with_context(|| format!("idle-agent benchmark, {n} robots"))?;
-        let barrier =
+        let mut barrier =
             barrier_row(n, ticks).with_context(|| format!("barrier benchmark, {n} robots"))?;
-        processes.vs_barrier = per_tick_ratio(&processes, &barrier);
+        let floor = floor_row(n, ticks).with_context(|| format!("floor benchmark, {n} robots"))?;
+        for row in [&mut processes, &mut idle] {
+            row.vs_barrier = per_tick_ratio(row, &barrier);
+            row.vs_floor = per_tick_ratio(row, &floor);
+        }
         processes.vs_reference = per_tick_ratio(&processes, &reference);
-        idle.vs_barrier = per_tick_ratio(&idle, &barrier);
-        rows.extend([reference, processes, idle, barrier]);
+        barrier.vs_floor = per_tick_ratio(&barrier, &floor);
+        rows.extend([reference, processes, idle, barrier, floor]);
     }
     Ok(rows)
 }
@@ -694,7 +748,7 @@ fn fixed(v: Option<f64>, digits: usize) -> String {
 /// The rows as a plain-text table.
 pub fn table(rows: &[BenchRow]) -> String {
     let mut out = format!(
-        "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9} {:>8}\n",
+        "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9} {:>9} {:>8}\n",
         "kind",
         "n",
         "ticks",
@@ -708,12 +762,13 @@ pub fn table(rows: &[BenchRow]) -> String {
         "world_kib",
         "pss_mib",
         "x barrier",
+        "x floor",
         "x ref",
         "on_time%"
     );
     for r in rows {
         out += &format!(
-            "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9} {:>8}\n",
+            "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9} {:>9} {:>8}\n",
             r.kind,
             r.n,
             shown(r.ticks),
@@ -727,6 +782,7 @@ pub fn table(rows: &[BenchRow]) -> String {
             shown(r.world_peak_rss_kib),
             fixed(r.run_pss_kib.map(|kib| kib as f64 / 1024.0), 1),
             fixed(r.vs_barrier, 2),
+            fixed(r.vs_floor, 2),
             fixed(r.vs_reference, 2),
             fixed(
                 r.realtime

@@ -95,6 +95,15 @@ enum Command {
         /// Peers in the barrier.
         robots: usize,
     },
+    /// One peer of the broadcast wake-up alone (the `floor` rows of `corral bench`), on the
+    /// clock segment it inherits.
+    #[command(hide = true)]
+    FloorPeer {
+        /// Peers in the floor run.
+        robots: usize,
+        /// Ticks to answer.
+        ticks: u64,
+    },
 }
 
 fn parse_override(s: &str) -> Result<AgentOverride, String> {
@@ -222,6 +231,10 @@ fn execute(command: Command) -> anyhow::Result<()> {
             Ok(broker_free_net::iceoryx::barrier::barrier_peer(
                 &ns, id, robots,
             )?)
+        }
+        Command::FloorPeer { robots, ticks } => {
+            let clock = broker_free_net::broadcast::ClockSegment::inherited(robots)?;
+            Ok(broker_free_net::floor::floor_peer(&clock, ticks)?)
         }
     }
 }

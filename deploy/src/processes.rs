@@ -1,13 +1,15 @@
 //! The process runtime: one `corral-world` process and one `corral-agent` process per robot,
 //! talking only through iceoryx2 inside the run's own namespace.
 //!
-//! The launcher spawns every child before it touches iceoryx2 (no descriptor can leak into a
-//! child), puts the world and the agents in process groups of their own, and asks the kernel to
+//! The launcher creates the run's clock segment (a memfd, [`broker_free_net::broadcast`]) and
+//! spawns every child before it touches iceoryx2 (no descriptor but the segment's can leak into
+//! a child), puts the world and the agents in process groups of their own, and asks the kernel to
 //! end them when the launcher dies (`PR_SET_PDEATHSIG`: agents are killed, the world is told
 //! to clean up). It carries out the scenario's faults with SIGKILL when the world asks, reaps
 //! every child (their peak RSS comes from `wait4`), and removes the run's shared memory.
 
 use std::io::{BufRead, BufReader, Write};
+use std::os::fd::{AsFd, AsRawFd, BorrowedFd};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -15,6 +17,7 @@ use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use broker_free_net::broadcast::{INHERITED_FD_VAR, create_segment};
 use broker_free_net::iceoryx::RunNamespace;
 use broker_free_net::memory::MemoryReport;
 use corral_world::plan::{Clock, WorldPlan};
@@ -190,13 +193,21 @@ fn raise_open_file_limit() {
 }
 
 /// Spawns `cmd` in process group `group` (0: a new one) with `death_signal` sent when the
-/// launcher dies and every inherited descriptor above stderr closed on exec.
+/// launcher dies and every inherited descriptor above stderr closed on exec, except `clock`
+/// (the run's clock segment, see [`broker_free_net::broadcast`]), which the child inherits on
+/// purpose, its number in [`INHERITED_FD_VAR`].
 pub(crate) fn spawn(
     mut cmd: Command,
     group: i32,
     death_signal: libc::c_int,
+    clock: Option<BorrowedFd<'_>>,
 ) -> anyhow::Result<(std::process::Child, i32)> {
-    // SAFETY: only async-signal-safe calls between fork and exec.
+    let clock = clock.map(|fd| fd.as_raw_fd());
+    if let Some(fd) = clock {
+        cmd.env(INHERITED_FD_VAR, fd.to_string());
+    }
+    // SAFETY: only async-signal-safe calls between fork and exec; `clock` stays open in the
+    // launcher until every child is reaped.
     unsafe {
         cmd.pre_exec(move || {
             libc::setpgid(0, group);
@@ -207,6 +218,11 @@ pub(crate) fn spawn(
                 u32::MAX,
                 libc::CLOSE_RANGE_CLOEXEC,
             );
+            if let Some(fd) = clock
+                && libc::fcntl(fd, libc::F_SETFD, 0) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
             Ok(())
         });
     }
@@ -248,6 +264,9 @@ pub fn run_processes(
     raise_open_file_limit();
     let run = unique_run_name();
     let ns = RunNamespace::new(&run)?;
+    // Held until every child is reaped (restarted robots inherit it too); it goes with the last
+    // process of the run that holds it, however the run ends.
+    let clock = create_segment(&run, plan.bodies.len()).context("creating the run's clock")?;
     let world_plan = WorldPlan {
         run: run.clone(),
         world: plan.scenario.world.clone(),
@@ -274,6 +293,7 @@ pub fn run_processes(
         &agent_bin,
         &plan_path,
         intruders,
+        clock.as_fd(),
         launched,
     );
     // Every child has been reaped: what is left is garbage, deleted as plain files (iceoryx2's
@@ -291,6 +311,7 @@ fn supervise(
     agent_bin: &Path,
     plan_path: &Path,
     intruders: &Intruders,
+    clock: BorrowedFd<'_>,
     launched: Instant,
 ) -> anyhow::Result<(ProcessReport, ProcessStats)> {
     let mut world_cmd = Command::new(world_bin);
@@ -298,7 +319,7 @@ fn supervise(
         .arg(plan_path)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped());
-    let (mut world_child, world_pid) = spawn(world_cmd, 0, libc::SIGTERM)?;
+    let (mut world_child, world_pid) = spawn(world_cmd, 0, libc::SIGTERM, Some(clock))?;
     WORLD_PID.store(world_pid, Ordering::SeqCst);
     // SAFETY: installing an async-signal-safe handler.
     unsafe {
@@ -332,7 +353,7 @@ fn supervise(
         cmd.arg(&world_plan.run)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped());
-        let (mut child, pid) = spawn(cmd, group.get(), libc::SIGKILL)?;
+        let (mut child, pid) = spawn(cmd, group.get(), libc::SIGKILL, Some(clock))?;
         if group.get() == 0 {
             group.set(pid);
             AGENTS_GROUP.store(pid, Ordering::SeqCst);
@@ -389,7 +410,8 @@ fn supervise(
             .args(args)
             .stdin(Stdio::null())
             .stdout(Stdio::null());
-        let (_child, pid) = spawn(cmd, group.get(), libc::SIGKILL)?;
+        // Strangers to the run: they get no clock.
+        let (_child, pid) = spawn(cmd, group.get(), libc::SIGKILL, None)?;
         extras.push(Child {
             pid,
             exited: None,

@@ -153,6 +153,46 @@ pub fn leftovers(run: &str) -> Vec<String> {
     found
 }
 
+/// The name under which run `run`'s clock segment (a memfd) shows in `/proc`.
+fn clock_segment_name(run: &str) -> String {
+    format!("/memfd:corral-clock-{run} ")
+}
+
+/// The processes that still hold run `run`'s clock segment, as a descriptor or a mapping. The
+/// segment has no file anywhere: it exists as long as one of them does.
+pub fn clock_holders(run: &str) -> Vec<u32> {
+    let name = clock_segment_name(run);
+    let pids = std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok());
+    pids.filter(|pid| {
+        let maps = std::fs::read_to_string(format!("/proc/{pid}/maps")).unwrap_or_default();
+        let fds = std::fs::read_dir(format!("/proc/{pid}/fd"))
+            .into_iter()
+            .flatten();
+        maps.contains(&name)
+            || fds.flatten().any(|fd| {
+                std::fs::read_link(fd.path())
+                    .is_ok_and(|to| format!("{} ", to.display()).starts_with(&name))
+            })
+    })
+    .collect()
+}
+
+/// The inode of the clock segment process `pid` has mapped, and the run it was made for, if it
+/// has mapped one.
+pub fn mapped_clock_segment(pid: u32) -> Option<(u64, String)> {
+    let maps = std::fs::read_to_string(format!("/proc/{pid}/maps")).ok()?;
+    maps.lines().find_map(|line| {
+        // address perms offset device inode path
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        let run = fields.get(5)?.strip_prefix("/memfd:corral-clock-")?;
+        Some((fields.get(4)?.parse().ok()?, run.to_string()))
+    })
+}
+
 /// One row of `trace.csv`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TraceRow {
