@@ -1,5 +1,6 @@
 //! Runs through processes with a peer that misbehaves: a stranger flooding every robot with
-//! malformed packets, a robot that never answers, and one that also ignores SIGTERM. The team's
+//! malformed packets, a robot that never answers, one that also ignores SIGTERM, and robots that
+//! die at the lockstep clock's worst moments. The team's
 //! behaviour must not change where the bad peer cannot reach it, the run must always complete,
 //! and nothing of the run — no process, no shared-memory file — may outlive it.
 
@@ -7,7 +8,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use broker_free_net::iceoryx::RunNamespace;
-use corral_tests::{Scratch, binary, corral, summary};
+use corral_tests::{Scratch, binary, clock_holders, corral, summary};
 use serde_json::Value;
 
 /// The built-in `formation` scenario: 1 target (id 0), 6 leaders (ids 1..=6), 2 followers (7, 8).
@@ -101,6 +102,11 @@ fn assert_nothing_left(out: &Path) {
     assert!(shm.is_empty(), "run {run} left files in /dev/shm: {shm:?}");
     let leftovers = RunNamespace::new(run).unwrap().leftover_files();
     assert!(leftovers.is_empty(), "run {run} left files: {leftovers:?}");
+    let holders = clock_holders(run);
+    assert!(
+        holders.is_empty(),
+        "processes {holders:?} still hold run {run}'s clock segment"
+    );
 }
 
 #[test]
@@ -328,4 +334,90 @@ fn an_agent_whose_process_dies_on_its_own_becomes_a_stopped_body_and_is_clustere
     assert_eq!(s["processes"]["spawned"], 10);
     assert_eq!(s["processes"]["exited_clean"], 9);
     assert_nothing_left(&out);
+}
+
+/// The tick at which `rogue-vanish` and `rogue-uncounted` die (their `VANISH_TICK`).
+const VANISH_TICK: usize = 50;
+/// Their speed along x until then (m/s, their `SPEED`).
+const VANISH_SPEED: f64 = 0.5;
+
+/// Runs 2 s of `formation` (200 ticks) with [`FOLLOWER`] replaced by `program` (which dies at
+/// [`VANISH_TICK`]) and a 1 s deadline; returns the summary, the run loop's wall time and the
+/// follower's controls by tick from the trace.
+fn run_with_vanishing_follower(dir: &Scratch, program: &str) -> (Value, Duration, Vec<f64>) {
+    let (s, _, trace) = run_with_rogue(dir, FOLLOWER, program, 2.0, "1000");
+    let controls: Vec<f64> = trace
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[1] == FOLLOWER.to_string()).then(|| f[5].parse().unwrap())
+        })
+        .collect();
+    let wall = Duration::from_secs_f64(s["wall_time_s"].as_f64().unwrap());
+    (s, wall, controls)
+}
+
+/// The kinds of the events about [`FOLLOWER`], sorted.
+fn follower_events(s: &Value) -> Vec<String> {
+    let mut kinds: Vec<String> = s["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["robot"] == FOLLOWER)
+        .map(|e| e["kind"].as_str().unwrap().to_string())
+        .collect();
+    kinds.sort();
+    kinds
+}
+
+#[test]
+fn a_robot_killed_while_everyone_waits_on_the_clock_costs_one_deadline() {
+    // Robot 8 dies once every other robot has counted its answer to tick 50: the world and
+    // the eight others sleep on the clock's futex words. The world must wake at the deadline
+    // (1 s), find it gone, stop its body and go on at full speed: one deadline in all, not one
+    // per tick (200 s), nor the agents' 60 s of patience with a silent world.
+    let dir = Scratch::new("vanish");
+    let (s, wall, controls) = run_with_vanishing_follower(&dir, "rogue-vanish");
+    assert_eq!(count(&s, &["ticks"]), 200, "the run ended early");
+    assert_eq!(follower_events(&s), ["crashed", "deadline_missed"]);
+    // The other 199 ticks of nine robots take well under a second here; 10 s leaves room for
+    // a loaded machine while a second deadline (or a world that does not wake) exceeds it.
+    let deadline = Duration::from_secs(1);
+    assert!(
+        wall >= deadline && wall < deadline + Duration::from_secs(10),
+        "the run loop took {wall:?}"
+    );
+    // It answered every tick before the one it died at, and nothing after.
+    assert!(controls[..VANISH_TICK].iter().all(|&u| u == VANISH_SPEED));
+    assert!(controls[VANISH_TICK..].iter().all(|&u| u == 0.0));
+    assert_eq!(s["processes"]["spawned"], 10);
+    assert_eq!(s["processes"]["exited_clean"], 9);
+    assert_nothing_left(&dir.join("out"));
+}
+
+#[test]
+fn a_robot_killed_between_its_answer_and_its_count_is_answered_at_the_deadline() {
+    // Robot 8 sends its control for tick 50 and dies before counting it: the count of tick 50
+    // never completes, so the world sleeps until the deadline, and then finds the control and
+    // applies it; tick 51 costs a deadline again (no answer at all) and stops the body.
+    let dir = Scratch::new("uncounted");
+    let (s, wall, controls) = run_with_vanishing_follower(&dir, "rogue-uncounted");
+    assert_eq!(count(&s, &["ticks"]), 200, "the run ended early");
+    assert!(
+        controls[..=VANISH_TICK].iter().all(|&u| u == VANISH_SPEED),
+        "the uncounted answer to tick {VANISH_TICK} was not applied: {:?}",
+        &controls[VANISH_TICK - 2..VANISH_TICK + 3]
+    );
+    assert!(controls[VANISH_TICK + 1..].iter().all(|&u| u == 0.0));
+    assert_eq!(follower_events(&s), ["crashed", "deadline_missed"]);
+    // Two deadlines (1 s each), with the margin of the test above.
+    let deadline = Duration::from_secs(1);
+    assert!(
+        wall >= 2 * deadline && wall < 2 * deadline + Duration::from_secs(10),
+        "the run loop took {wall:?}"
+    );
+    assert_eq!(s["processes"]["spawned"], 10);
+    assert_eq!(s["processes"]["exited_clean"], 9);
+    assert_nothing_left(&dir.join("out"));
 }

@@ -5,7 +5,10 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use corral_tests::{Scratch, binary, corral, leftovers, run_name, run_scenario, summary};
+use corral_tests::{
+    Scratch, binary, clock_holders, corral, leftovers, mapped_clock_segment, run_name,
+    run_scenario, summary,
+};
 use serde_json::Value;
 
 /// Process tests run one at a time: each starts dozens of processes on a 2-core machine.
@@ -114,6 +117,7 @@ fn processes_reproduce_the_reference_trace_exactly() {
         assert_eq!(sp["processes"]["spawned"].as_u64(), Some(n + 1));
         assert_eq!(sp["processes"]["exited_clean"].as_u64(), Some(n + 1));
         assert!(leftovers(&run_name(p.path())).is_empty());
+        assert!(clock_holders(&run_name(p.path())).is_empty());
     }
 }
 
@@ -179,6 +183,8 @@ fn a_run_has_one_process_per_robot_plus_the_world_and_leaves_nothing() {
         "{:?}",
         leftovers(&run_name(dir.path()))
     );
+    let holders = clock_holders(&run_name(dir.path()));
+    assert!(holders.is_empty(), "{holders:?} hold the clock segment");
 }
 
 #[test]
@@ -198,6 +204,8 @@ fn killing_corral_mid_run_leaves_no_process_and_no_shared_memory() {
     );
     let run = run_name(dir.path());
     assert!(!leftovers(&run).is_empty(), "a live run has shared memory");
+    // The launcher and its 24 children hold the run's clock segment.
+    assert_eq!(clock_holders(&run).len(), 25, "{:?}", clock_holders(&run));
     let orphans = children_of(pid);
     child.kill().unwrap();
     child.wait().unwrap();
@@ -206,21 +214,23 @@ fn killing_corral_mid_run_leaves_no_process_and_no_shared_memory() {
             .iter()
             .all(|p| !Path::new(&format!("/proc/{p}")).exists())
             && leftovers(&run).is_empty()
+            && clock_holders(&run).is_empty()
     });
     assert!(
         gone,
-        "left behind: processes {:?}, files {:?}",
+        "left behind: processes {:?}, files {:?}, holders of the clock {:?}",
         orphans
             .iter()
             .filter(|p| Path::new(&format!("/proc/{p}")).exists())
             .collect::<Vec<_>>(),
-        leftovers(&run)
+        leftovers(&run),
+        clock_holders(&run)
     );
     assert!(processes_mentioning(&run).is_empty());
 }
 
 #[test]
-fn two_runs_at_once_give_the_same_results_as_alone() {
+fn two_runs_at_once_keep_their_clocks_apart_and_give_the_same_results_as_alone() {
     let _one = exclusive();
     let (a, b) = (Scratch::new("pair-a"), Scratch::new("pair-b"));
     let start = |dir: &Scratch, seed: &str| {
@@ -239,6 +249,33 @@ fn two_runs_at_once_give_the_same_results_as_alone() {
             .unwrap()
     };
     let (mut ca, mut cb) = (start(&a, "11"), start(&b, "12"));
+    // impaired: 1 target + 6 leaders + 2 followers, and the world. While both runs are up,
+    // each run's processes map its own clock segment, and the two segments differ.
+    let segments = |launcher: u32| -> Vec<Option<(u64, String)>> {
+        children_of(launcher)
+            .into_iter()
+            .map(mapped_clock_segment)
+            .collect()
+    };
+    let mapped = |launcher: u32| {
+        let s = segments(launcher);
+        s.len() == 10 && s.iter().all(Option::is_some)
+    };
+    assert!(
+        eventually(Duration::from_secs(60), || mapped(ca.id())
+            && mapped(cb.id())),
+        "the runs never had all their processes on their clocks: {:?} {:?}",
+        segments(ca.id()),
+        segments(cb.id())
+    );
+    let (sa, sb) = (segments(ca.id()), segments(cb.id()));
+    let (run_a, run_b) = (run_name(a.path()), run_name(b.path()));
+    for (segments, run) in [(&sa, &run_a), (&sb, &run_b)] {
+        let first = segments[0].clone();
+        assert!(segments.iter().all(|s| *s == first), "{segments:?}");
+        assert_eq!(first.map(|(_, of)| of).as_deref(), Some(run.as_str()));
+    }
+    assert_ne!(sa[0].as_ref().map(|s| s.0), sb[0].as_ref().map(|s| s.0));
     assert!(ca.wait().unwrap().success() && cb.wait().unwrap().success());
     let (ra, rb) = (Scratch::new("alone-a"), Scratch::new("alone-b"));
     run("impaired", "11", "memory", &ra);
@@ -425,12 +462,15 @@ fn bench(dir: &Scratch, args: &[&str]) -> Vec<Value> {
 }
 
 #[test]
-fn the_process_benchmark_times_idle_agents_beside_the_robots_and_the_barrier() {
+fn the_process_benchmark_times_idle_agents_beside_the_robots_the_barrier_and_the_floor() {
     let _one = exclusive();
     let dir = Scratch::new("bench-idle");
     let rows = bench(&dir, &["--quick", "--kinds", "processes", "--sizes", "4"]);
     let kinds: Vec<&str> = rows.iter().filter_map(|r| r["kind"].as_str()).collect();
-    assert_eq!(kinds, ["reference", "processes", "idle", "barrier"]);
+    assert_eq!(
+        kinds,
+        ["reference", "processes", "idle", "barrier", "floor"]
+    );
     let ticks = rows[0]["ticks"].as_u64().expect("a tick count");
     for row in &rows {
         assert_eq!(
@@ -442,8 +482,12 @@ fn the_process_benchmark_times_idle_agents_beside_the_robots_and_the_barrier() {
     }
     for kind in ["processes", "idle"] {
         let row = &rows[kinds.iter().position(|&k| k == kind).expect("listed")];
-        let ratio = row["vs_barrier"].as_f64().expect("a ratio to the barrier");
-        assert!(ratio.is_finite() && ratio > 0.0, "{row}");
+        for base in ["vs_barrier", "vs_floor"] {
+            let ratio = row[base]
+                .as_f64()
+                .expect("a ratio to the barrier and the floor");
+            assert!(ratio.is_finite() && ratio > 0.0, "{row}");
+        }
         // The run's memory is there: every process reported its proportional set (what they
         // are is checked in the test of a run's processes above).
         let pss = row["run_pss_kib"].as_u64().expect("every process reported");
@@ -508,4 +552,78 @@ fn the_realtime_benchmark_is_paced_by_the_wall_clock_and_counts_every_answer() {
     assert_eq!(run["clock"], "realtime");
     assert_eq!(&run["realtime"], timing);
     assert!(leftovers(&run_name(&dir.join("realtime-4"))).is_empty());
+}
+
+#[test]
+fn a_run_that_fails_leaves_no_process_no_clock_and_no_shared_memory() {
+    let _one = exclusive();
+    let dir = Scratch::new("failing");
+    // The world cannot create trace.csv where a directory stands: it fails right after every
+    // robot connected, with all processes of the run up and on the clock.
+    std::fs::create_dir_all(dir.join("trace.csv")).unwrap();
+    let out = dir.path().to_str().unwrap();
+    let o = corral(&["run", "formation", "--out", out]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("the world process failed"),
+        "the run should fail in its world: {err}"
+    );
+    let run = run_name(dir.path());
+    assert!(
+        eventually(Duration::from_secs(20), || processes_mentioning(&run)
+            .is_empty()),
+        "processes of the failed run are left: {:?}",
+        processes_mentioning(&run)
+    );
+    assert!(leftovers(&run).is_empty(), "{:?}", leftovers(&run));
+    let holders = clock_holders(&run);
+    assert!(
+        holders.is_empty(),
+        "{holders:?} hold the failed run's clock"
+    );
+}
+
+#[test]
+fn a_thousand_robots_start_and_finish() {
+    let _one = exclusive();
+    let dir = Scratch::new("thousand");
+    // 10 targets, 200 leaders and 790 followers spread over 64 m × 64 m (one robot per 4 m²,
+    // as in the bench), for 20 ticks: start-up, a few lockstep ticks and shut-down of 1,001
+    // processes.
+    let mut text = String::from(
+        "[run]\nduration_s = 0.2\n\n[world]\narena = { min = [-32.0, -32.0], max = [32.0, 32.0] }\n\n",
+    );
+    for i in 0..10 {
+        let (x, y) = (
+            -24.0 + 12.0 * (i % 5) as f64,
+            if i < 5 { -12.0 } else { 12.0 },
+        );
+        text += &format!("[[targets]]\nposition = [{x:.1}, {y:.1}]\n");
+    }
+    for (role, count) in [("leader", 200), ("follower", 790)] {
+        text += &format!(
+            "[[spawn]]\nrole = \"{role}\"\ncount = {count}\nmin = [-30.0, -30.0]\nmax = [30.0, 30.0]\n"
+        );
+    }
+    let scenario = dir.join("thousand.toml");
+    std::fs::write(&scenario, text).unwrap();
+    let out = dir.join("out");
+    let s = run_scenario(
+        scenario.to_str().unwrap(),
+        "1",
+        "iceoryx2",
+        &["--deadline-ms", PATIENT_DEADLINE_MS],
+        &out,
+    );
+    assert_eq!(s["ticks"].as_u64(), Some(20));
+    assert_eq!(s["processes"]["spawned"].as_u64(), Some(1_001));
+    assert_eq!(s["processes"]["exited_clean"].as_u64(), Some(1_001));
+    let events = s["events"].as_array().unwrap();
+    assert!(
+        !events.iter().any(|e| e["kind"] == "deadline_missed"),
+        "every robot answered every tick: {events:?}"
+    );
+    let run = run_name(&out);
+    assert!(leftovers(&run).is_empty(), "{:?}", leftovers(&run));
+    assert!(clock_holders(&run).is_empty());
 }
