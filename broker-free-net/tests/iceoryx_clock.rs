@@ -308,6 +308,15 @@ fn replies_travel_through_their_senders_shard_only() {
     run.finish();
 }
 
+/// Two robots at the origin, both moving, at `tick`.
+fn two_moving(tick: u64) -> Localization {
+    Localization {
+        tick,
+        positions: vec![[0.0; 2]; 2],
+        stopped: vec![false; 2],
+    }
+}
+
 /// Blocks until thread `tid` of this process sleeps in a futex wait (the world waiting on the
 /// clock segment), at most 10 s: the next step then happens while it sleeps, not before.
 fn until_asleep_in_futex(tid: libc::pid_t) {
@@ -335,12 +344,7 @@ fn an_answer_sent_but_never_counted_is_found_at_the_deadline() {
         let nodes = [ns.node("agent-0").unwrap(), ns.node("agent-1").unwrap()];
         let zero = AgentPorts::new(&nodes[0], ns, 0, 2, run.clock(2)).unwrap();
         let one = AgentPorts::new(&nodes[1], ns, 1, 2, run.clock(2)).unwrap();
-        let loc = Localization {
-            tick: 4,
-            positions: vec![[0.0; 2]; 2],
-            stopped: vec![false; 2],
-        };
-        world.publish_tick(&loc, 0).unwrap();
+        world.publish_tick(&two_moving(4), 0).unwrap();
         zero.reply(&answer(0, 4)).unwrap();
         one.send_control(&answer(1, 4)).unwrap();
         let before = Instant::now();
@@ -367,12 +371,7 @@ fn a_count_complete_before_the_answers_wakes_the_world_again_for_each_later_answ
         let mut world = WorldPorts::new(&node, ns, 2, run.clock(2)).unwrap();
         let zero_node = ns.node("agent-0").unwrap();
         let zero = AgentPorts::new(&zero_node, ns, 0, 2, run.clock(2)).unwrap();
-        let loc = Localization {
-            tick: 9,
-            positions: vec![[0.0; 2]; 2],
-            stopped: vec![false; 2],
-        };
-        world.publish_tick(&loc, 0).unwrap();
+        world.publish_tick(&two_moving(9), 0).unwrap();
         zero.count_answer().unwrap();
         zero.reply(&answer(0, 9)).unwrap();
         // SAFETY: gettid has no preconditions.

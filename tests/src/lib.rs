@@ -45,6 +45,23 @@ pub fn next_to_this_program(name: &str) -> Option<PathBuf> {
     Some(std::env::current_exe().ok()?.parent()?.join(name))
 }
 
+/// Replaces this process (test peer `me`) with `name`, found next to it, run with the same
+/// arguments and standard streams and with `env` added to its environment. Returns only if that
+/// failed, with the reason printed.
+pub fn become_sibling(me: &str, name: &str, env: &[(&str, &str)]) -> std::process::ExitCode {
+    use std::os::unix::process::CommandExt;
+    let Some(program) = next_to_this_program(name) else {
+        eprintln!("{me}: cannot locate {name}");
+        return std::process::ExitCode::FAILURE;
+    };
+    let error = Command::new(&program)
+        .args(std::env::args_os().skip(1))
+        .envs(env.iter().copied())
+        .exec();
+    eprintln!("{me}: starting {}: {error}", program.display());
+    std::process::ExitCode::FAILURE
+}
+
 /// Runs `corral` with `args` and returns its output.
 pub fn corral(args: &[&str]) -> Output {
     Command::new(binary("corral"))

@@ -2,18 +2,6 @@
 //! first tick, without any fault in the scenario. It is `rogue-hang` (found next to itself) told
 //! so through the environment.
 
-use std::os::unix::process::CommandExt;
-use std::process::{Command, ExitCode};
-
-fn main() -> ExitCode {
-    let Some(hang) = corral_tests::next_to_this_program("rogue-hang") else {
-        eprintln!("rogue-quit: cannot locate rogue-hang");
-        return ExitCode::FAILURE;
-    };
-    let error = Command::new(&hang)
-        .args(std::env::args_os().skip(1))
-        .env("CORRAL_ROGUE_QUIT", "1")
-        .exec();
-    eprintln!("rogue-quit: starting {}: {error}", hang.display());
-    ExitCode::FAILURE
+fn main() -> std::process::ExitCode {
+    corral_tests::become_sibling("rogue-quit", "rogue-hang", &[("CORRAL_ROGUE_QUIT", "1")])
 }
