@@ -7,12 +7,14 @@
 //! | `grape` | Algorithm 1 in synchronous rounds ([`run_synchronous`](corral_agent::grape::run_synchronous)) until agreement |
 //! | `processes` | the lockstep run through one process per robot ([`run_through_processes`](crate::run::run_through_processes)) |
 //! | `idle` | the same run with every robot's process answering a zero control (`corral-idle-agent`): the run's skeleton |
-//! | `barrier` | the bare iceoryx2 lockstep barrier ([`barrier_world`](broker_free_net::iceoryx::barrier::barrier_world)) with one process per peer |
+//! | `barrier` | the bare iceoryx2 lockstep barrier ([`barrier_world`](broker_free_net::iceoryx::barrier::barrier_world)): events one by one, with one process per peer |
+//! | `floor` | the broadcast wake-up alone ([`floor_world`](broker_free_net::floor::floor_world)): one futex wake per tick, with one process per peer and no work |
 //! | `realtime` | the `processes` team on the realtime clock: whether the robots' answers keep up with ticks of dt of wall time |
 //!
-//! The `processes` sizes also get `reference`, `idle` and `barrier` rows of the same scenario and
-//! tick count; the `processes` rows carry their per-tick cost relative to the barrier and to the
-//! reference, the `idle` rows theirs relative to the barrier.
+//! The `processes` sizes also get `reference`, `idle`, `barrier` and `floor` rows of the same
+//! scenario and tick count; the `processes` rows carry their per-tick cost relative to the
+//! barrier, the floor and the reference, the `idle` rows theirs relative to the barrier and the
+//! floor, the `barrier` rows theirs relative to the floor.
 
 mod barrier;
 mod grape;
@@ -24,7 +26,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-pub use barrier::barrier_row;
+pub use barrier::{barrier_row, floor_row};
 pub use grape::{grape_row, grape_rows};
 pub use processes::{idle_row, process_rows, processes_row, realtime_row, realtime_rows};
 pub use reference::{reference_row, reference_rows, reference_scenario};
@@ -39,15 +41,15 @@ pub struct BenchArgs {
     /// Directory to write bench.json into.
     #[arg(long, default_value = "bench")]
     pub out: PathBuf,
-    /// Which kinds of rows to measure (`processes` also measures its `reference`, `idle` and
-    /// `barrier` rows of the same sizes).
+    /// Which kinds of rows to measure (`processes` also measures its `reference`, `idle`,
+    /// `barrier` and `floor` rows of the same sizes).
     #[arg(long, value_delimiter = ',', default_values_t = BenchKind::ALL)]
     pub kinds: Vec<BenchKind>,
     /// Team sizes of the `processes` and `realtime` rows, instead of 10, 50, 100, 200 and 500
     /// (the first two with `--quick`): 4 (a target and three leaders) to 2,000 robots.
     #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u64).range(4..=2_000))]
     pub sizes: Option<Vec<u64>>,
-    /// Ticks of every `processes` row and of its `reference`, `idle` and `barrier` rows, instead
+    /// Ticks of every `processes` row and of its `reference`, `idle`, `barrier` and `floor` rows, instead
     /// of about 200,000 robot-ticks per size (20,000 with `--quick`), and of every `realtime`
     /// row, instead of 1,000 (200 with `--quick`): 1 to 10,000,000.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
@@ -57,8 +59,8 @@ pub struct BenchArgs {
 /// A group of rows of `corral bench`.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BenchKind {
-    /// Lockstep runs through processes beside the in-process reference, idle agents and the
-    /// bare barrier.
+    /// Lockstep runs through processes beside the in-process reference, idle agents, the bare
+    /// barrier and the floor.
     Processes,
     /// The in-process reference alone, up to 10,000 robots.
     Reference,

@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::Context;
 use corral_world::plan::Clock;
 
-use super::barrier::barrier_row;
+use super::barrier::{barrier_row, floor_row};
 use super::reference::{reference_row, reference_scenario};
 use super::row::{BenchRow, per_tick_ratio};
 use crate::processes::{AgentOverride, Intruders, ProcessOptions, sibling};
@@ -119,9 +119,11 @@ fn process_run_row(
 }
 
 /// For every size of `sizes` (by default `PROCESS_SIZES`, the first two with `quick`): a
-/// `reference`, a `processes`, an `idle` and a `barrier` row of the same tick count (`ticks`,
-/// or [`process_ticks`] of the size), the `processes` row with its ratios to the reference and
-/// the barrier, the `idle` row with its ratio to the barrier. Process runs write into `out`/processes-`n` and `out`/idle-`n`.
+/// `reference`, a `processes`, an `idle`, a `barrier` and a `floor` row of the same tick count
+/// (`ticks`, or [`process_ticks`] of the size), the `processes` row with its ratios to the
+/// reference, the barrier and the floor, the `idle` and `barrier` rows with theirs to the floor
+/// (and the `idle` row to the barrier). Process runs write into `out`/processes-`n` and
+/// `out`/idle-`n`.
 pub fn process_rows(
     quick: bool,
     sizes: Option<&[u64]>,
@@ -129,7 +131,7 @@ pub fn process_rows(
     out: &Path,
 ) -> anyhow::Result<Vec<BenchRow>> {
     let sizes = process_sizes(quick, sizes);
-    let mut rows = Vec::with_capacity(4 * sizes.len());
+    let mut rows = Vec::with_capacity(5 * sizes.len());
     for n in sizes {
         let ticks = ticks.unwrap_or_else(|| process_ticks(n, quick));
         let reference =
@@ -138,12 +140,16 @@ pub fn process_rows(
             .with_context(|| format!("process benchmark, {n} robots"))?;
         let mut idle = idle_row(n, ticks, &out.join(format!("idle-{n}")))
             .with_context(|| format!("idle-agent benchmark, {n} robots"))?;
-        let barrier =
+        let mut barrier =
             barrier_row(n, ticks).with_context(|| format!("barrier benchmark, {n} robots"))?;
-        processes.vs_barrier = per_tick_ratio(&processes, &barrier);
+        let floor = floor_row(n, ticks).with_context(|| format!("floor benchmark, {n} robots"))?;
+        for row in [&mut processes, &mut idle] {
+            row.vs_barrier = per_tick_ratio(row, &barrier);
+            row.vs_floor = per_tick_ratio(row, &floor);
+        }
         processes.vs_reference = per_tick_ratio(&processes, &reference);
-        idle.vs_barrier = per_tick_ratio(&idle, &barrier);
-        rows.extend([reference, processes, idle, barrier]);
+        barrier.vs_floor = per_tick_ratio(&barrier, &floor);
+        rows.extend([reference, processes, idle, barrier, floor]);
     }
     Ok(rows)
 }

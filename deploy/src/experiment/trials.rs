@@ -184,7 +184,7 @@ fn start(
         .stderr(log);
     // Its own process group, so that a Ctrl-C on the terminal reaches this sweep, which ends
     // the trials itself; SIGTERM if the sweep dies, on which `corral run` cleans up its run.
-    let (child, pid) = spawn(cmd, 0, libc::SIGTERM)?;
+    let (child, pid) = spawn(cmd, 0, libc::SIGTERM, None)?;
     Ok(Running {
         index,
         child,

@@ -2,11 +2,13 @@
 //! death signal, signalled, reaped with `wait4` for its peak memory.
 
 use std::io::{BufRead, BufReader};
+use std::os::fd::{AsRawFd, BorrowedFd};
 use std::os::unix::process::CommandExt;
 use std::process::{ChildStdout, Command};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use broker_free_net::broadcast::INHERITED_FD_VAR;
 use broker_free_net::memory::MemoryReport;
 
 /// A process of the run: the world, an agent or an extra program.
@@ -114,13 +116,21 @@ impl Child {
 }
 
 /// Spawns `cmd` in process group `group` (0: a new one) with `death_signal` sent when the
-/// launcher dies and every inherited descriptor above stderr closed on exec.
+/// launcher dies and every inherited descriptor above stderr closed on exec, except `clock`
+/// (the run's clock segment, see [`broker_free_net::broadcast`]), which the child inherits on
+/// purpose, its number in [`INHERITED_FD_VAR`].
 pub(crate) fn spawn(
     mut cmd: Command,
     group: i32,
     death_signal: libc::c_int,
+    clock: Option<BorrowedFd<'_>>,
 ) -> anyhow::Result<(std::process::Child, i32)> {
-    // SAFETY: only async-signal-safe calls between fork and exec.
+    let clock = clock.map(|fd| fd.as_raw_fd());
+    if let Some(fd) = clock {
+        cmd.env(INHERITED_FD_VAR, fd.to_string());
+    }
+    // SAFETY: only async-signal-safe calls between fork and exec; `clock` stays open in the
+    // launcher until every child is reaped.
     unsafe {
         cmd.pre_exec(move || {
             libc::setpgid(0, group);
@@ -131,6 +141,11 @@ pub(crate) fn spawn(
                 u32::MAX,
                 libc::CLOSE_RANGE_CLOEXEC,
             );
+            if let Some(fd) = clock
+                && libc::fcntl(fd, libc::F_SETFD, 0) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
             Ok(())
         });
     }

@@ -1,8 +1,9 @@
 //! The process runtime: one `corral-world` process and one `corral-agent` process per robot,
 //! talking only through iceoryx2 inside the run's own namespace.
 //!
-//! The launcher spawns every child before it touches iceoryx2 (no descriptor can leak into a
-//! child), puts the world and the agents in process groups of their own, and asks the kernel to
+//! The launcher creates the run's clock segment (a memfd, [`broker_free_net::broadcast`]) and
+//! spawns every child before it touches iceoryx2 (no descriptor but the segment's can leak into
+//! a child), puts the world and the agents in process groups of their own, and asks the kernel to
 //! end them when the launcher dies (`PR_SET_PDEATHSIG`: agents are killed, the world is told
 //! to clean up). It carries out the scenario's faults with SIGKILL when the world asks, reaps
 //! every child (their peak RSS comes from `wait4`), and removes the run's shared memory.
@@ -11,10 +12,12 @@ mod child;
 mod pids;
 mod supervise;
 
+use std::os::fd::AsFd;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicI32, AtomicPtr, Ordering};
 
 use anyhow::{Context, bail};
+use broker_free_net::broadcast::create_segment;
 use broker_free_net::iceoryx::RunNamespace;
 use corral_world::plan::{Clock, WorldPlan};
 use corral_world::process::ProcessReport;
@@ -177,6 +180,9 @@ pub fn run_processes(
     raise_open_file_limit();
     let run = unique_run_name();
     let ns = RunNamespace::new(&run)?;
+    // Held until every child is reaped (restarted robots inherit it too); it goes with the last
+    // process of the run that holds it, however the run ends.
+    let clock = create_segment(&run, plan.bodies.len()).context("creating the run's clock")?;
     let world_plan = WorldPlan {
         run: run.clone(),
         world: plan.scenario.world.clone(),
@@ -203,6 +209,7 @@ pub fn run_processes(
         world_bin: &world_bin,
         agent_bin: &agent_bin,
         intruders,
+        clock: clock.as_fd(),
     });
     // Every child has been reaped: what is left is garbage, deleted as plain files (iceoryx2's
     // dead-node cleanup could wait forever on a file a killed child was still creating).

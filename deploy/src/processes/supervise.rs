@@ -5,6 +5,7 @@
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Write};
+use std::os::fd::BorrowedFd;
 use std::path::Path;
 use std::process::{ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::atomic::Ordering;
@@ -38,6 +39,8 @@ pub(super) struct Launch<'a> {
     pub(super) agent_bin: &'a Path,
     /// Programs that take a robot's place or join beside the robots.
     pub(super) intruders: &'a Intruders,
+    /// The run's clock segment, inherited by the world and every agent.
+    pub(super) clock: BorrowedFd<'a>,
 }
 
 /// One line the world writes to the launcher (its standard output).
@@ -111,7 +114,7 @@ impl<'a> Supervisor<'a> {
             .arg(launch.plan_path)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped());
-        let (mut world_child, world_pid) = spawn(world_cmd, 0, libc::SIGTERM)?;
+        let (mut world_child, world_pid) = spawn(world_cmd, 0, libc::SIGTERM, Some(launch.clock))?;
         WORLD_PID.store(world_pid, Ordering::SeqCst);
         install_interrupt_handler();
         let pipes = WorldPipes {
@@ -148,7 +151,8 @@ impl<'a> Supervisor<'a> {
                 .args(args)
                 .stdin(Stdio::null())
                 .stdout(Stdio::null());
-            let (_child, pid) = spawn(cmd, run.group, libc::SIGKILL)?;
+            // Strangers to the run: they get no clock.
+            let (_child, pid) = spawn(cmd, run.group, libc::SIGKILL, None)?;
             run.extras.push(Child::new(pid, None, None));
         }
         run.write_pids()?;
@@ -172,7 +176,7 @@ impl<'a> Supervisor<'a> {
             .arg(&launch.world_plan.run)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped());
-        let (mut child, pid) = spawn(cmd, self.group, libc::SIGKILL)?;
+        let (mut child, pid) = spawn(cmd, self.group, libc::SIGKILL, Some(launch.clock))?;
         if self.group == 0 {
             self.group = pid;
             AGENTS_GROUP.store(pid, Ordering::SeqCst);
