@@ -2,8 +2,7 @@
 //! [`ClockSegment`]. Tick k: the world bumps the tick word and wakes every peer with one
 //! `FUTEX_WAKE`; each peer wakes, counts its answer, and the last one wakes the world. No data
 //! travels and nothing is computed, so a lockstep tick through processes cannot cost less than
-//! this on the same machine (the C probe `../shared/probes/futex-floor/floor.c` measures the
-//! same wake-up).
+//! this on the same machine.
 
 use std::time::{Duration, Instant};
 

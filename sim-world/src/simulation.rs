@@ -176,6 +176,7 @@ impl<W: Write> Simulation<W> {
     fn write_trace(&mut self) -> std::io::Result<()> {
         let loc = self.world.localization();
         let t = loc.tick as f64 * self.observer.dt();
+        let decimals = self.time.decimals();
         for (id, p) in loc.positions.iter().enumerate() {
             if !self.world.is_present(id) {
                 continue;
@@ -186,7 +187,7 @@ impl<W: Write> Simulation<W> {
             };
             writeln!(
                 self.trace,
-                "{t:.2},{id},{},{},{},{},{},{cluster}",
+                "{t:.decimals$},{id},{},{},{},{},{},{cluster}",
                 self.world.roles()[id].name(),
                 p[0],
                 p[1],

@@ -6,6 +6,8 @@
 /// The decimals a time is written with, from the run's dt.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TickTime {
+    /// The decimals of dt.
+    decimals: usize,
     /// 10^decimals.
     scale: f64,
 }
@@ -24,8 +26,15 @@ impl TickTime {
             })
             .unwrap_or(MAX_DECIMALS);
         TickTime {
+            decimals: decimals as usize,
             scale: 10f64.powi(decimals),
         }
+    }
+
+    /// How many decimals a tick's time needs to be written exactly (2 for dt = 0.01), for
+    /// outputs that write times with a fixed number of decimals (`trace.csv`).
+    pub fn decimals(self) -> usize {
+        self.decimals
     }
 
     /// `t` (s) rounded to the decimals of dt: the nearest number to a tick's exact time.
@@ -57,6 +66,8 @@ mod tests {
             "1.234"
         );
         assert_eq!(TickTime::new(0.5).round(3.0 * 0.5), 1.5);
+        assert_eq!(TickTime::new(0.01).decimals(), 2);
+        assert_eq!(TickTime::new(0.005).decimals(), 3);
         assert_eq!(TickTime::new(2.0).round(7.0 * 2.0), 14.0);
         // A step with no short decimal form keeps nanoseconds.
         let sixtieth = TickTime::new(1.0 / 60.0);

@@ -121,3 +121,27 @@ fn same_seed_gives_an_identical_trace_and_another_seed_other_drops() {
         sa["formation_error"]
     );
 }
+
+#[test]
+fn trace_times_tell_every_tick_of_a_fine_step_apart() {
+    let dir = Scratch::new("fine-dt");
+    let scenario = dir.write(
+        "fine.toml",
+        "[run]\nduration_s = 0.1\n[world]\ndt = 0.005\n\
+         [[targets]]\nposition = [0.0, 0.0]\n[[leaders]]\nposition = [1.0, 0.0]\n",
+    );
+    run(scenario.to_str().unwrap(), "1", &dir);
+    let text = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let target_times: Vec<&str> = text
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(1) == Some("0"))
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    // 0.1 s of 5 ms ticks: every tick's time written exactly, with the three decimals of dt.
+    let expected: Vec<String> = (0..target_times.len())
+        .map(|k| format!("{:.3}", k as f64 * 0.005))
+        .collect();
+    assert!(target_times.len() >= 20, "{} rows", target_times.len());
+    assert_eq!(target_times, expected);
+}

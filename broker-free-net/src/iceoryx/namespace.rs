@@ -8,9 +8,10 @@
 //!
 //! iceoryx2 by default scans all nodes for dead ones whenever a node is created or dropped or a
 //! service is opened, which makes the start of N processes cost O(N²). A namespace turns those
-//! scans off; the launcher runs [`RunNamespace::cleanup_dead_nodes`] once instead, and
-//! [`RunNamespace::remove_leftovers`] after the run (iceoryx2 leaves one `global_mgmt` file per
-//! prefix behind even after a clean exit).
+//! scans off; instead the launcher removes the runs whose processes are all gone
+//! ([`RunNamespace::remove_stale_runs`]) before it starts, and its own run's files
+//! ([`RunNamespace::remove_leftovers`]) after the run (iceoryx2 leaves one `global_mgmt` file
+//! per prefix behind even after a clean exit).
 
 use std::io;
 use std::path::{Path, PathBuf};

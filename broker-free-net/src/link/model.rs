@@ -90,7 +90,7 @@ impl LinkModel {
     }
 
     /// The delay (s) of the packet `sender` stamped at `sent_tick`: constant delay plus jitter,
-    /// clamped at 0. The real-time clock uses it directly as a wall-clock delay.
+    /// clamped at 0; the receiver counts it in ticks on either clock.
     pub fn delay_s(&self, sender: u32, sent_tick: u64) -> f64 {
         let keys = self.keys(Purpose::Jitter, sender, sent_tick);
         let jitter = match self.config.jitter {
