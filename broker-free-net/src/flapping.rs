@@ -1,5 +1,6 @@
-//! A leaders' graph that flaps: every `period_s` it switches to a fresh random connected graph
-//! drawn from the run's seed, so that every robot and the world derive the same graphs. A graph
+//! A leaders' graph that flaps: the run starts on a random connected graph and every
+//! `period_s` switches to a fresh one (a period at least the run's length keeps the first for
+//! the whole run), all drawn from the run's seed, so that every robot and the world derive the same graphs. A graph
 //! is a random spanning tree (each leader joined to a random earlier one, in a random order)
 //! plus every other pair with probability `edge_probability`, so each is connected on its own.
 
@@ -37,16 +38,17 @@ impl Flapping {
         Ok(())
     }
 
-    /// The switches of a run of `duration_s` over `n` leaders with `seed`: one graph per
-    /// period from t = `period_s` on (the run starts on the scenario's `net.graph`).
-    pub fn schedule(&self, n: usize, duration_s: f64, seed: u64) -> Vec<Switch> {
+    /// The graphs of a run of `duration_s` over `n` leaders with `seed`: the one it starts on,
+    /// and a switch to a fresh one every period from t = `period_s` on.
+    pub fn graphs(&self, n: usize, duration_s: f64, seed: u64) -> (GraphSpec, Vec<Switch>) {
         let periods = (duration_s / self.period_s).ceil() as u64;
-        (1..periods)
+        let switches = (1..periods)
             .map(|k| Switch {
                 t: k as f64 * self.period_s,
                 graph: self.graph(n, seed, k),
             })
-            .collect()
+            .collect();
+        (self.graph(n, seed, 0), switches)
     }
 
     /// The random connected graph of period `k`.
@@ -88,11 +90,11 @@ mod tests {
             period_s: 0.5,
             edge_probability: 0.1,
         };
-        let switches = f.schedule(10, 5.0, 3);
+        let (first, switches) = f.graphs(10, 5.0, 3);
         assert_eq!(switches.len(), 9, "one switch per period after the first");
         assert!((switches[2].t - 1.5).abs() < 1e-12);
-        for s in &switches {
-            let GraphSpec::Edges { edges } = &s.graph else {
+        for graph in std::iter::once(&first).chain(switches.iter().map(|s| &s.graph)) {
+            let GraphSpec::Edges { edges } = graph else {
                 panic!("an edge list");
             };
             let mut adjacency = vec![Vec::new(); 10];
@@ -102,9 +104,18 @@ mod tests {
             }
             assert_eq!(first_unreachable(&adjacency), None, "connected");
         }
-        assert_eq!(f.schedule(10, 5.0, 3), switches);
-        assert_ne!(f.schedule(10, 5.0, 4), switches);
+        assert_eq!(f.graphs(10, 5.0, 3), (first.clone(), switches.clone()));
+        assert_ne!(f.graphs(10, 5.0, 4).1, switches);
+        assert_ne!(first, switches[0].graph);
         assert_ne!(switches[0].graph, switches[1].graph);
+        // A period as long as the run keeps its first graph throughout.
+        let (once, none) = Flapping {
+            period_s: 5.0,
+            ..f.clone()
+        }
+        .graphs(10, 5.0, 3);
+        assert!(none.is_empty());
+        assert_eq!(once, first);
     }
 
     #[test]

@@ -72,6 +72,10 @@ enum Command {
         /// Do not draw snapshots.png and errors.png (`corral plot DIR` draws them later).
         #[arg(long)]
         no_figures: bool,
+        /// Write every N-th tick to trace.csv instead of every `run.trace_every`-th (the
+        /// summary, errors.csv and the recording do not depend on it).
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+        trace_every: Option<u64>,
     },
     /// Sweep a scenario over one or two axes of values, many trials each, every trial a real
     /// run; writes trials.csv, curves.csv, experiment.json and experiment.png.
@@ -196,8 +200,12 @@ fn execute(command: Command) -> anyhow::Result<()> {
             overrides,
             extra,
             no_figures,
+            trace_every,
         } => {
-            let plan = plan_run(&scenario, seed)?;
+            let mut plan = plan_run(&scenario, seed)?;
+            if let Some(n) = trace_every {
+                plan.scenario.run.trace_every = n;
+            }
             let clock = match clock {
                 ClockChoice::Lockstep => Clock::Lockstep,
                 ClockChoice::Realtime => Clock::Realtime,

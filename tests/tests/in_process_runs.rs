@@ -130,18 +130,26 @@ fn trace_times_tell_every_tick_of_a_fine_step_apart() {
         "[run]\nduration_s = 0.1\n[world]\ndt = 0.005\n\
          [[targets]]\nposition = [0.0, 0.0]\n[[leaders]]\nposition = [1.0, 0.0]\n",
     );
-    run(scenario.to_str().unwrap(), "1", &dir);
-    let text = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
-    let target_times: Vec<&str> = text
-        .lines()
-        .skip(1)
-        .filter(|l| l.split(',').nth(1) == Some("0"))
-        .map(|l| l.split(',').next().unwrap())
-        .collect();
+    let target_times = |every: u64| {
+        let out = dir.join(&format!("every-{every}"));
+        let every = every.to_string();
+        let extra = ["--trace-every", every.as_str(), "--no-figures"];
+        run_scenario(scenario.to_str().unwrap(), "1", "memory", &extra, &out);
+        let text = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+        text.lines()
+            .skip(1)
+            .filter(|l| l.split(',').nth(1) == Some("0"))
+            .map(|l| l.split(',').next().unwrap().to_string())
+            .collect::<Vec<String>>()
+    };
     // 0.1 s of 5 ms ticks: every tick's time written exactly, with the three decimals of dt.
-    let expected: Vec<String> = (0..target_times.len())
+    let every_tick = target_times(1);
+    let expected: Vec<String> = (0..every_tick.len())
         .map(|k| format!("{:.3}", k as f64 * 0.005))
         .collect();
-    assert!(target_times.len() >= 20, "{} rows", target_times.len());
-    assert_eq!(target_times, expected);
+    assert!(every_tick.len() >= 20, "{} rows", every_tick.len());
+    assert_eq!(every_tick, expected);
+    // `--trace-every 4` keeps every fourth of those rows.
+    let every_fourth: Vec<String> = every_tick.iter().step_by(4).cloned().collect();
+    assert_eq!(target_times(4), every_fourth);
 }

@@ -178,10 +178,13 @@ fn start(
         .args(["--seed", &job.seed.to_string()])
         .args(["--transport", &options.transport])
         .args(["--deadline-ms", &options.deadline_ms.to_string()])
-        .arg("--no-figures")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(log);
+        .arg("--no-figures");
+    if !options.keep_runs {
+        // The run directory is removed once its outcome is read, and no outcome comes from
+        // the trace: only its first row is written (a third of a trial's CPU otherwise).
+        cmd.args(["--trace-every", &u64::MAX.to_string()]);
+    }
+    cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(log);
     // Its own process group, so that a Ctrl-C on the terminal reaches this sweep, which ends
     // the trials itself; SIGTERM if the sweep dies, on which `corral run` cleans up its run.
     let (child, pid) = spawn(cmd, 0, libc::SIGTERM, None)?;

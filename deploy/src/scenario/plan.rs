@@ -44,7 +44,7 @@ pub struct RunPlan {
 fn flapped(scenario: &Scenario, leaders: usize, seed: u64) -> NetConfig {
     let mut net = scenario.net.clone();
     if let Some(flapping) = net.flapping.take() {
-        net.schedule = flapping.schedule(leaders, scenario.run.duration_s, seed);
+        (net.graph, net.schedule) = flapping.graphs(leaders, scenario.run.duration_s, seed);
     }
     net
 }
