@@ -4,7 +4,8 @@
 //! rejected and counted), held to the next tick if stamped with the current one (so the order in
 //! which robots run within a tick never changes what any of them hears), then sent through the
 //! communication graph in force at its send tick (leaders: the scheduled graph; followers: the
-//! sensing disk, Assumption 4) and the receiver's link model, which keeps it until it is due.
+//! sensing disk, Assumption 4), the partition in force then (`[[net.partitions]]`: no link
+//! between robots of two groups) and the receiver's link model, which keeps it until it is due.
 
 use std::sync::Arc;
 
@@ -12,6 +13,7 @@ use broker_free_net::graph::CompiledSchedule;
 use broker_free_net::link::{Delivered, Inbox, LinkModel};
 use broker_free_net::message::{Packet, RobotId, Role};
 use broker_free_net::net_config::TargetLinks;
+use broker_free_net::partition::Partitions;
 
 use crate::config::{AgentConfig, Team};
 
@@ -26,6 +28,8 @@ pub struct RejectCounters {
     pub from_the_future: u64,
     /// Sent over a link that the graph did not have at the send tick.
     pub no_link: u64,
+    /// Sent over a link of the graph that a partition in force at the send tick cut.
+    pub partitioned: u64,
 }
 
 /// The receiving end of one robot's links.
@@ -34,7 +38,10 @@ pub struct Reception {
     /// This robot's role and, for a leader, its GRAPE slot.
     role: Option<Role>,
     slot: Option<usize>,
+    /// This robot's id, the receiving end of every link judged here.
+    id: RobotId,
     schedule: CompiledSchedule,
+    partitions: Partitions,
     target_links: TargetLinks,
     sensing_range: f64,
     /// How far an explorer's broadcast reaches a lost follower, if followers are lost.
@@ -51,14 +58,20 @@ pub struct Reception {
 
 impl Reception {
     /// The reception of robot `config.id` at its start position, whose packets go through
-    /// `schedule` (the leaders' graphs) and then `model`.
-    pub fn new(config: &AgentConfig, schedule: CompiledSchedule, model: LinkModel) -> Self {
+    /// `partitions` and `schedule` (the leaders' graphs), then `model`.
+    pub fn new(
+        config: &AgentConfig,
+        (schedule, partitions): (CompiledSchedule, Partitions),
+        model: LinkModel,
+    ) -> Self {
         let position = config.start_positions.get(config.id as usize);
         Reception {
             team: config.team.clone(),
             role: config.team.role_of(config.id),
             slot: config.team.leader_slot(config.id),
+            id: config.id,
             schedule,
+            partitions,
             target_links: config.net.target_links,
             sensing_range: config.section.sensing_range,
             detection_radius: config.mission.detection_radius,
@@ -132,12 +145,12 @@ impl Reception {
     }
 
     /// (offered, delivered, dropped) of the link model and (malformed, from the future, no
-    /// link) of the checks, so far.
-    pub fn counts(&self) -> ([u64; 3], [u64; 3]) {
+    /// link, partitioned) of the checks, so far.
+    pub fn counts(&self) -> ([u64; 3], [u64; 4]) {
         let (c, r) = (self.inbox.counters(), self.rejects);
         (
             [c.offered, c.delivered, c.dropped],
-            [r.malformed, r.from_the_future, r.no_link],
+            [r.malformed, r.from_the_future, r.no_link, r.partitioned],
         )
     }
 
@@ -151,6 +164,10 @@ impl Reception {
         }
         if !self.link_exists(&packet) {
             self.rejects.no_link += 1;
+            return;
+        }
+        if self.partitions.cuts(s.sender, self.id, s.tick) {
+            self.rejects.partitioned += 1;
             return;
         }
         let (sender, sent) = (s.sender, s.tick);
@@ -198,10 +215,10 @@ mod tests {
 
     /// Robot `sender`'s packet stamped `tick`, at `position`, with its true role.
     fn packet(sender: RobotId, tick: u64, position: [f64; 2]) -> Packet {
-        let role = if sender <= 2 {
-            Role::Leader
-        } else {
-            Role::Follower
+        let role = match sender {
+            0 => Role::Target,
+            1 | 2 => Role::Leader,
+            _ => Role::Follower,
         };
         let state = StateMsg {
             sender,
@@ -219,8 +236,9 @@ mod tests {
     fn reception_of(id: RobotId, start: &[[f64; 2]]) -> Reception {
         let config = small_team_config(id, start);
         let schedule = config.net.topology().compile(2, config.dt).unwrap();
+        let partitions = Partitions::compile(&config.net.partitions, 6, config.dt).unwrap();
         let model = LinkModel::new(config.net.link.clone(), 1, config.dt, id, 6).unwrap();
-        Reception::new(&config, schedule, model)
+        Reception::new(&config, (schedule, partitions), model)
     }
 
     /// The (sender, sent tick) of what `reception` releases at `tick`.
@@ -260,7 +278,81 @@ mod tests {
         assert_eq!(released(&mut reception, 6), [(4, 5)]);
         let (links, rejects) = reception.counts();
         assert_eq!(links, [2, 2, 0], "(offered, delivered, dropped)");
-        assert_eq!(rejects, [3, 1, 1], "(malformed, from the future, no link)");
+        assert_eq!(
+            rejects,
+            [3, 1, 1, 0],
+            "(malformed, from the future, no link, partitioned)"
+        );
+    }
+
+    #[test]
+    fn a_partition_cuts_every_kind_of_link_across_groups_at_the_send_tick_only() {
+        // Ticks [3, 6) at dt = 0.01 s: target 0, leader 1 and follower 3 in one group, leader 2
+        // and follower 4 in the other, follower 5 in none. Everyone is within sensing range.
+        let start = [
+            [0.0, 0.0],
+            [0.5, 0.0],
+            [0.0, 0.5],
+            [0.5, 0.5],
+            [1.0, 0.5],
+            [1.0, 0.0],
+        ];
+        let split = broker_free_net::partition::Partition {
+            t: 0.03,
+            until: Some(0.06),
+            groups: vec![vec![0, 1, 3], vec![2, 4]],
+        };
+        let reception_in_split = |id| {
+            let mut config = small_team_config(id, &start);
+            let mut net = (*config.net).clone();
+            net.partitions = vec![split.clone()];
+            config.net = Arc::new(net);
+            let schedule = config.net.topology().compile(2, config.dt).unwrap();
+            let partitions = Partitions::compile(&config.net.partitions, 6, config.dt).unwrap();
+            let model = LinkModel::new(config.net.link.clone(), 1, config.dt, id, 6).unwrap();
+            Reception::new(&config, (schedule, partitions), model)
+        };
+        let mut leader = reception_in_split(1);
+        let mut follower = reception_in_split(3);
+        let mut cut_off = reception_in_split(5);
+        for (tick, sent) in [(3, 2), (4, 3), (6, 5), (7, 6)] {
+            for r in [&mut leader, &mut follower, &mut cut_off] {
+                r.begin(tick);
+                let me = r.id;
+                for sender in (0..6).filter(|&s| s != me) {
+                    r.admit(sender, &packet(sender, sent, start[sender as usize]), tick);
+                }
+            }
+        }
+        let heard = |r: &mut Reception| -> Vec<Vec<RobotId>> {
+            [3, 4, 6, 7]
+                .into_iter()
+                .map(|tick| released(r, tick).iter().map(|d| d.0).collect())
+                .collect()
+        };
+        // Released at ticks 3, 4, 6, 7: what was sent at ticks 2 (before the split), 3 and 5
+        // (in it) and 6 (healed). A leader hears the target and the other leader; a follower
+        // the leaders and followers in range.
+        let all_but = |me| (1..6).filter(|&s| s != me).collect::<Vec<RobotId>>();
+        assert_eq!(
+            heard(&mut leader),
+            [vec![0, 2], vec![0], vec![0], vec![0, 2]]
+        );
+        assert_eq!(
+            heard(&mut follower),
+            [all_but(3), vec![1], vec![1], all_but(3)]
+        );
+        assert_eq!(
+            heard(&mut cut_off),
+            [all_but(5), vec![], vec![], all_but(5)]
+        );
+        // Two ticks in the split, counting the links the graph has and the split cuts: the
+        // leader loses leader 2 (followers are no link of a leader's), the follower robots 2, 4
+        // and 5, the robot in no group the four robots it hears.
+        let partitioned = |r: &Reception| r.counts().1[3];
+        assert_eq!(partitioned(&leader), 2);
+        assert_eq!(partitioned(&follower), 2 * 3);
+        assert_eq!(partitioned(&cut_off), 2 * 4);
     }
 
     #[test]
@@ -294,6 +386,10 @@ mod tests {
         reception.admit(2, &with_grape(u64::MAX), 5);
         assert_eq!(released(&mut reception, 5), [(2, 4)]);
         let (_, rejects) = reception.counts();
-        assert_eq!(rejects, [1, 0, 0], "(malformed, from the future, no link)");
+        assert_eq!(
+            rejects,
+            [1, 0, 0, 0],
+            "(malformed, from the future, no link, partitioned)"
+        );
     }
 }

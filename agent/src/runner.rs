@@ -10,6 +10,7 @@ use broker_free_net::graph::{GraphError, GraphSpec};
 use broker_free_net::link::{LinkConfigError, LinkModel};
 use broker_free_net::localization::{Localization, SpatialGrid};
 use broker_free_net::message::{ControlMsg, RobotId, Role};
+use broker_free_net::partition::Partitions;
 use broker_free_net::transport::Transport;
 
 use crate::agent::{Agent, AgentError, TickInput};
@@ -25,7 +26,7 @@ pub enum RunnerError {
     /// The link model's settings are invalid.
     #[error(transparent)]
     Link(#[from] LinkConfigError),
-    /// The graph or its schedule is invalid.
+    /// The graph, its schedule or the partitions are invalid.
     #[error(transparent)]
     Graph(#[from] GraphError),
     /// The transport failed while subscribing.
@@ -236,7 +237,8 @@ impl<T: Transport> AgentRunner<T> {
             .subscribe_fixed(&mut transport)
             .and_then(|()| hearing.update(config.id, &start, &grid, &mut transport))
             .map_err(|e| RunnerError::Transport(e.to_string()))?;
-        let reception = Reception::new(&config, schedule, model);
+        let partitions = Partitions::compile(&config.net.partitions, n, config.dt)?;
+        let reception = Reception::new(&config, (schedule, partitions), model);
         Ok(AgentRunner {
             hearing,
             id: config.id,

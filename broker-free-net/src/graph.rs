@@ -59,7 +59,7 @@ pub enum GraphError {
 }
 
 /// Builds a [`GraphError::Invalid`].
-fn invalid(field: String, expected: String, got: impl ToString) -> GraphError {
+pub(crate) fn invalid(field: String, expected: String, got: impl ToString) -> GraphError {
     GraphError::Invalid {
         field,
         expected,
@@ -293,7 +293,7 @@ pub struct GraphSchedule {
 /// The tick at which a switch at time `t_s` takes effect with ticks of `dt_s`: the first tick
 /// whose time is >= t, i.e. ceil(t / dt), with a tolerance of 1e-9 ticks so that a time such as
 /// 0.3 s at dt = 0.1 s (0.3 / 0.1 = 2.9999999999999996) lands on tick 3 and not on tick 4.
-fn effect_tick(t_s: f64, dt_s: f64) -> u64 {
+pub(crate) fn effect_tick(t_s: f64, dt_s: f64) -> u64 {
     // t >= 0 and dt > 0 are checked; the cast saturates for absurdly late switches.
     (t_s / dt_s - 1e-9).ceil().max(0.0) as u64
 }

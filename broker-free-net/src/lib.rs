@@ -1,7 +1,7 @@
 //! broker-free-net: corral's wire.
 //!
 //! Message types as plain `#[repr(C)]` data, the `Transport` trait with its back ends, the link
-//! model applied on the receiving side (delay, jitter, loss, topology and its switching), what
+//! model applied on the receiving side (delay, jitter, loss, topology and its switching, partitions), what
 //! world and agents share of the arena (obstacle shapes, localization, the targets' merge
 //! groups), and the lockstep clock's wake-up ([`broadcast`]) and its floor ([`floor`]).
 
@@ -17,6 +17,7 @@ pub mod localization;
 pub mod memory;
 pub mod message;
 pub mod net_config;
+pub mod partition;
 pub mod seeded;
 pub mod target_groups;
 pub mod transport;

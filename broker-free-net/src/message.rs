@@ -226,8 +226,9 @@ pub struct ControlMsg {
     pub offset: [f64; 2],
     /// Link-model counts of packets to this robot so far: offered, delivered, dropped.
     pub link_counts: [u64; 3],
-    /// Packets this robot refused so far: malformed, from the future, no link at send time.
-    pub reject_counts: [u64; 3],
+    /// Packets this robot refused so far: malformed, from the future, no link at send time,
+    /// cut by a partition (`[[net.partitions]]`) at send time.
+    pub reject_counts: [u64; 4],
     /// The effective gain g_i (1/s) of the feedback −g_i e_i its law applied this tick (eq. 18
     /// or 24 as stepped; see `corral_agent::discrete`), zero for a target.
     pub gain: f64,
@@ -268,7 +269,7 @@ impl ControlMsg {
             stamp: 0.0,
             offset: [0.0; 2],
             link_counts: [0; 3],
-            reject_counts: [0; 3],
+            reject_counts: [0; 4],
             gain: 0.0,
             weight: 0,
             reserved_tail: 0,

@@ -1,11 +1,12 @@
 //! The network's section of a scenario, `[net]`: the leaders' communication graph, its switching
-//! schedule and the link model.
+//! schedule, its partitions and the link model.
 
 use serde::{Deserialize, Serialize};
 
 use crate::flapping::Flapping;
 use crate::graph::{GraphSchedule, GraphSpec, Switch};
 use crate::link::LinkConfig;
+use crate::partition::Partition;
 
 /// `[net]`: who can hear whom and how well.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -26,6 +27,10 @@ pub struct NetConfig {
     /// graphs (instead of `schedule`); the launcher writes them out as the schedule.
     #[serde(default)]
     pub flapping: Option<Flapping>,
+    /// `[[net.partitions]]`: `{ t, until, groups }` entries that cut every link between robots
+    /// of different groups from t until `until` (s); see [`crate::partition`].
+    #[serde(default)]
+    pub partitions: Vec<Partition>,
     /// Which leaders hear each target (a_ik of eq. 15): `"all"` (default) or `"one"`.
     #[serde(default)]
     pub target_links: TargetLinks,

@@ -153,6 +153,9 @@ pub struct Rejected {
     pub from_the_future: u64,
     /// Sent over a link the graph did not have at the send tick.
     pub no_link: u64,
+    /// Sent over a link the graph had at the send tick, between two robots that a
+    /// `[[net.partitions]]` entry kept apart then (or to or from a robot in none of its groups).
+    pub partitioned: u64,
 }
 
 /// The whole `summary.json`.
@@ -428,11 +431,13 @@ fn mission_summary(
 
 /// Sums the counters every robot last reported.
 fn net_summary(last_seen: &[Option<ControlMsg>]) -> NetSummary {
-    let (mut link, mut rejected) = ([0u64; 3], [0u64; 3]);
+    let (mut link, mut rejected) = ([0u64; 3], [0u64; 4]);
     for c in last_seen.iter().flatten() {
-        for i in 0..3 {
-            link[i] = link[i].saturating_add(c.link_counts[i]);
-            rejected[i] = rejected[i].saturating_add(c.reject_counts[i]);
+        for (sum, count) in link.iter_mut().zip(c.link_counts) {
+            *sum = sum.saturating_add(count);
+        }
+        for (sum, count) in rejected.iter_mut().zip(c.reject_counts) {
+            *sum = sum.saturating_add(count);
         }
     }
     NetSummary {
@@ -443,6 +448,7 @@ fn net_summary(last_seen: &[Option<ControlMsg>]) -> NetSummary {
             malformed: rejected[0],
             from_the_future: rejected[1],
             no_link: rejected[2],
+            partitioned: rejected[3],
         },
     }
 }

@@ -11,6 +11,7 @@ use broker_free_net::geometry::Obstacle;
 use broker_free_net::graph::GraphError;
 use broker_free_net::localization::{Localization, SpatialGrid};
 use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role};
+use broker_free_net::partition::Partitions;
 use serde::{Deserialize, Serialize};
 
 use crate::config::WorldConfig;
@@ -72,6 +73,9 @@ pub struct Observer {
     agreement: Option<(u32, u64)>,
     /// The place in the schedule of the leaders' graph in force.
     graph: usize,
+    /// The run's `[[net.partitions]]`, and the index of the one in force.
+    partitions: Partitions,
+    split: Option<usize>,
     agreed_since: Option<u64>,
     first_agreed: Option<u64>,
     /// Each partition the leaders agreed on, with the first tick they did.
@@ -108,6 +112,8 @@ impl Observer {
             penetrations: 0,
             agreement: None,
             graph: 0,
+            partitions: Partitions::compile(&spec.partitions, roles.len(), dt)?,
+            split: None,
             agreed_since: None,
             first_agreed: None,
             agreed_on: Vec::new(),
@@ -133,6 +139,7 @@ impl Observer {
                 graph - 1
             )));
         }
+        self.track_split(loc.tick, t, events);
         self.track_agreement(loc, roles, controls, t, events);
         let agreed = self.agreement.is_some();
         self.samples.push(ErrorSample {
@@ -141,6 +148,28 @@ impl Observer {
             effort: self.effort.measure(roles, &loc.stopped, controls),
         });
         self.track_safety(loc);
+    }
+
+    /// A `heal` event when the partition in force ends and a `split` event when one starts
+    /// (both at one tick when one follows another at once).
+    fn track_split(&mut self, tick: u64, t: f64, events: &mut Vec<Event>) {
+        let split = self.partitions.active_at(tick);
+        if split == self.split {
+            return;
+        }
+        if let Some(i) = self.split {
+            events.push(
+                Event::new(t, "heal", None)
+                    .with_detail(format!("net.partitions[{i}] ends: every link is back")),
+            );
+        }
+        if let Some(i) = split {
+            events.push(Event::new(t, "split", None).with_detail(format!(
+                "net.partitions[{i}]: no link between the groups {:?}; robots in none are cut off",
+                self.partitions.groups(i)
+            )));
+        }
+        self.split = split;
     }
 
     fn track_agreement(

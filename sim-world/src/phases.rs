@@ -8,6 +8,10 @@
 //!   stretch. Armed at the start and again by a merge, a join or a restart; after a leader's
 //!   `kill` the next one is called `reformed` and waits for a partition agreed after the kill
 //!   (until the survivors notice, the old partition is still agreed and the error still small).
+//!   A `split` (a `[[net.partitions]]` entry starting, see the observer) arms `reformed` the
+//!   same way: the leaders lose each other as at a kill. A `heal` arms `formed` on any
+//!   partition all leaders then agree on, the one from before the split included (if no
+//!   leader noticed the split there is nothing to re-agree on).
 //! - `detect`: a lost follower reports that an explorer found it.
 //! - `contained`: a follower (once found, if lost) lies in its cluster's hull for the first time.
 //! - `merge`: every live leader reports one more merge of targets (Remark 5) than before.
@@ -149,21 +153,23 @@ impl Phases {
         self.note_followers(loc, roles, answers, t, events);
     }
 
-    /// Arms `reformed` after a leader's kill and `formed` after a leader joins or restarts since
-    /// the last tick; either waits for a partition agreed after the change.
+    /// Arms `reformed` after a leader's kill or a split and `formed` after a leader joins or
+    /// restarts since the last tick, each waiting for a partition agreed after the change, and
+    /// `formed` after a heal, on any partition agreed from then on.
     fn note_changes(&mut self, roles: &[Role], agreement: Option<(u32, u64)>, events: &[Event]) {
         let fresh = &events[self.seen_events.min(events.len())..];
-        let of_leader = |e: &&Event| {
-            e.robot
-                .is_some_and(|r| roles.get(r as usize) == Some(&Role::Leader))
-        };
-        for e in fresh.iter().filter(of_leader) {
-            let kind = match e.kind.as_str() {
-                "kill" | "crashed" => "reformed",
-                "join" | "restart" => "formed",
+        for e in fresh {
+            let of_leader = e
+                .robot
+                .is_some_and(|r| roles.get(r as usize) == Some(&Role::Leader));
+            let (kind, not_on) = match e.kind.as_str() {
+                "kill" | "crashed" if of_leader => ("reformed", agreement),
+                "join" | "restart" if of_leader => ("formed", agreement),
+                "split" => ("reformed", agreement),
+                "heal" => ("formed", None),
                 _ => continue,
             };
-            self.armed = Some(Armed::new(kind, agreement));
+            self.armed = Some(Armed::new(kind, not_on));
         }
     }
 
@@ -294,6 +300,11 @@ mod tests {
     impl Bench {
         /// A bench whose formation must hold for `hold` s (ticks of 0.1 s).
         fn new(hold: f64) -> Bench {
+            Bench::with(hold, &crate::team_error::TeamErrorSpec::default())
+        }
+
+        /// [`Bench::new`] with the network of `spec`.
+        fn with(hold: f64, spec: &crate::team_error::TeamErrorSpec) -> Bench {
             let settings = PhaseSettings {
                 formation_tolerance: 0.1,
                 settle_hold_s: hold,
@@ -308,10 +319,8 @@ mod tests {
                 dt: 0.1,
                 ..Default::default()
             };
-            let spec = crate::team_error::TeamErrorSpec::default();
             Bench {
-                observer: Observer::new(&world, (&ROLES, vec![true; 5]), Vec::new(), &spec)
-                    .unwrap(),
+                observer: Observer::new(&world, (&ROLES, vec![true; 5]), Vec::new(), spec).unwrap(),
                 phases: Phases::new(settings, 5),
                 loc: Localization {
                     tick: 0,
@@ -401,5 +410,42 @@ mod tests {
         assert_eq!(b.tick(1, 0.01, 0, false), ["formed"]);
         let formed = b.events.iter().find(|e| e.kind == "formed").unwrap();
         assert!((formed.t - 0.4).abs() < 1e-9, "{}", formed.t);
+    }
+
+    #[test]
+    fn a_split_waits_for_a_new_agreement_and_a_heal_for_any() {
+        // Ticks of 0.1 s: the target and leaders 1, 2 apart from leader 3 and the follower
+        // over ticks [2, 4), then over [6, ...) for good.
+        let groups = vec![vec![0, 1, 2], vec![3, 4]];
+        let split = |t, until| broker_free_net::partition::Partition {
+            t,
+            until,
+            groups: groups.clone(),
+        };
+        let spec = crate::team_error::TeamErrorSpec {
+            partitions: vec![split(0.2, Some(0.4)), split(0.6, None)],
+            ..Default::default()
+        };
+        let mut b = Bench::with(0.0, &spec);
+        assert_eq!(b.tick(1, 1.0, 0, false), ["clustered"]);
+        assert_eq!(b.tick(1, 0.01, 0, false), ["formed"]);
+        // Until the leaders notice, the old partition is still agreed: no re-formation.
+        assert_eq!(b.tick(1, 0.01, 0, false), ["split"]);
+        assert!(b.tick(1, 0.01, 0, false).is_empty());
+        // Healed: the partition from before the split is the team's again.
+        assert_eq!(b.tick(1, 0.01, 0, false), ["heal", "formed"]);
+        assert!(b.tick(1, 0.01, 0, false).is_empty());
+        // Split for good: only a partition agreed after it re-forms the team.
+        assert_eq!(b.tick(1, 0.01, 0, false), ["split"]);
+        assert!(b.tick(1, 0.01, 0, false).is_empty());
+        assert_eq!(b.tick(2, 0.01, 0, false), ["clustered", "reformed"]);
+        let split_at: Vec<f64> = (b.events.iter())
+            .filter(|e| e.kind == "split" || e.kind == "heal")
+            .map(|e| e.t)
+            .collect();
+        assert_eq!(split_at.len(), 3);
+        for (t, want) in split_at.iter().zip([0.2, 0.4, 0.6]) {
+            assert!((t - want).abs() < 1e-9, "{t} != {want}");
+        }
     }
 }

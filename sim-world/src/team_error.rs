@@ -17,6 +17,7 @@ use broker_free_net::graph::{CompiledSchedule, Graph, GraphError, GraphSchedule,
 use broker_free_net::localization::{Localization, SpatialGrid};
 use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role, StateMsg};
 use broker_free_net::net_config::TargetLinks;
+use broker_free_net::partition::Partition;
 use broker_free_net::target_groups::TargetGroups;
 use serde::{Deserialize, Serialize};
 
@@ -31,6 +32,9 @@ pub struct TeamErrorSpec {
     pub merge_distance: Option<f64>,
     /// Which leaders hear which target (a_ik of eq. 15).
     pub target_links: TargetLinks,
+    /// `[[net.partitions]]`, for the observer's `split` and `heal` events.
+    #[serde(default)]
+    pub partitions: Vec<Partition>,
 }
 
 /// The team's errors at one tick.
@@ -326,6 +330,7 @@ mod tests {
             sensing_range: 10.0,
             merge_distance: None,
             target_links: TargetLinks::All,
+            partitions: Vec::new(),
         }
     }
 

@@ -411,3 +411,58 @@ fn robots_that_start_inside_each_other_are_refused_naming_both() {
         &["leaders[1].position", "robots 1", "and 2", "0.050 m apart"],
     );
 }
+
+#[test]
+fn partitions_that_cannot_hold_are_named() {
+    // Robots 0 (target), 1 (leader), 2 (follower); ticks of 0.01 s.
+    let with = |entries: &str| format!("{GOOD}\n{entries}");
+    let entry = |body: &str| format!("[[net.partitions]]\n{body}\n");
+    let split =
+        |t: &str, until: &str, groups: &str| entry(&format!("t = {t}\n{until}groups = {groups}"));
+    let cases = [
+        (split("-1.0", "", "[[0, 1], [2]]"), "net.partitions[0].t"),
+        (split("nan", "", "[[0, 1], [2]]"), "net.partitions[0].t"),
+        (
+            split("0.5", "until = 0.5\n", "[[0, 1], [2]]"),
+            "net.partitions[0].until",
+        ),
+        (
+            split("0.5", "until = 0.2\n", "[[0, 1], [2]]"),
+            "net.partitions[0].until",
+        ),
+        (split("0.5", "", "[]"), "net.partitions[0].groups"),
+        (
+            split("0.5", "", "[[0, 1], []]"),
+            "net.partitions[0].groups[1]",
+        ),
+        (
+            split("0.5", "", "[[0, 3]]"),
+            "net.partitions[0].groups[0][1]",
+        ),
+        (
+            split("0.5", "", "[[0, 1], [1]]"),
+            "net.partitions[0].groups[1][0]",
+        ),
+        (
+            split("0.2", "until = 0.6\n", "[[0], [1, 2]]") + &split("0.5", "", "[[0, 1]]"),
+            "net.partitions[1].t",
+        ),
+        (
+            split("0.2", "", "[[0], [1, 2]]") + &split("0.5", "", "[[0, 1]]"),
+            "net.partitions[1].t",
+        ),
+        (
+            split("0.5", "until = 0.6\n", "[[0], [1, 2]]")
+                + &split("0.2", "until = 0.3\n", "[[0, 1]]"),
+            "net.partitions[1].t",
+        ),
+        (entry("t = 0.5\nuntill = 0.6\ngroups = [[0]]"), "untill"),
+        (entry("until = 0.6\ngroups = [[0]]"), "t"),
+    ];
+    for (entries, field) in &cases {
+        rejected(&with(entries), &[field]);
+    }
+    // Back to back, and one that never heals, with robot 2 in no group: accepted.
+    let good = split("0.2", "until = 0.5\n", "[[0], [1, 2]]") + &split("0.5", "", "[[0, 1]]");
+    assert!(check(&with(&good)).0);
+}

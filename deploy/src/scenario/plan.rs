@@ -159,6 +159,7 @@ impl RunPlan {
             sensing_range: scenario.agent.sensing_range,
             merge_distance: scenario.mission.merge_distance,
             target_links: net.target_links,
+            partitions: net.partitions.clone(),
         };
         RunPlan {
             name,

@@ -3,8 +3,10 @@
 //! was expected.
 
 use broker_free_net::geometry::{MAX_COORDINATE, Obstacle, within_reach};
+use broker_free_net::graph::GraphError;
 use broker_free_net::iceoryx::board::LIVES;
 use broker_free_net::message::Role;
+use broker_free_net::partition::Partitions;
 use corral_agent::config::GrapeWeights;
 use corral_world::config::WorldConfig;
 
@@ -50,8 +52,8 @@ impl Scenario {
 
     /// Checks every section and the team as a whole, in this order: the team's size, `[run]`,
     /// `[mission]`, `[world]`, the duration in ticks, `[agent]`, `[net.link]`, the targets, the
-    /// leaders and spawn groups, the leaders' graph, the followers, the joins, the restarts and
-    /// faults. The first error found is returned.
+    /// leaders and spawn groups, the leaders' graph, the partitions, the followers, the joins,
+    /// the restarts and faults. The first error found is returned.
     pub fn validate(&self, file: &str) -> Result<(), InputError> {
         // First, before anything is laid out: how many robots there are.
         self.check_team_size(file)?;
@@ -86,6 +88,7 @@ impl Scenario {
         self.check_targets(file)?;
         self.check_leaders_and_spawn(file)?;
         let leaders = self.check_leader_graph(file)?;
+        self.check_partitions(file, leaders)?;
         self.check_heartbeat(file)?;
         self.check_followers_and_joins(file, &obstacles)?;
         self.check_restarts_and_faults(file, leaders)
@@ -342,6 +345,21 @@ impl Scenario {
             }
         }
         Ok(())
+    }
+
+    /// Every `[[net.partitions]]` entry (see [`Partitions::compile`]) over the run's robots,
+    /// joiners included; `leaders` start the run.
+    fn check_partitions(&self, file: &str, leaders: usize) -> Result<(), InputError> {
+        let robots = self.targets.len() + leaders + self.joins.len() + self.team_size().1;
+        Partitions::compile(&self.net.partitions, robots, self.world.dt)
+            .map(drop)
+            .map_err(
+                |GraphError::Invalid {
+                     field,
+                     expected,
+                     got,
+                 }| invalid(file, field, format!("expected {expected}, got {got}")),
+            )
     }
 
     /// Every restart follows a fault of its robot, within the lives a robot has, and every

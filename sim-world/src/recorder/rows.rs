@@ -79,12 +79,13 @@ pub(super) struct LinkRow {
     malformed: u64,
     from_the_future: u64,
     no_link: u64,
+    partitioned: u64,
 }
 
 impl LinkRow {
     pub(super) fn new(id: u32, c: &ControlMsg) -> LinkRow {
         let [offered, delivered, dropped] = c.link_counts;
-        let [malformed, from_the_future, no_link] = c.reject_counts;
+        let [malformed, from_the_future, no_link, partitioned] = c.reject_counts;
         LinkRow {
             id,
             offered,
@@ -93,6 +94,7 @@ impl LinkRow {
             malformed,
             from_the_future,
             no_link,
+            partitioned,
         }
     }
 }

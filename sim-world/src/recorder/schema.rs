@@ -117,6 +117,7 @@ pub(super) fn link() -> Value {
         "malformed",
         "from_the_future",
         "no_link",
+        "partitioned",
     ];
     per_robot(
         "corral.Link",
