@@ -31,7 +31,13 @@ fn flapping_graphs_are_the_same_through_processes_and_a_long_period_keeps_one_ra
         "[net.flapping]\nperiod_s = 1.0\nedge_probability = 0.2",
     );
     let (p, m) = (dir.join("proc"), dir.join("mem"));
-    let sp = run_scenario(&every_second, "3", "iceoryx2", &["--deadline-ms", "5000"], &p);
+    let sp = run_scenario(
+        &every_second,
+        "3",
+        "iceoryx2",
+        &["--deadline-ms", "5000"],
+        &p,
+    );
     let sm = run_scenario(&every_second, "3", "memory", &[], &m);
     assert!(leftovers(&run_name(&p)).is_empty());
     let trace = |d: &std::path::Path| std::fs::read(d.join("trace.csv")).expect("trace.csv");
