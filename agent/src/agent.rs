@@ -8,6 +8,7 @@
 use std::sync::Arc;
 
 use broker_free_net::geometry::{Obstacle, ShapeError};
+use broker_free_net::graph::{CompiledSchedule, GraphError};
 use broker_free_net::link::Delivered;
 use broker_free_net::localization::{Localization, SpatialGrid};
 use broker_free_net::message::{
@@ -63,6 +64,9 @@ pub enum AgentError {
         /// What is wrong with it.
         source: ShapeError,
     },
+    /// The leaders' graphs cannot be compiled.
+    #[error("net: {0}")]
+    Graph(#[from] GraphError),
 }
 
 /// The state of `id` if it was heard within `timeout` ticks of `tick`: a state older than the
@@ -83,6 +87,8 @@ struct LeaderState {
     coupling: AdaptiveCoupling,
     /// Which leaders are alive and which gone (Remark 7), heard directly or gossiped.
     liveness: Liveness,
+    /// The leaders' graphs over time: a_ij(t) of eq. (15).
+    schedule: CompiledSchedule,
     /// The partition as broadcast, rebuilt only when it changes, and the
     /// [`GrapeState::revision`] it was built from.
     wire: (u64, Arc<[u16]>),
@@ -230,6 +236,7 @@ impl Agent {
                     draws: 0,
                     coupling: AdaptiveCoupling::new(c0),
                     liveness: Liveness::new(slot, team.leaders, timeout_ticks(&config)),
+                    schedule: config.net.topology().compile(team.leaders, config.dt)?,
                     wire,
                     groups: TargetGroups::new(team.targets.len()),
                     settled: Vec::new(),
@@ -523,10 +530,19 @@ impl LeaderState {
             return (Feedback::NONE, ErrorRow::NONE, Vector2::zeros(), Some(k));
         };
         let timeout = timeout_ticks(config);
+        // A neighbour's last state counts while the link it came over holds (a_ij(t) of
+        // eq. 15): after a switch drops the link, what was heard before is no neighbour's.
+        let me_at = x.into();
+        let linked = |j: RobotId, s: &StateMsg| {
+            team.leader_slot(j).is_some_and(|b| {
+                let ticks = (s.tick, tick);
+                (self.schedule).linked_throughout((self.slot, b), ticks, (me_at, s.position))
+            })
+        };
         let neighbours = members
             .iter()
             .filter(|&&j| j != me)
-            .filter_map(|&j| fresh(heard, j, tick, timeout))
+            .filter_map(|&j| fresh(heard, j, tick, timeout).filter(|s| linked(j, s)))
             .map(|s| vec2(s.position) - vec2(s.offset));
         let target = self.groups.centroid(k, targets).map(vec2);
         let xi = formation_error(x - slot.h, neighbours, target);

@@ -21,6 +21,10 @@ pub struct Liveness {
     timeout: u64,
     /// Per leader slot, the latest tick that leader is known to have been alive at.
     alive_at: Vec<Option<u64>>,
+    /// The first tick this view was brought up to date at: a leader never heard of is given
+    /// the heartbeat timeout from then to be heard (one killed before its first packet is
+    /// gone after it), without that tick being gossiped as a sign of its life.
+    since: Option<u64>,
     /// Per leader slot, whether it is gone (as of the last pass).
     gone: Vec<bool>,
     /// No leader that was not gone at the last pass can be silent before this tick.
@@ -36,6 +40,7 @@ impl Liveness {
             me,
             timeout,
             alive_at: vec![None; leaders],
+            since: None,
             gone: vec![false; leaders],
             next_silence: u64::MAX,
             revived: false,
@@ -64,18 +69,26 @@ impl Liveness {
 
     /// Brings the gone leaders up to date for tick `tick`; returns whether any changed.
     pub fn update(&mut self, tick: u64) -> bool {
+        let since = match self.since {
+            Some(since) => since,
+            None => {
+                self.since = Some(tick);
+                self.next_silence = self.next_silence.min(self.silent_from(tick));
+                tick
+            }
+        };
         if !self.revived && tick < self.next_silence {
             return false;
         }
         let mut changed = false;
         let mut next_silence = u64::MAX;
         for (slot, at) in self.alive_at.iter().enumerate() {
-            let silent = at.is_some_and(|t| tick >= self.silent_from(t));
-            let gone = slot != self.me && silent;
+            let last = at.unwrap_or(since);
+            let gone = slot != self.me && tick >= self.silent_from(last);
             changed |= self.gone[slot] != gone;
             self.gone[slot] = gone;
-            if let (Some(t), false) = (at, gone) {
-                next_silence = next_silence.min(self.silent_from(*t));
+            if slot != self.me && !gone {
+                next_silence = next_silence.min(self.silent_from(last));
             }
         }
         self.next_silence = next_silence;
@@ -116,16 +129,17 @@ mod tests {
     use broker_free_net::seeded::{Purpose, unit};
 
     /// The pass of every tick that [`Liveness::update`] skips when it can.
+    /// A leader never heard of counts as last alive at `since`, the view's first tick.
     fn gone_by_full_pass(
         alive_at: &[Option<u64>],
-        me: usize,
+        (me, since): (usize, u64),
         tick: u64,
         timeout: u64,
     ) -> Vec<bool> {
         alive_at
             .iter()
             .enumerate()
-            .map(|(slot, at)| slot != me && at.is_some_and(|t| tick.saturating_sub(t) > timeout))
+            .map(|(slot, at)| slot != me && tick.saturating_sub(at.unwrap_or(since)) > timeout)
             .collect()
     }
 
@@ -154,7 +168,7 @@ mod tests {
             let skipped = !liveness.revived && tick < liveness.next_silence;
             passes_skipped += usize::from(skipped);
             let changed = liveness.update(tick);
-            let expected = gone_by_full_pass(&liveness.alive_at, me, tick, timeout);
+            let expected = gone_by_full_pass(&liveness.alive_at, (me, 0), tick, timeout);
             assert_eq!(liveness.gone(), expected.as_slice(), "tick {tick}");
             assert_eq!(changed, expected != before, "tick {tick}");
             changes += usize::from(changed);
@@ -187,5 +201,23 @@ mod tests {
         liveness.seen(0, 17);
         assert!(liveness.update(17), "leader 0 is back");
         assert_eq!(liveness.gone(), &[false; 4]);
+    }
+
+    #[test]
+    fn a_leader_never_heard_of_is_gone_a_timeout_after_the_first_tick_and_not_gossiped() {
+        // Leader 2 was killed before its first packet reached anyone: it is given the timeout
+        // from this leader's first tick (40), then counts as gone; its age stays unknown.
+        let mut liveness = Liveness::new(0, 3, 10);
+        assert!(!liveness.update(40));
+        liveness.seen(1, 45);
+        assert!(!liveness.update(50));
+        assert!(liveness.update(51), "leader 2 silent since tick 40");
+        assert_eq!(liveness.gone(), &[false, false, true]);
+        let ages = liveness.gossip(60).expect("every tick");
+        assert_eq!(&*ages, &[0, 15, AGE_UNKNOWN]);
+        liveness.seen(1, 61);
+        liveness.seen(2, 61);
+        assert!(liveness.update(61), "leader 2 is heard at last");
+        assert_eq!(liveness.gone(), &[false, false, false]);
     }
 }

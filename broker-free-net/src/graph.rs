@@ -366,6 +366,22 @@ impl CompiledSchedule {
         self.switches.partition_point(|&(from, _)| from <= tick)
     }
 
+    /// Whether leaders `a` and `b` have been joined by every graph in force from `from_tick` to
+    /// `to_tick` (a_ab of eq. 15 held all along): a state `b` sent at `from_tick` still counts
+    /// for `a` at `to_tick` only then. Disk graphs are judged at the positions given.
+    pub fn linked_throughout(
+        &self,
+        (a, b): (usize, usize),
+        (from_tick, to_tick): (u64, u64),
+        (pos_a, pos_b): ([f64; 2], [f64; 2]),
+    ) -> bool {
+        let (first, last) = (self.index_at(from_tick), self.index_at(to_tick));
+        self.graphs()
+            .skip(first)
+            .take(last.saturating_sub(first) + 1)
+            .all(|g| g.connects(a, b, pos_a, pos_b))
+    }
+
     /// Every graph of the schedule in the order they come into force, the initial one first.
     pub fn graphs(&self) -> impl Iterator<Item = &Graph> {
         std::iter::once(&self.initial).chain(self.switches.iter().map(|(_, g)| g))

@@ -466,3 +466,33 @@ fn toml_schedules_parse_and_unknown_fields_are_rejected() {
         );
     }
 }
+
+#[test]
+fn a_link_holds_throughout_only_if_every_graph_in_between_has_it() {
+    // Complete until tick 10, then a line 0-1-2, then complete again from tick 20.
+    let schedule = GraphSchedule {
+        graph: GraphSpec::Complete {},
+        schedule: vec![
+            Switch {
+                t: 0.1,
+                graph: GraphSpec::Edges {
+                    edges: vec![[0, 1], [1, 2]],
+                },
+            },
+            Switch {
+                t: 0.2,
+                graph: GraphSpec::Complete {},
+            },
+        ],
+    }
+    .compile(3, 0.01)
+    .expect("valid schedule");
+    let at = (ORIGIN, ORIGIN);
+    assert!(schedule.linked_throughout((0, 2), (3, 9), at));
+    // A state 2 sent under the complete graph no longer counts for 0 once the line is in force,
+    assert!(!schedule.linked_throughout((0, 2), (9, 10), at));
+    // nor once the complete graph is back: the link was cut in between.
+    assert!(!schedule.linked_throughout((0, 2), (5, 25), at));
+    assert!(schedule.linked_throughout((0, 2), (20, 25), at));
+    assert!(schedule.linked_throughout((0, 1), (5, 25), at));
+}

@@ -66,3 +66,33 @@ fn flapping_graphs_are_the_same_through_processes_and_a_long_period_keeps_one_ra
         "one random graph for the whole run must not be the complete graph"
     );
 }
+
+#[test]
+fn ten_rescuers_on_a_graph_that_switches_every_ten_seconds_still_settle() {
+    // rescue10 (one rescuer hears the explorer) on random connected graphs switching every
+    // 10 s. Each graph alone settles in 25-47 s (the `switching` experiment, 50 seeds); a
+    // leader that kept summing the states it heard before a switch from leaders no longer its
+    // neighbours would hold the team where those ghosts stood (it did: no seed settled).
+    let dir = Scratch::new("switching-settles");
+    let shown = corral_tests::corral(&["scenarios", "--show", "rescue10"]);
+    assert!(shown.status.success());
+    let text = String::from_utf8(shown.stdout).expect("UTF-8")
+        + "\n[net.flapping]\nperiod_s = 10.0\nedge_probability = 0.2\n";
+    let text = text.replace("duration_s = 50.0", "duration_s = 90.0");
+    let file = dir.write("switching.toml", &text);
+    for seed in ["1", "2"] {
+        let out = dir.join(seed);
+        let s = run_scenario(
+            file.to_str().unwrap(),
+            seed,
+            "memory",
+            &["--no-figures"],
+            &out,
+        );
+        assert!(
+            s["formation_error"]["settling_time_s"].is_number(),
+            "seed {seed}: {}",
+            s["formation_error"]
+        );
+    }
+}
