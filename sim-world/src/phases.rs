@@ -6,12 +6,17 @@
 //!   (the RMS distance of the live leaders to their slots, [`crate::team_error`]) has stayed
 //!   below the formation tolerance for the hold window; the event is dated at the start of that
 //!   stretch. Armed at the start and again by a merge, a join or a restart; after a leader's
-//!   `kill` the next one is called `reformed` and waits for a partition agreed after the kill
-//!   (until the survivors notice, the old partition is still agreed and the error still small).
-//!   A `split` (a `[[net.partitions]]` entry starting, see the observer) arms `reformed` the
-//!   same way: the leaders lose each other as at a kill. A `heal` arms `formed` on any
-//!   partition all leaders then agree on, the one from before the split included (if no
-//!   leader noticed the split there is nothing to re-agree on).
+//!   `kill` or `crashed` the next one is called `reformed` and waits for a partition first
+//!   agreed at or after the tick of the loss (until the survivors notice, the old partition is
+//!   still agreed and the error still small). A crash is noticed by the world some ticks after
+//!   the robot died, but no partition can be agreed in between: the silent robot still counts
+//!   as live and its missing answer is no agreement. So a partition first agreed on the tick the
+//!   world stops the body is the survivors' own (they may have dropped the robot, or never heard
+//!   of it, before the world noticed). A join or a restart arms `formed` the same way. A
+//!   `split` (a `[[net.partitions]]` entry starting, see the observer) arms `reformed` the same
+//!   way: the leaders lose each other as at a kill. A `heal` arms `formed` on any partition all
+//!   leaders then agree on, the one from before the split included (if no leader noticed the
+//!   split there is nothing to re-agree on).
 //! - `detect`: a lost follower reports that an explorer found it.
 //! - `contained`: a follower (once found, if lost) lies in its cluster's hull for the first time.
 //! - `merge`: every live leader reports one more merge of targets (Remark 5) than before.
@@ -56,17 +61,18 @@ pub struct PhaseSettings {
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Armed {
     kind: &'static str,
-    /// The agreement at a kill: the next formation must be on another partition.
-    not_on: Option<(u32, u64)>,
+    /// The tick of a loss, join or split: the next formation must be on a partition first
+    /// agreed at or after it.
+    agreed_from: Option<u64>,
     /// The tick since which the formation has held, if it holds now.
     holding_since: Option<u64>,
 }
 
 impl Armed {
-    fn new(kind: &'static str, not_on: Option<(u32, u64)>) -> Armed {
+    fn new(kind: &'static str, agreed_from: Option<u64>) -> Armed {
         Armed {
             kind,
-            not_on,
+            agreed_from,
             holding_since: None,
         }
     }
@@ -111,7 +117,7 @@ impl Phases {
         let t = loc.tick as f64 * dt;
         let agreement = observer.agreement();
         let slot_error = observer.samples().last().and_then(|s| s.errors.slot);
-        self.note_changes(roles, agreement, events);
+        self.note_changes(roles, loc.tick, events);
         let live_leaders = |f: &dyn Fn(&ControlMsg) -> bool| {
             (0..roles.len())
                 .filter(|&i| roles[i] == Role::Leader && !loc.stopped[i])
@@ -134,7 +140,12 @@ impl Phases {
         if let Some(armed) = &mut self.armed {
             let tolerance = self.settings.formation_tolerance;
             let holds = any_leader
-                && agreement.is_some_and(|key| armed.not_on != Some(key))
+                && agreement.is_some()
+                && armed.agreed_from.is_none_or(|from| {
+                    observer
+                        .agreed_on_now_since()
+                        .is_some_and(|since| since >= from)
+                })
                 && slot_error.is_some_and(|e| e < tolerance)
                 && live_leaders(&|c| c.cluster != NO_CLUSTER);
             armed.holding_since = holds.then(|| armed.holding_since.unwrap_or(loc.tick));
@@ -153,23 +164,23 @@ impl Phases {
         self.note_followers(loc, roles, answers, t, events);
     }
 
-    /// Arms `reformed` after a leader's kill or a split and `formed` after a leader joins or
-    /// restarts since the last tick, each waiting for a partition agreed after the change, and
-    /// `formed` after a heal, on any partition agreed from then on.
-    fn note_changes(&mut self, roles: &[Role], agreement: Option<(u32, u64)>, events: &[Event]) {
+    /// Arms `reformed` after a leader's kill, crash or a split and `formed` after a leader joins
+    /// or restarts since the last tick, each waiting for a partition first agreed at or after
+    /// `tick` (now), and `formed` after a heal, on any partition agreed from then on.
+    fn note_changes(&mut self, roles: &[Role], tick: u64, events: &[Event]) {
         let fresh = &events[self.seen_events.min(events.len())..];
         for e in fresh {
             let of_leader = e
                 .robot
                 .is_some_and(|r| roles.get(r as usize) == Some(&Role::Leader));
-            let (kind, not_on) = match e.kind.as_str() {
-                "kill" | "crashed" if of_leader => ("reformed", agreement),
-                "join" | "restart" if of_leader => ("formed", agreement),
-                "split" => ("reformed", agreement),
+            let (kind, agreed_from) = match e.kind.as_str() {
+                "kill" | "crashed" if of_leader => ("reformed", Some(tick)),
+                "join" | "restart" if of_leader => ("formed", Some(tick)),
+                "split" => ("reformed", Some(tick)),
                 "heal" => ("formed", None),
                 _ => continue,
             };
-            self.armed = Some(Armed::new(kind, not_on));
+            self.armed = Some(Armed::new(kind, agreed_from));
         }
     }
 
@@ -294,6 +305,8 @@ mod tests {
         observer: Observer,
         phases: Phases,
         loc: Localization,
+        /// Robots whose process died unnoticed: no answer, not yet stopped.
+        silent: Vec<bool>,
         events: Vec<Event>,
     }
 
@@ -327,6 +340,7 @@ mod tests {
                     positions: vec![[0.0, 0.5], [-1.0, 0.0], [1.0, 0.0], [0.0, 1.5], [0.0, 0.0]],
                     stopped: vec![false; 5],
                 },
+                silent: vec![false; 5],
                 events: Vec::new(),
             }
         }
@@ -355,7 +369,8 @@ mod tests {
                         }
                         _ => {}
                     }
-                    (!self.loc.stopped[id as usize]).then_some(c)
+                    let id = id as usize;
+                    (!self.loc.stopped[id] && !self.silent[id]).then_some(c)
                 })
                 .collect();
             self.observer
@@ -393,6 +408,34 @@ mod tests {
         // Every live leader knows of one merge: a merge, then a new formation.
         assert_eq!(b.tick(3, 0.5, 1, true), ["clustered", "merge"]);
         assert_eq!(b.tick(3, 0.01, 1, true), ["formed"]);
+    }
+
+    #[test]
+    fn a_crash_noticed_late_reforms_on_the_survivors_first_partition() {
+        let mut b = Bench::new(0.0);
+        assert_eq!(b.tick(1, 1.0, 0, false), ["clustered"]);
+        // Leader 3 dies before the team formed: its missing answer leaves nothing agreed while
+        // the survivors move to partition 2 without it.
+        b.silent[3] = true;
+        assert!(b.tick(2, 0.5, 0, false).is_empty());
+        assert!(b.tick(2, 0.01, 0, false).is_empty());
+        // The world notices: its body stops, and on that tick the survivors' partition is
+        // agreed for the first time. It is the survivors' own: their formation is a
+        // re-formation.
+        b.loc.stopped[3] = true;
+        b.events.push(Event::new(0.3, "crashed", Some(3)));
+        assert_eq!(b.tick(2, 0.01, 0, false), ["clustered", "reformed"]);
+        // A crash after the team formed: the partition agreed before it does not count, even
+        // once the silent robot's answer no longer blocks the agreement.
+        let mut b = Bench::new(0.0);
+        assert_eq!(b.tick(1, 1.0, 0, false), ["clustered"]);
+        assert_eq!(b.tick(1, 0.01, 0, false), ["formed"]);
+        b.silent[3] = true;
+        assert!(b.tick(1, 0.01, 0, false).is_empty());
+        b.loc.stopped[3] = true;
+        b.events.push(Event::new(0.3, "crashed", Some(3)));
+        assert_eq!(b.tick(1, 0.01, 0, false), ["clustered"]);
+        assert_eq!(b.tick(2, 0.01, 0, false), ["clustered", "reformed"]);
     }
 
     #[test]

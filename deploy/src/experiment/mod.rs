@@ -18,7 +18,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use serde::{Deserialize, Serialize};
 
-pub use results::{CURVE_HEADER, TRIAL_COLUMNS, TrialResult};
+pub use results::{CURVE_HEADER, TrialResult, trial_columns};
 pub use spec::{Experiment, resolve};
 use trials::{Ending, TrialJob, TrialOptions};
 

@@ -12,26 +12,16 @@ use serde_json::Value;
 
 use super::spec::{CURVE_METRICS, SCALAR_METRICS};
 
-/// The columns of `trials.csv`, in order.
-pub const TRIAL_COLUMNS: [&str; 17] = [
-    "value",
-    "value2",
-    "trial",
-    "seed",
-    "settling_time_s",
-    "formation_error_final",
-    "formation_error_max",
-    "slot_error_final",
-    "containment_error_final",
-    "followers_inside_hull",
-    "collisions",
-    "min_robot_distance",
-    "grape_rounds",
-    "nash_stable",
-    "wall_s",
-    "status",
-    "variant",
-];
+/// The columns of `trials.csv` before its metrics.
+const LEADING_COLUMNS: [&str; 4] = ["value", "value2", "trial", "seed"];
+/// The columns of `trials.csv` after its metrics.
+const TRAILING_COLUMNS: [&str; 4] = ["nash_stable", "wall_s", "status", "variant"];
+
+/// The columns of `trials.csv`, in order: the trial, every one of [`SCALAR_METRICS`], then
+/// how the trial went.
+pub fn trial_columns() -> Vec<&'static str> {
+    [&LEADING_COLUMNS[..], &SCALAR_METRICS, &TRAILING_COLUMNS].concat()
+}
 
 /// The header of `curves.csv`.
 pub const CURVE_HEADER: &str = "value,value2,trial,t,formation_error,slot_error,containment_error";
@@ -187,31 +177,22 @@ fn field(label: &str) -> String {
 
 /// `trials.csv`: one row per trial, in variant and trial order.
 pub fn trials_csv(results: &[TrialResult]) -> String {
-    let mut out = TRIAL_COLUMNS.join(",") + "\n";
+    let mut out = trial_columns().join(",") + "\n";
     for r in results {
         let label = |a: usize| r.labels.get(a).map_or(String::new(), |l| field(l));
-        let metric = |m: &str| cell(r.metrics.get(m).copied().flatten());
-        let _ = writeln!(
-            out,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{},{}",
-            label(0),
-            label(1),
-            r.trial,
-            r.seed,
-            metric("settling_time_s"),
-            metric("formation_error_final"),
-            metric("formation_error_max"),
-            metric("slot_error_final"),
-            metric("containment_error_final"),
-            metric("followers_inside_hull"),
-            metric("collisions"),
-            metric("min_robot_distance"),
-            metric("grape_rounds"),
-            r.nash_stable.map_or(String::new(), |b| b.to_string()),
-            r.wall_s,
-            field(&r.status),
-            r.variant,
+        let mut row = vec![label(0), label(1), r.trial.to_string(), r.seed.to_string()];
+        row.extend(
+            SCALAR_METRICS
+                .iter()
+                .map(|&m| cell(r.metrics.get(m).copied().flatten())),
         );
+        row.extend([
+            r.nash_stable.map_or(String::new(), |b| b.to_string()),
+            format!("{:.3}", r.wall_s),
+            field(&r.status),
+            r.variant.to_string(),
+        ]);
+        out += &(row.join(",") + "\n");
     }
     out
 }
@@ -380,44 +361,38 @@ pub fn read_csvs(dir: &Path) -> Result<Vec<TrialResult>> {
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
+    let columns = trial_columns().join(",");
     anyhow::ensure!(
-        header == TRIAL_COLUMNS.join(","),
-        "{}, line 1: expected the header {}",
+        header == columns,
+        "{}, line 1: expected the header {columns}",
         path.display(),
-        TRIAL_COLUMNS.join(",")
     );
+    let tail = LEADING_COLUMNS.len() + SCALAR_METRICS.len();
     let number = |f: &str| f.parse::<f64>().ok();
     let mut results = Vec::new();
     for (i, line) in lines.enumerate() {
         let f = split_csv(line);
         let at = || format!("{}, line {}", path.display(), i + 2);
         anyhow::ensure!(
-            f.len() == TRIAL_COLUMNS.len(),
+            f.len() == tail + TRAILING_COLUMNS.len(),
             "{}: expected {} fields",
             at(),
-            TRIAL_COLUMNS.len()
+            tail + TRAILING_COLUMNS.len()
         );
         let labels: Vec<String> = f[..2].iter().filter(|l| !l.is_empty()).cloned().collect();
         let parse = |k: usize| f[k].parse::<u64>().with_context(at);
-        let metrics = SCALAR_METRICS
-            .iter()
-            .map(|&m| {
-                let k = TRIAL_COLUMNS
-                    .iter()
-                    .position(|c| *c == m)
-                    .expect("a column per metric");
-                (m.to_string(), number(&f[k]))
-            })
+        let metrics = (SCALAR_METRICS.iter().enumerate())
+            .map(|(k, &m)| (m.to_string(), number(&f[LEADING_COLUMNS.len() + k])))
             .collect();
         results.push(TrialResult {
-            variant: parse(16)? as usize,
+            variant: parse(tail + 3)? as usize,
             labels,
             trial: parse(2)? as u32,
             seed: parse(3)?,
-            status: f[15].clone(),
-            wall_s: number(&f[14]).unwrap_or(0.0),
+            status: f[tail + 2].clone(),
+            wall_s: number(&f[tail + 1]).unwrap_or(0.0),
             metrics,
-            nash_stable: f[13].parse().ok(),
+            nash_stable: f[tail].parse().ok(),
             curve: Vec::new(),
         });
     }
@@ -483,7 +458,7 @@ mod tests {
         assert!(row.ends_with(",1.500,timeout,0"), "{row}");
         assert_eq!(
             csv.lines().next().unwrap().split(',').count(),
-            TRIAL_COLUMNS.len()
+            trial_columns().len()
         );
     }
 }

@@ -97,7 +97,7 @@ pub fn run_all(
     mut done: impl FnMut(usize, Ending, f64) -> anyhow::Result<()>,
     progress: &indicatif::ProgressBar,
 ) -> anyhow::Result<usize> {
-    install_interrupt_handler();
+    crate::processes::on_interrupt_signals(on_interrupt);
     let corral = std::env::current_exe().context("finding the corral executable")?;
     let mut pending: Vec<usize> = (0..jobs.len())
         .filter(|&i| !jobs[i].result.exists())
@@ -208,18 +208,4 @@ fn last_line(path: &Path) -> String {
                 .map(str::to_string)
         })
         .unwrap_or_else(|| "no message".into())
-}
-
-fn install_interrupt_handler() {
-    // SAFETY: installing an async-signal-safe handler.
-    unsafe {
-        libc::signal(
-            libc::SIGINT,
-            on_interrupt as *const () as libc::sighandler_t,
-        );
-        libc::signal(
-            libc::SIGTERM,
-            on_interrupt as *const () as libc::sighandler_t,
-        );
-    }
 }

@@ -115,6 +115,15 @@ impl Child {
     }
 }
 
+/// Sends SIGINT and SIGTERM to `handler`, which must be async-signal-safe.
+pub(crate) fn on_interrupt_signals(handler: extern "C" fn(libc::c_int)) {
+    // SAFETY: installing an async-signal-safe handler.
+    unsafe {
+        libc::signal(libc::SIGINT, handler as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, handler as *const () as libc::sighandler_t);
+    }
+}
+
 /// Spawns `cmd` in process group `group` (0: a new one) with `death_signal` sent when the
 /// launcher dies and every inherited descriptor above stderr closed on exec, except `clock`
 /// (the run's clock segment, see [`broker_free_net::broadcast`]), which the child inherits on

@@ -116,7 +116,7 @@ impl<'a> Supervisor<'a> {
             .stdout(Stdio::piped());
         let (mut world_child, world_pid) = spawn(world_cmd, 0, libc::SIGTERM, Some(launch.clock))?;
         WORLD_PID.store(world_pid, Ordering::SeqCst);
-        install_interrupt_handler();
+        super::child::on_interrupt_signals(on_interrupt);
         let pipes = WorldPipes {
             to_world: world_child.stdin.take().context("world stdin")?,
             from_world: BufReader::new(world_child.stdout.take().context("world stdout")?),
@@ -368,21 +368,6 @@ fn wait_ready_line(
     match rx.recv_timeout(timeout) {
         Ok(Some((ready, out))) => (ready, Some(out)),
         _ => (false, None),
-    }
-}
-
-/// Sends SIGINT and SIGTERM to [`on_interrupt`], which ends the run's children.
-fn install_interrupt_handler() {
-    // SAFETY: installing an async-signal-safe handler.
-    unsafe {
-        libc::signal(
-            libc::SIGINT,
-            on_interrupt as *const () as libc::sighandler_t,
-        );
-        libc::signal(
-            libc::SIGTERM,
-            on_interrupt as *const () as libc::sighandler_t,
-        );
     }
 }
 
