@@ -1,6 +1,7 @@
 //! A leaders' graph that flaps: the run starts on a random connected graph and every
 //! `period_s` switches to a fresh one (a period at least the run's length keeps the first for
-//! the whole run), all drawn from the run's seed, so that every robot and the world derive the same graphs. A graph
+//! the whole run), all drawn from the run's seed, so that every robot and the world derive the
+//! same graphs. With `until_s` the flapping stops there: the graph in force then stays. A graph
 //! is a random spanning tree (each leader joined to a random earlier one, in a random order)
 //! plus every other pair with probability `edge_probability`, so each is connected on its own.
 
@@ -17,6 +18,10 @@ pub struct Flapping {
     pub period_s: f64,
     /// Probability of each pair of leaders beyond the spanning tree being joined, in [0, 1].
     pub edge_probability: f64,
+    /// When the switching stops (s): no switch at or after it, the graph in force then stays
+    /// to the end of the run. Left out, it flaps to the end.
+    #[serde(default)]
+    pub until_s: Option<f64>,
 }
 
 impl Flapping {
@@ -29,6 +34,11 @@ impl Flapping {
                 self.period_s
             ));
         }
+        if let Some(until) = self.until_s.filter(|u| !(u.is_finite() && *u >= 0.0)) {
+            return Err(format!(
+                "net.flapping.until_s: expected a finite time >= 0 (s), got {until}"
+            ));
+        }
         if !(0.0..=1.0).contains(&self.edge_probability) {
             return Err(format!(
                 "net.flapping.edge_probability: expected a probability in [0, 1], got {}",
@@ -39,9 +49,10 @@ impl Flapping {
     }
 
     /// The graphs of a run of `duration_s` over `n` leaders with `seed`: the one it starts on,
-    /// and a switch to a fresh one every period from t = `period_s` on.
+    /// and a switch to a fresh one every period from t = `period_s` on, before `until_s`.
     pub fn graphs(&self, n: usize, duration_s: f64, seed: u64) -> (GraphSpec, Vec<Switch>) {
-        let periods = (duration_s / self.period_s).ceil() as u64;
+        let end = self.until_s.map_or(duration_s, |u| u.min(duration_s));
+        let periods = (end / self.period_s).ceil() as u64;
         let switches = (1..periods)
             .map(|k| Switch {
                 t: k as f64 * self.period_s,
@@ -89,6 +100,7 @@ mod tests {
         let f = Flapping {
             period_s: 0.5,
             edge_probability: 0.1,
+            until_s: None,
         };
         let (first, switches) = f.graphs(10, 5.0, 3);
         assert_eq!(switches.len(), 9, "one switch per period after the first");
@@ -116,6 +128,13 @@ mod tests {
         .graphs(10, 5.0, 3);
         assert!(none.is_empty());
         assert_eq!(once, first);
+        // Flapping until 2.2 s: the switches at 0.5 to 2 s, the same as without the end.
+        let (start, until) = Flapping {
+            until_s: Some(2.2),
+            ..f.clone()
+        }
+        .graphs(10, 5.0, 3);
+        assert_eq!((start, &until[..]), (first, &switches[..4]));
     }
 
     #[test]
@@ -123,6 +142,7 @@ mod tests {
         let f = |period_s, edge_probability| Flapping {
             period_s,
             edge_probability,
+            until_s: None,
         };
         assert!(f(0.001, 0.1).check(0.01).unwrap_err().contains("period_s"));
         assert!(
@@ -133,5 +153,12 @@ mod tests {
         );
         assert!(f(1.0, f64::NAN).check(0.01).is_err());
         assert!(f(0.01, 0.0).check(0.01).is_ok());
+        let stopping = |until_s| Flapping {
+            until_s: Some(until_s),
+            ..f(1.0, 0.1)
+        };
+        assert!(stopping(-1.0).check(0.01).unwrap_err().contains("until_s"));
+        assert!(stopping(f64::INFINITY).check(0.01).is_err());
+        assert!(stopping(3.0).check(0.01).is_ok());
     }
 }

@@ -35,6 +35,9 @@ pub enum Purpose {
     StartJitter = 6,
     /// The random graphs of a flapping leaders' graph (`net.flapping`).
     Flapping = 7,
+    /// Which robots a stress profile's churn kills, restarts and adds, when and where
+    /// (`corral stress`).
+    Churn = 100,
 }
 
 impl Purpose {

@@ -47,3 +47,48 @@ pub enum InputError {
         message: String,
     },
 }
+
+/// A file a user named on the command line: its text, the name it goes by (the file's stem,
+/// or `fallback`) and the directory paths in it are relative to.
+pub struct NamedFile {
+    /// The file's text.
+    pub text: String,
+    /// Its stem.
+    pub name: String,
+    /// Its directory.
+    pub dir: std::path::PathBuf,
+}
+
+/// Reads the file `spec`, which is not the name of a built-in: a missing file is
+/// [`InputError::UnknownScenario`] listing `built_in` (comma-separated names), any other
+/// failure [`InputError::Read`].
+pub fn read_named_file(
+    spec: &str,
+    built_in: &str,
+    fallback: &str,
+) -> Result<NamedFile, InputError> {
+    let path = std::path::Path::new(spec);
+    let text = std::fs::read_to_string(path).map_err(|reason| {
+        if reason.kind() == std::io::ErrorKind::NotFound {
+            InputError::UnknownScenario {
+                spec: spec.to_string(),
+                built_in: built_in.to_string(),
+            }
+        } else {
+            InputError::Read {
+                file: spec.to_string(),
+                reason,
+            }
+        }
+    })?;
+    Ok(NamedFile {
+        text,
+        name: path
+            .file_stem()
+            .map_or(fallback.into(), |s| s.to_string_lossy().into_owned()),
+        dir: path
+            .parent()
+            .unwrap_or(std::path::Path::new("."))
+            .to_path_buf(),
+    })
+}

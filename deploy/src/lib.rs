@@ -12,4 +12,6 @@ pub mod progress;
 pub mod reference;
 pub mod run;
 pub mod scenario;
+pub mod stress;
 pub mod summary;
+pub mod trials;

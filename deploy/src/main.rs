@@ -82,6 +82,9 @@ enum Command {
     Experiment(corral::experiment::ExperimentArgs),
     /// List the built-in experiments.
     Experiments,
+    /// Put a team under a stress profile's disturbances (network, churn, a rogue) over many
+    /// seeds, each a real run, and check its invariants; writes stress.json and stress.png.
+    Stress(corral::stress::StressArgs),
     /// Redraw the figures of a run directory (snapshots.png, errors.png) or of an experiment's
     /// (experiment.png).
     Plot {
@@ -250,6 +253,35 @@ fn execute(command: Command) -> anyhow::Result<()> {
                 );
             }
             println!("{} trials run now", outcome.ran);
+            Ok(())
+        }
+        Command::Stress(args) if args.list => {
+            for (name, about, _) in corral::stress::BUILT_IN {
+                println!("{name:<11} {about}");
+            }
+            Ok(())
+        }
+        Command::Stress(args) => {
+            let outcome = corral::stress::run(&args)?;
+            print!("{}", outcome.table);
+            for path in &outcome.written {
+                println!("wrote {}", path.display());
+            }
+            for failure in &outcome.failures {
+                eprintln!("{failure}");
+            }
+            if outcome.interrupted {
+                bail!(
+                    "interrupted: the seeds not yet run run when the same command is given again"
+                );
+            }
+            if !outcome.failures.is_empty() {
+                bail!(
+                    "{} of {} seeds failed",
+                    outcome.report.failed,
+                    outcome.report.seeds.len()
+                );
+            }
             Ok(())
         }
         Command::Experiments => {

@@ -29,3 +29,18 @@ pub fn advance(bar: &ProgressBar, tick: u64, dt: f64) {
     bar.set_position(tick);
     bar.set_message(format!("t = {:.1} / {total:.1} s", tick as f64 * dt));
 }
+
+/// A bar over `n` things of a kind (`unit`: "trials", "runs"), done of all and time left,
+/// labelled `name`.
+pub fn count_bar(name: &str, unit: &str, n: u64) -> ProgressBar {
+    let bar = ProgressBar::new(n);
+    let template = format!(
+        "{{prefix}} [{{bar:40}}] {{pos}}/{{len}} {unit} ({{elapsed}} wall, about {{eta}} left)"
+    );
+    let style = ProgressStyle::with_template(&template)
+        .map(|s| s.progress_chars("=> "))
+        .unwrap_or_else(|_| ProgressStyle::default_bar());
+    bar.set_style(style);
+    bar.set_prefix(name.to_string());
+    bar.with_finish(indicatif::ProgressFinish::AndClear)
+}

@@ -2,7 +2,6 @@
 
 use std::collections::BTreeMap;
 
-use broker_free_net::localization::Localization;
 use broker_free_net::message::{ControlMsg, NO_CLUSTER, Role};
 use broker_free_net::target_groups::TargetGroups;
 use corral_agent::grape::{
@@ -39,7 +38,9 @@ pub struct GrapeSummary {
     pub converged_tick: Option<u64>,
     /// Whether all live leaders hold the same partition at the end.
     pub partition_agreed: bool,
-    /// Definition 1 for the final partition, with the leaders' and targets' initial positions.
+    /// Definition 1 for the final partition, with the leaders where they stood when they first
+    /// agreed on it (each decides with its own distance then, Algorithm 1) and the targets'
+    /// initial positions.
     pub nash_stable: bool,
     /// J of eq. (4).
     pub utility: f64,
@@ -218,11 +219,18 @@ pub struct RunInfo {
     pub processes: Option<ProcessStats>,
 }
 
-/// The GRAPE problem of a plan among the leaders `leaders` (ids): their and the targets' initial
-/// positions, eq. (3) weights.
-pub fn clustering_problem(plan: &RunPlan, leaders: &[usize]) -> ClusteringProblem {
+/// The GRAPE problem of a plan among the leaders `leaders` (ids), with eq. (3) weights: the
+/// targets' initial positions, and the leaders' `positions` (by id) if given, else their starts.
+pub fn clustering_problem(
+    plan: &RunPlan,
+    leaders: &[usize],
+    positions: Option<&[[f64; 2]]>,
+) -> ClusteringProblem {
+    let at = |id: usize| positions.and_then(|p| p.get(id).copied());
     ClusteringProblem {
-        leaders: leaders.iter().map(|&id| plan.bodies[id].position).collect(),
+        leaders: (leaders.iter())
+            .map(|&id| at(id).unwrap_or(plan.bodies[id].position))
+            .collect(),
         targets: plan.team.targets.iter().map(|t| t.position).collect(),
         importance: plan.team.targets.iter().map(|t| t.importance).collect(),
         utility: UtilityModel::Eq3 {
@@ -262,7 +270,7 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
         .filter_map(|&id| answers[id].as_ref().map(|c| c.merges))
         .min()
         .unwrap_or(0);
-    let problem = merged_problem(plan, &live, merges, loc);
+    let problem = merged_problem(plan, &live, merges, report);
     let converged_tick = report.agreed_since;
     let samples = &report.samples;
     let last = samples.last();
@@ -371,9 +379,10 @@ fn merged_problem(
     plan: &RunPlan,
     leaders: &[usize],
     merges: u8,
-    loc: &Localization,
+    report: &WorldReport,
 ) -> ClusteringProblem {
-    let mut problem = clustering_problem(plan, leaders);
+    let loc = &report.localization;
+    let mut problem = clustering_problem(plan, leaders, report.agreed_positions.as_deref());
     if let (true, Some(distance)) = (merges > 0, plan.scenario.mission.merge_distance) {
         let mut groups = TargetGroups::new(problem.targets.len());
         let at_end: Vec<Option<[f64; 2]>> = (0..problem.targets.len())

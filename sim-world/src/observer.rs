@@ -55,6 +55,14 @@ pub struct FollowerOutcome {
     pub inside_hull: bool,
 }
 
+/// A partition the leaders agreed on: its key (σ, τ bits), the first tick they did, and every
+/// body's position then.
+struct AgreedOn {
+    key: (u32, u64),
+    tick: u64,
+    positions: Vec<[f64; 2]>,
+}
+
 /// The observer's state.
 pub struct Observer {
     dt: f64,
@@ -78,8 +86,10 @@ pub struct Observer {
     split: Option<usize>,
     agreed_since: Option<u64>,
     first_agreed: Option<u64>,
-    /// Each partition the leaders agreed on, with the first tick they did.
-    agreed_on: Vec<((u32, u64), u64)>,
+    /// Each partition the leaders agreed on, with the first tick they did and where every
+    /// body was then (where the leaders stood when they last decided, Algorithm 1 using each
+    /// one's own distance d_ik at its decision).
+    agreed_on: Vec<AgreedOn>,
     grid: SpatialGrid,
 }
 
@@ -188,8 +198,12 @@ impl Observer {
             self.agreement = agreed;
             self.agreed_since = agreed.map(|_| loc.tick);
             self.first_agreed = self.first_agreed.or(self.agreed_since);
-            if let Some(key) = agreed.filter(|k| self.agreed_on.iter().all(|(seen, _)| seen != k)) {
-                self.agreed_on.push((key, loc.tick));
+            if let Some(key) = agreed.filter(|k| self.agreed_on.iter().all(|a| a.key != *k)) {
+                self.agreed_on.push(AgreedOn {
+                    key,
+                    tick: loc.tick,
+                    positions: loc.positions.clone(),
+                });
             }
             if let Some((evolution, _)) = agreed {
                 events.push(Event::new(t, "clustered", None).with_detail(format!(
@@ -274,11 +288,18 @@ impl Observer {
     /// they do: a tick at which some leader's answer is missing (a missed deadline) interrupts
     /// an agreement without starting another.
     pub fn agreed_on_now_since(&self) -> Option<u64> {
+        self.agreed_now().map(|a| a.tick)
+    }
+
+    /// Every body's position at the first tick of [`Observer::agreed_on_now_since`]: where the
+    /// leaders stood when they settled on the partition they agree on now.
+    pub fn positions_when_agreed(&self) -> Option<&[[f64; 2]]> {
+        self.agreed_now().map(|a| a.positions.as_slice())
+    }
+
+    fn agreed_now(&self) -> Option<&AgreedOn> {
         let now = self.agreement?;
-        self.agreed_on
-            .iter()
-            .find(|(k, _)| *k == now)
-            .map(|&(_, tick)| tick)
+        self.agreed_on.iter().find(|a| a.key == now)
     }
 
     /// The largest share dt·g_i·w_i of one explicit step any robot's law applied so far.

@@ -244,6 +244,7 @@ impl<W: Write> Simulation<W> {
             first_agreed: self.observer.first_agreed(),
             agreed_since: self.observer.agreed_since(),
             final_agreed_from: self.observer.agreed_on_now_since(),
+            agreed_positions: self.observer.positions_when_agreed().map(<[_]>::to_vec),
             events,
             localization: self.world.localization().clone(),
             last_answers: self.answers.clone(),
@@ -281,6 +282,8 @@ pub struct WorldReport {
     pub agreed_since: Option<u64>,
     /// The first tick at which they agreed on the partition they agree on at the end.
     pub final_agreed_from: Option<u64>,
+    /// Every body's position at `final_agreed_from`.
+    pub agreed_positions: Option<Vec<[f64; 2]>>,
     /// Events in time order.
     pub events: Vec<Event>,
     /// The bodies at the end.

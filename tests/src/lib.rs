@@ -112,6 +112,14 @@ pub fn eventually(limit: std::time::Duration, mut done: impl FnMut() -> bool) ->
     done()
 }
 
+/// Process tests of one test binary run one at a time: each starts dozens of processes on a
+/// 2-core machine, and a robot only slow because another test took the cores would change
+/// what is measured. Hold the guard for the test's length.
+pub fn exclusive() -> std::sync::MutexGuard<'static, ()> {
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// A scratch directory, removed when dropped.
 pub struct Scratch(PathBuf);
 
@@ -198,11 +206,7 @@ fn clock_segment_name(run: &str) -> String {
 /// segment has no file anywhere: it exists as long as one of them does.
 pub fn clock_holders(run: &str) -> Vec<u32> {
     let name = clock_segment_name(run);
-    let pids = std::fs::read_dir("/proc")
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok());
+    let pids = broker_free_net::iceoryx::process_ids().into_iter();
     pids.filter(|pid| {
         let maps = std::fs::read_to_string(format!("/proc/{pid}/maps")).unwrap_or_default();
         let fds = std::fs::read_dir(format!("/proc/{pid}/fd"))

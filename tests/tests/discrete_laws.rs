@@ -5,15 +5,8 @@
 
 use std::path::Path;
 
-use corral_tests::{Scratch, run_scenario};
+use corral_tests::{Scratch, exclusive, run_scenario};
 use serde_json::Value;
-
-/// Process tests run one at a time: each starts a dozen processes on a 2-core machine.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn exclusive() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 /// The test's own scenario: ten leaders of one complete cluster around a static target.
 fn ten_leaders() -> String {

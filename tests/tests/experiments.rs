@@ -6,14 +6,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use corral_tests::{Scratch, binary, corral};
-
-/// Process tests run one at a time: each starts dozens of processes on a 2-core machine.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn exclusive() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
-}
+use corral_tests::{Scratch, binary, corral, exclusive};
 
 /// Two values of Q/R, three trials each, on ten rescuers for `seconds` s.
 fn small_sweep(seconds: f64) -> String {

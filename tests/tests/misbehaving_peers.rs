@@ -115,7 +115,7 @@ fn malformed_packets_are_rejected_and_change_nothing() {
     // 1000 ticks: long enough for the flood to be under way for most of the run.
     let scenario = short_formation(&dir, 10.0);
     let (clean_out, flooded_out) = (dir.join("clean"), dir.join("flooded"));
-    let flood = binary("rogue-flood");
+    let flood = binary("corral-rogue");
     // A deadline no live robot misses on a loaded machine: the comparison is about the packets,
     // not about how fast the machine is.
     let patient = ["--deadline-ms", "5000"];

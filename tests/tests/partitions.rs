@@ -5,16 +5,9 @@
 use std::path::Path;
 
 use corral_tests::{
-    Scratch, TraceRow, clock_holders, leftovers, run_name, run_scenario, trace_rows,
+    Scratch, TraceRow, clock_holders, exclusive, leftovers, run_name, run_scenario, trace_rows,
 };
 use serde_json::Value;
-
-/// Process tests run one at a time: each starts a dozen processes on a 2-core machine.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn exclusive() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 /// The scenario: targets 0, 1 (14 m apart); leaders 2–4 beside target 0 and 5–7 beside
 /// target 1; followers 8, 9; groups [[0, 2, 3, 4, 8], [1, 5, 6, 7, 9]] over [5 s, 15 s).

@@ -6,17 +6,10 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use corral_tests::{
-    Scratch, binary, clock_holders, corral, eventually, leftovers, mapped_clock_segment, run_name,
-    run_scenario, summary,
+    Scratch, binary, clock_holders, corral, eventually, exclusive, leftovers, mapped_clock_segment,
+    run_name, run_scenario, summary,
 };
 use serde_json::Value;
-
-/// Process tests run one at a time: each starts dozens of processes on a 2-core machine.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn exclusive() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 /// A lockstep deadline long enough that no live robot misses it on a loaded machine: the
 /// determinism claims are about the clock, not about how fast the machine is.

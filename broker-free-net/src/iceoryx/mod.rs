@@ -169,3 +169,14 @@ impl IceoryxError {
 pub fn quiet_logs() {
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
 }
+
+/// The ids of the processes on this machine now (from `/proc`), for checks that a run left
+/// none of its own behind.
+pub fn process_ids() -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .collect()
+}

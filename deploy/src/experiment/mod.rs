@@ -9,7 +9,6 @@ mod edit;
 mod figure;
 mod results;
 mod spec;
-mod trials;
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -18,9 +17,10 @@ use anyhow::{Context, Result};
 use clap::Args;
 use serde::{Deserialize, Serialize};
 
+use crate::trials::{self, Ending, TrialJob, TrialOptions};
+pub use edit::set as set_field;
 pub use results::{CURVE_HEADER, TrialResult, trial_columns};
 pub use spec::{Experiment, resolve};
-use trials::{Ending, TrialJob, TrialOptions};
 
 use crate::input_error::InputError;
 
@@ -143,29 +143,9 @@ pub fn load(spec: &str, trials: Option<u32>, seed: u64) -> Result<Experiment, In
         let file = format!("built-in experiment '{name}'");
         return resolve(name, text, (&file, Path::new(".")), trials, seed);
     }
-    let path = Path::new(spec);
-    let text = std::fs::read_to_string(path).map_err(|reason| {
-        if reason.kind() == std::io::ErrorKind::NotFound {
-            InputError::UnknownScenario {
-                spec: spec.to_string(),
-                built_in: BUILT_IN
-                    .iter()
-                    .map(|(n, _, _)| *n)
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            }
-        } else {
-            InputError::Read {
-                file: spec.to_string(),
-                reason,
-            }
-        }
-    })?;
-    let name = path
-        .file_stem()
-        .map_or("experiment".into(), |s| s.to_string_lossy().into_owned());
-    let dir = path.parent().unwrap_or(Path::new("."));
-    resolve(&name, &text, (spec, dir), trials, seed)
+    let names: Vec<&str> = BUILT_IN.iter().map(|(n, _, _)| *n).collect();
+    let file = crate::input_error::read_named_file(spec, &names.join(", "), "experiment")?;
+    resolve(&file.name, &file.text, (spec, &file.dir), trials, seed)
 }
 
 /// Runs the experiment of `args` into `args.out` and writes its outputs.
@@ -205,8 +185,9 @@ pub fn run(args: &ExperimentArgs) -> Result<SweepOutcome> {
         timeout: Duration::from_secs(args.trial_timeout_s),
         deadline_ms: args.deadline_ms,
         keep_runs: args.keep_runs,
+        extra_args: Vec::new(),
     };
-    let bar = sweep_bar(&experiment.name, jobs.len() as u64);
+    let bar = crate::progress::count_bar(&experiment.name, "trials", jobs.len() as u64);
     let labels = |v: usize| experiment.variants[v].labels.clone();
     let ran = trials::run_all(
         &jobs,
@@ -249,19 +230,6 @@ pub fn run(args: &ExperimentArgs) -> Result<SweepOutcome> {
         ran,
         interrupted,
     })
-}
-
-/// One bar for the whole sweep (trials done of all, time left), drawn on a terminal only.
-fn sweep_bar(name: &str, trials: u64) -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::new(trials);
-    let style = indicatif::ProgressStyle::with_template(
-        "{prefix} [{bar:40}] {pos}/{len} trials ({elapsed} wall, about {eta} left)",
-    )
-    .map(|s| s.progress_chars("=> "))
-    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
-    bar.set_style(style);
-    bar.set_prefix(name.to_string());
-    bar.with_finish(indicatif::ProgressFinish::AndClear)
 }
 
 /// Writes every output of the sweep from the trials kept so far; returns the paths.

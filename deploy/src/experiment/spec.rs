@@ -27,7 +27,7 @@ use serde::Deserialize;
 
 use super::edit;
 use crate::input_error::InputError;
-use crate::scenario::{self, BUILT_IN, Scenario};
+use crate::scenario::{self, Scenario};
 
 /// Metrics drawn as a curve over time (Fig. 8): from each trial's `errors.csv`.
 pub const CURVE_METRICS: [&str; 3] = ["formation_error", "slot_error", "containment_error"];
@@ -230,26 +230,6 @@ impl AxisFile {
     }
 }
 
-/// The base scenario's text and how errors name it: a built-in's, or a file's relative to the
-/// experiment file's directory `dir`.
-fn base_text(base: &str, dir: &Path, file: &str) -> Result<(String, String), InputError> {
-    if let Some((name, _, text)) = BUILT_IN.iter().find(|(n, _, _)| *n == base) {
-        return Ok((text.to_string(), format!("built-in scenario '{name}'")));
-    }
-    let path = dir.join(base);
-    let text = std::fs::read_to_string(&path).map_err(|e| {
-        invalid(
-            file,
-            "base",
-            format!(
-                "{}: neither a built-in scenario nor a readable file ({e})",
-                path.display()
-            ),
-        )
-    })?;
-    Ok((text, path.display().to_string()))
-}
-
 /// Reads an experiment from its text; `file` names it in errors, `dir` is where a base
 /// scenario's path is relative to. Every variant is built and checked, with each trial's seed
 /// from `first_seed` on.
@@ -292,7 +272,7 @@ pub fn resolve(
     let axes: Vec<Axis> = (spec.axis.iter().enumerate())
         .map(|(i, a)| a.resolve(file, &format!("axis[{i}]")))
         .collect::<Result<_, _>>()?;
-    let (base, base_label) = base_text(&spec.base, dir, file)?;
+    let (base, base_label) = scenario::base_text(&spec.base, dir, file)?;
     let base: toml::Table = base
         .parse()
         .map_err(|e: toml::de::Error| InputError::Parse {

@@ -35,6 +35,16 @@ pub const BUILT_IN: &[(&str, &str, &str)] = &[
         include_str!("../../scenarios/clusters.toml"),
     ),
     (
+        "stress",
+        "clusters with importances 200 : 250 : 300: the team of the stress profiles",
+        include_str!("../../scenarios/stress.toml"),
+    ),
+    (
+        "crowd",
+        "450 leaders and 50 followers around 10 targets: the stress profile crowd's team",
+        include_str!("../../scenarios/crowd.toml"),
+    ),
+    (
         "grape320",
         "Fig. 3: 320 leaders cluster around 5 targets (clustering only)",
         include_str!("../../scenarios/grape320.toml"),

@@ -3,8 +3,9 @@
 
 use std::collections::VecDeque;
 
-use broker_free_net::graph::Graph;
+use broker_free_net::graph::{CompiledSchedule, Graph};
 use broker_free_net::link::Jitter;
+use broker_free_net::net_config::NetConfig;
 
 use super::Scenario;
 use super::placement::Layout;
@@ -60,6 +61,56 @@ fn hops_across(graph: &Graph) -> Option<usize> {
     Some(widest)
 }
 
+/// How fast news of a leader travels, in ticks (Remark 7): a link delay d (jitter included,
+/// at least a tick), a gossip round every g = T / 10 and the heartbeat timeout T.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct NewsTiming {
+    /// d: the largest delay of a link (ticks).
+    pub delay: f64,
+    /// g: the gossip period (ticks).
+    pub gossip: f64,
+    /// T: the heartbeat timeout (ticks).
+    pub timeout: f64,
+}
+
+impl NewsTiming {
+    /// d + (D − 1)(d + g): how old news of a leader D hops away may be when it arrives (ticks).
+    pub(crate) fn age(&self, hops: usize) -> f64 {
+        self.delay + hops.saturating_sub(1) as f64 * (self.delay + self.gossip)
+    }
+}
+
+impl Scenario {
+    /// The link delay, gossip period and heartbeat timeout of this scenario, in ticks.
+    pub(crate) fn news_timing(&self) -> NewsTiming {
+        let dt = self.world.dt;
+        let timeout = (self.agent.heartbeat_timeout_s / dt).ceil();
+        let link = &self.net.link;
+        let jitter = match link.jitter {
+            Jitter::None {} => 0.0,
+            Jitter::Uniform { half_width_s } => half_width_s,
+            Jitter::Normal { std_s } => NORMAL_JITTER_SIGMAS * std_s,
+        };
+        NewsTiming {
+            delay: ((link.delay_s + jitter) / dt).round().max(1.0),
+            gossip: (timeout / 10.0).floor().max(1.0),
+            timeout,
+        }
+    }
+
+    /// The leaders' graphs over the run (joining leaders included), if they compile.
+    fn leader_schedule(&self) -> Option<CompiledSchedule> {
+        let leaders = self.team_size().0 + self.joins.len();
+        self.net.topology().compile(leaders, self.world.dt).ok()
+    }
+}
+
+/// The diameter (hops) of the last graph of `net`'s schedule over `leaders` leaders with ticks
+/// of `dt` s, if it is known (see [`hops_across`]); `net` with its flapping written out.
+pub(crate) fn final_leader_hops(net: &NetConfig, leaders: usize, dt: f64) -> Option<usize> {
+    hops_across(net.topology().compile(leaders, dt).ok()?.graphs().last()?)
+}
+
 impl Scenario {
     /// A leader takes another for gone after `agent.heartbeat_timeout_s` without news of it
     /// (Remark 7). News comes directly from a neighbour, a link delay d after it was sent, or
@@ -71,20 +122,12 @@ impl Scenario {
     /// is not counted: it delays news further, by chance.
     pub(super) fn check_heartbeat(&self, file: &str) -> Result<(), InputError> {
         let dt = self.world.dt;
-        let timeout = (self.agent.heartbeat_timeout_s / dt).ceil();
+        let news = self.news_timing();
+        let (timeout, delay, gossip) = (news.timeout, news.delay, news.gossip);
         if self.duration_ticks() <= timeout {
             return Ok(());
         }
-        let link = &self.net.link;
-        let jitter = match link.jitter {
-            Jitter::None {} => 0.0,
-            Jitter::Uniform { half_width_s } => half_width_s,
-            Jitter::Normal { std_s } => NORMAL_JITTER_SIGMAS * std_s,
-        };
-        let delay = ((link.delay_s + jitter) / dt).round().max(1.0);
-        let gossip = (timeout / 10.0).floor().max(1.0);
-        let leaders = self.team_size().0 + self.joins.len();
-        let Ok(schedule) = self.net.topology().compile(leaders, dt) else {
+        let Some(schedule) = self.leader_schedule() else {
             // check_leader_graph has reported it.
             return Ok(());
         };
@@ -92,7 +135,7 @@ impl Scenario {
             let Some(hops) = hops_across(graph) else {
                 continue;
             };
-            let age = delay + hops.saturating_sub(1) as f64 * (delay + gossip);
+            let age = news.age(hops);
             if hops > 0 && age > timeout {
                 let place = match i {
                     0 => "net.graph".to_string(),

@@ -16,6 +16,7 @@ mod validate;
 use std::path::Path;
 
 pub use built_in::{BUILT_IN, text as built_in_text};
+pub(crate) use feasibility::{NewsTiming, final_leader_hops};
 pub use plan::RunPlan;
 pub use sections::{
     FaultEntry, FollowerEntry, JoinEntry, LeaderEntry, MissionSection, RestartEntry, RunSection,
@@ -39,24 +40,8 @@ pub fn load(spec: &str) -> Result<(String, Scenario), InputError> {
     if let Some((name, _, text)) = BUILT_IN.iter().find(|(n, _, _)| *n == spec) {
         return parse(text, &file).map(|s| (name.to_string(), s));
     }
-    let path = Path::new(spec);
-    let text = std::fs::read_to_string(path).map_err(|reason| {
-        if reason.kind() == std::io::ErrorKind::NotFound {
-            InputError::UnknownScenario {
-                spec: spec.to_string(),
-                built_in: built_in::names(),
-            }
-        } else {
-            InputError::Read {
-                file: file.clone(),
-                reason,
-            }
-        }
-    })?;
-    let name = path
-        .file_stem()
-        .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
-    parse(&text, &file).map(|s| (name, s))
+    let named = crate::input_error::read_named_file(spec, &built_in::names(), "scenario")?;
+    parse(&named.text, &file).map(|s| (named.name, s))
 }
 
 /// Reads the scenario `spec` (a path or a built-in name) and lays it out for a run with `seed`,
@@ -67,6 +52,24 @@ pub fn plan_run(spec: &str, seed: Option<u64>) -> Result<RunPlan, InputError> {
     let seed = seed.unwrap_or(scenario.run.seed);
     scenario.check_layout(&scenario_label(spec), seed)?;
     Ok(RunPlan::new(name, scenario, seed))
+}
+
+/// The base scenario's text and how errors name it: a built-in's, or a file's relative to the
+/// directory `dir` of the file that names it (`file`, an experiment or a stress profile).
+pub fn base_text(base: &str, dir: &Path, file: &str) -> Result<(String, String), InputError> {
+    if let Some((name, _, text)) = BUILT_IN.iter().find(|(n, _, _)| *n == base) {
+        return Ok((text.to_string(), format!("built-in scenario '{name}'")));
+    }
+    let path = dir.join(base);
+    let text = std::fs::read_to_string(&path).map_err(|e| InputError::Invalid {
+        file: file.into(),
+        field: "base".into(),
+        message: format!(
+            "{}: neither a built-in scenario nor a readable file ({e})",
+            path.display()
+        ),
+    })?;
+    Ok((text, path.display().to_string()))
 }
 
 /// Parses and validates scenario text; `file` names it in errors.

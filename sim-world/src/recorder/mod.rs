@@ -200,3 +200,13 @@ fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), Reco
         })
     }
 }
+/// Reads a recording to its end: the number of messages, or why it cannot be read (a file cut
+/// short, a corrupt chunk), for checks that a run's `run.mcap` is whole.
+pub fn read_to_end(bytes: &[u8]) -> Result<usize, McapError> {
+    let mut messages = 0;
+    for message in mcap::MessageStream::new(bytes)? {
+        message?;
+        messages += 1;
+    }
+    Ok(messages)
+}

@@ -1,5 +1,6 @@
-//! `rogue-flood RUN ROBOTS LEADER_SLOTS TARGETS`: a stranger inside run RUN that publishes
-//! malformed packets on every robot's `peer/<id>` service until it is killed.
+//! `corral-rogue RUN ROBOTS LEADER_SLOTS TARGETS`: a stranger inside run RUN that publishes
+//! malformed packets on every robot's `peer/<id>` service until it is killed. `corral stress
+//! rogue` starts it beside the robots (as `corral run --extra-program` does for any program).
 //!
 //! Every packet breaks exactly one rule a receiver checks (an id out of range, a NaN, an unknown
 //! role, a wrong partition, a forged sender, …), and every packet is stamped with the last
@@ -39,7 +40,7 @@ struct RunShape {
 fn parse_args() -> Result<RunShape, String> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [run, robots, leaders, targets] = args.as_slice() else {
-        return Err("usage: rogue-flood RUN ROBOTS LEADER_SLOTS TARGETS".into());
+        return Err("usage: corral-rogue RUN ROBOTS LEADER_SLOTS TARGETS".into());
     };
     let number = |name: &str, s: &str| {
         s.parse::<usize>()
@@ -192,7 +193,7 @@ fn publish(publisher: &PeerPublisher, packet: &Garbage) -> Result<(), String> {
 
 fn flood(shape: &RunShape) -> Result<Infallible, String> {
     let ns = RunNamespace::new(&shape.run).map_err(|e| e.to_string())?;
-    let node = ns.node("rogue-flood").map_err(|e| e.to_string())?;
+    let node = ns.node("corral-rogue").map_err(|e| e.to_string())?;
     let team = &shape.team;
     let sizing = peer_sizing(team);
     let deadline = Instant::now() + OPEN_PATIENCE;
@@ -212,7 +213,7 @@ fn flood(shape: &RunShape) -> Result<Infallible, String> {
                 if let Err(e) = publish(publisher, packet) {
                     failures += 1;
                     if failures.is_power_of_two() {
-                        eprintln!("rogue-flood: {failures} samples failed, the last: {e}");
+                        eprintln!("corral-rogue: {failures} samples failed, the last: {e}");
                     }
                 }
             }
@@ -226,7 +227,7 @@ fn main() -> ExitCode {
     broker_free_net::iceoryx::quiet_logs();
     match parse_args().and_then(|shape| flood(&shape)) {
         Err(e) => {
-            eprintln!("rogue-flood: {e}");
+            eprintln!("corral-rogue: {e}");
             ExitCode::FAILURE
         }
         Ok(never) => match never {},

@@ -41,6 +41,8 @@ pub struct TrialOptions {
     /// Keep each trial's run directory (trace, recording, summary) instead of removing it
     /// once its outcome is kept.
     pub keep_runs: bool,
+    /// More arguments for every trial's `corral run` (a clock, an extra program).
+    pub extra_args: Vec<String>,
 }
 
 /// How a trial's `corral run` ended.
@@ -178,7 +180,8 @@ fn start(
         .args(["--seed", &job.seed.to_string()])
         .args(["--transport", &options.transport])
         .args(["--deadline-ms", &options.deadline_ms.to_string()])
-        .arg("--no-figures");
+        .arg("--no-figures")
+        .args(&options.extra_args);
     if !options.keep_runs {
         // The run directory is removed once its outcome is read, and no outcome comes from
         // the trace: only its first row is written (a third of a trial's CPU otherwise).
