@@ -41,6 +41,9 @@ pub struct TrialOptions {
     /// Keep each trial's run directory (trace, recording, summary) instead of removing it
     /// once its outcome is kept.
     pub keep_runs: bool,
+    /// Write every tick of each trial's trace.csv; otherwise only its first row (a third of a
+    /// trial's CPU otherwise), for trials whose outcome comes from elsewhere.
+    pub full_trace: bool,
     /// More arguments for every trial's `corral run` (a clock, an extra program).
     pub extra_args: Vec<String>,
 }
@@ -182,9 +185,7 @@ fn start(
         .args(["--deadline-ms", &options.deadline_ms.to_string()])
         .arg("--no-figures")
         .args(&options.extra_args);
-    if !options.keep_runs {
-        // The run directory is removed once its outcome is read, and no outcome comes from
-        // the trace: only its first row is written (a third of a trial's CPU otherwise).
+    if !options.full_trace {
         cmd.args(["--trace-every", &u64::MAX.to_string()]);
     }
     cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(log);

@@ -439,6 +439,29 @@ mod tests {
     }
 
     #[test]
+    fn a_sparser_graph_is_no_formation() {
+        // The leaders' graph loses every leader-to-leader link at 0.2 s: ‖ξ_L‖ of eq. (15)
+        // then sums fewer terms, but `formed` waits for the slot error, which the graph does
+        // not change.
+        let spec = crate::team_error::TeamErrorSpec {
+            leader_graph: broker_free_net::graph::GraphSchedule {
+                graph: broker_free_net::graph::GraphSpec::Complete {},
+                schedule: vec![broker_free_net::graph::Switch {
+                    t: 0.2,
+                    graph: broker_free_net::graph::GraphSpec::Edges { edges: Vec::new() },
+                }],
+            },
+            ..Default::default()
+        };
+        let mut b = Bench::with(0.0, &spec);
+        assert_eq!(b.tick(1, 0.5, 0, false), ["clustered"]);
+        assert!(b.tick(1, 0.5, 0, false).is_empty());
+        assert_eq!(b.tick(1, 0.5, 0, false), ["switch"]);
+        assert!(b.tick(1, 0.5, 0, false).is_empty());
+        assert_eq!(b.tick(1, 0.01, 0, false), ["formed"]);
+    }
+
+    #[test]
     fn formed_waits_for_the_hold_window_and_is_dated_at_its_start() {
         // Ticks of 0.1 s, a hold of 0.3 s: three ticks below the tolerance.
         let mut b = Bench::new(0.3);

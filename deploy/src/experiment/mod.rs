@@ -185,6 +185,8 @@ pub fn run(args: &ExperimentArgs) -> Result<SweepOutcome> {
         timeout: Duration::from_secs(args.trial_timeout_s),
         deadline_ms: args.deadline_ms,
         keep_runs: args.keep_runs,
+        // No outcome comes from the trace: a removed run needs none.
+        full_trace: args.keep_runs,
         extra_args: Vec::new(),
     };
     let bar = crate::progress::count_bar(&experiment.name, "trials", jobs.len() as u64);

@@ -150,8 +150,10 @@ pub fn run(args: &StressArgs) -> Result<StressOutcome> {
         ),
         timeout: Duration::from_secs(args.run_timeout_s),
         deadline_ms: args.deadline_ms,
-        // Every run's directory stays until its invariants are checked.
+        // Every run's directory stays until its invariants are checked; no invariant reads the
+        // trace, and a failing seed's rerun command writes it whole.
         keep_runs: true,
+        full_trace: args.keep_runs,
         extra_args,
     };
     let bar = crate::progress::count_bar(

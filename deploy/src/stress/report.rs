@@ -68,8 +68,8 @@ pub fn table(report: &StressReport) -> String {
 const SIZE: (u32, u32) = (1200, 700);
 const BLUE: RGBColor = RGBColor(31, 119, 180);
 
-/// Draws `stress.png` at `path`: each seed's recovery time (a bar; red when the seed failed)
-/// and its bound (a black tick).
+/// Draws `stress.png` at `path`: each seed's recovery time (a bar; red when the seed failed,
+/// pale to the top when there is none) and its bound (a black line).
 pub fn draw(path: &Path, report: &StressReport) -> Result<()> {
     register_bundled_font()?;
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
@@ -90,17 +90,19 @@ pub fn draw(path: &Path, report: &StressReport) -> Result<()> {
         .margin(20)
         .x_label_area_size(50)
         .y_label_area_size(70)
-        .build_cartesian_2d(0f64..n as f64, 0f64..top)?;
+        .build_cartesian_2d(-0.5f64..n as f64 - 0.5, 0f64..top)?;
     let seeds: Vec<u64> = report.seeds.iter().map(|s| s.seed).collect();
     chart
         .configure_mesh()
         .disable_x_mesh()
         .x_desc("seed")
         .y_desc("recovery (s)")
-        .x_labels(n.min(25))
+        .x_labels(n.min(25) + 1)
         .x_label_formatter(&|x| {
-            let i = x.floor() as usize;
-            seeds.get(i).map_or(String::new(), |s| s.to_string())
+            // Bar i stands at x = i: only whole positions are labelled.
+            let i = x.round();
+            let whole = (x - i).abs() < 1e-6 && i >= 0.0;
+            (whole.then(|| seeds.get(i as usize)).flatten()).map_or(String::new(), u64::to_string)
         })
         .label_style((FONT, 16))
         .draw()?;
@@ -109,13 +111,13 @@ pub fn draw(path: &Path, report: &StressReport) -> Result<()> {
         let colour = if s.passed { BLUE } else { RED };
         let height = s.recovery_s.unwrap_or(top);
         chart.draw_series(std::iter::once(Rectangle::new(
-            [(x + 0.2, 0.0), (x + 0.8, height)],
+            [(x - 0.3, 0.0), (x + 0.3, height)],
             colour
                 .mix(if s.recovery_s.is_some() { 0.8 } else { 0.25 })
                 .filled(),
         )))?;
         chart.draw_series(LineSeries::new(
-            [(x + 0.1, s.recovery_bound_s), (x + 0.9, s.recovery_bound_s)],
+            [(x - 0.4, s.recovery_bound_s), (x + 0.4, s.recovery_bound_s)],
             BLACK.stroke_width(3),
         ))?;
     }
