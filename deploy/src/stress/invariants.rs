@@ -76,7 +76,7 @@ pub struct RunFacts<'a> {
 /// The recovery bound of a run (s): the time after the last disturbance within which the
 /// survivors must agree again,
 ///
-/// B = (T + d + (D − 1)(d + g)) + n · D · (d + w)  (in ticks, times dt),
+/// B = (T + d + (D − 1)(d + g)) + m · D · (d + w)  (in ticks, times dt),
 ///
 /// with T the heartbeat timeout, d the largest link delay, g the gossip period (Remark 7 and
 /// `corral check`'s bound on news), n the leaders alive at the end, D the diameter of the
@@ -84,9 +84,11 @@ pub struct RunFacts<'a> {
 /// packet that gets through ([`expected_wait_ticks`]). The first term is the time for every
 /// survivor to learn of a loss (a leader dead, or cut off by a split): counted only if the
 /// scenario has faults or splits, otherwise only the news' travel d + (D − 1)(d + g). The
-/// second is GRAPE's re-clustering: at most n iterations ("the number of iterations required
+/// second is GRAPE's m iterations, each one the winning partition's trip across D hops:
+/// re-clustering after a disturbance takes at most m = n ("the number of iterations required
 /// ... to converge into a new Nash stable partition is at most the number of the total
-/// robots", Sec. III of the paper), each one the winning partition's trip across D hops.
+/// robots", Sec. III of the paper); clustering from scratch (no disturbance but a steady
+/// channel) "within polynomial time O(|V_L|² d_G)" (the paper on GRAPE), m = n².
 pub fn recovery_bound_s(facts: &RunFacts, loss_rate: f64) -> f64 {
     let s = facts.scenario;
     let news: NewsTiming = s.news_timing();
@@ -95,7 +97,12 @@ pub fn recovery_bound_s(facts: &RunFacts, loss_rate: f64) -> f64 {
     let losses = !s.faults.is_empty() || !s.net.partitions.is_empty();
     let learn = if losses { news.timeout } else { 0.0 } + news.age(hops);
     let hop = news.delay + expected_wait_ticks(&s.net.link.loss, loss_rate);
-    let regroup = n as f64 * hops as f64 * hop;
+    let iterations = if facts.disturbances.last_s > 0.0 {
+        n
+    } else {
+        n * n
+    };
+    let regroup = iterations as f64 * hops as f64 * hop;
     (learn + regroup) * s.world.dt
 }
 
