@@ -357,8 +357,9 @@ impl Agent {
                 state: d.payload.state,
                 at_tick: input.tick,
             };
-            // A fresh state stamped later than this one stays.
-            let keep_old = |h: &Heard| !stale(h) && h.state.tick > d.payload.state.tick;
+            // A fresh state stamped no earlier than this one stays: jitter may deliver an
+            // older state after a newer one, and a duplicate is a second copy of the state held.
+            let keep_old = |h: &Heard| !stale(h) && h.state.tick >= d.payload.state.tick;
             states.offer(d.sender, heard, keep_old);
             if let (RoleState::Leader(leader), Some(g)) = (&mut self.state, &d.payload.grape) {
                 leader.note_alive(&self.config, d.sender, g);

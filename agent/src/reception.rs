@@ -6,6 +6,13 @@
 //! communication graph in force at its send tick (leaders: the scheduled graph; followers: the
 //! sensing disk, Assumption 4), the partition in force then (`[[net.partitions]]`: no link
 //! between robots of two groups) and the receiver's link model, which keeps it until it is due.
+//!
+//! Where a link depends on distance (a disk graph, the sensing range, the range-dependent
+//! radio of `[net.link]`), it is the sender's position at its send tick (in its state) against
+//! this robot's position at the tick before the one the packet is routed at. A packet stamped
+//! k is routed at k + 1 (one that arrives within tick k is held to k + 1; one that arrives at
+//! k + 1 is routed then), so that is this robot's position at the send tick; only a packet that
+//! arrives later still (on the realtime clock) is judged against a later position.
 
 use std::sync::Arc;
 
@@ -51,7 +58,8 @@ pub struct Reception {
     held: Vec<Packet>,
     /// The packets held at the tick before, being routed now (kept so no tick allocates).
     holding_over: Vec<Packet>,
-    /// This robot's position at the previous tick (the disk graph is evaluated at send time).
+    /// This robot's position at the previous tick: links that depend on distance are judged
+    /// at the send tick (see the module's doc).
     previous_position: [f64; 2],
     rejects: RejectCounters,
 }
@@ -144,12 +152,13 @@ impl Reception {
         self.inbox.release(tick, read)
     }
 
-    /// (offered, delivered, dropped) of the link model and (malformed, from the future, no
-    /// link, partitioned) of the checks, so far.
-    pub fn counts(&self) -> ([u64; 3], [u64; 4]) {
-        let (c, r) = (self.inbox.counters(), self.rejects);
+    /// The link model's counts (`LinkCounters::as_array`: offered, delivered, dropped,
+    /// duplicated, congested, in flight) and (malformed, from the future, no link,
+    /// partitioned) of the checks, so far.
+    pub fn counts(&self) -> ([u64; 6], [u64; 4]) {
+        let r = self.rejects;
         (
-            [c.offered, c.delivered, c.dropped],
+            self.inbox.counters().as_array(),
             [r.malformed, r.from_the_future, r.no_link, r.partitioned],
         )
     }
@@ -171,7 +180,8 @@ impl Reception {
             return;
         }
         let (sender, sent) = (s.sender, s.tick);
-        if self.inbox.offer(sender, sent, packet).is_err() {
+        let distance = distance(s.position, self.previous_position);
+        if self.inbox.offer(sender, sent, distance, packet).is_err() {
             self.rejects.malformed += 1;
         }
     }
@@ -200,6 +210,12 @@ impl Reception {
             _ => false,
         }
     }
+}
+
+/// The distance between `p` and `q` (coordinates are within ±1e7 m, so the squares cannot
+/// overflow).
+fn distance(p: [f64; 2], q: [f64; 2]) -> f64 {
+    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt()
 }
 
 /// Whether `p` and `q` are at most `range` apart.
@@ -277,7 +293,11 @@ mod tests {
         reception.begin(6);
         assert_eq!(released(&mut reception, 6), [(4, 5)]);
         let (links, rejects) = reception.counts();
-        assert_eq!(links, [2, 2, 0], "(offered, delivered, dropped)");
+        assert_eq!(
+            links,
+            [2, 2, 0, 0, 0, 0],
+            "(offered, delivered, dropped, duplicated, congested, in flight)"
+        );
         assert_eq!(
             rejects,
             [3, 1, 1, 0],

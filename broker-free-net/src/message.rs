@@ -224,8 +224,10 @@ pub struct ControlMsg {
     pub stamp: f64,
     /// A leader's formation offset h_i (m).
     pub offset: [f64; 2],
-    /// Link-model counts of packets to this robot so far: offered, delivered, dropped.
-    pub link_counts: [u64; 3],
+    /// Link-model counts of packets to this robot so far, in the order of
+    /// `LinkCounters::as_array`: offered, delivered, dropped (lost), duplicated, congested, in
+    /// flight.
+    pub link_counts: [u64; 6],
     /// Packets this robot refused so far: malformed, from the future, no link at send time,
     /// cut by a partition (`[[net.partitions]]`) at send time.
     pub reject_counts: [u64; 4],
@@ -238,6 +240,20 @@ pub struct ControlMsg {
     /// Padding, always zero.
     pub reserved_tail: u32,
 }
+
+// Every field is laid out without implicit padding (the explicit `reserved` fields fill the
+// gaps), so the reply holds no uninitialized bytes in shared memory: its size is the sum of its
+// fields' sizes.
+const _: () = assert!(
+    size_of::<ControlMsg>()
+        == 4 + 1 + 1 + 1 + 1 // sender, role, flags, merges, reserved
+            + 8 // tick
+            + 16 + 16 + 8 // control, error, coupling
+            + 4 + 4 + 8 // cluster, evolution, stamp
+            + 16 // offset
+            + 6 * 8 + 4 * 8 // link_counts, reject_counts
+            + 8 + 4 + 4 // gain, weight, reserved_tail
+);
 
 impl ControlMsg {
     /// Set by a lost follower once an explorer has found it (heard within the detection radius).
@@ -268,7 +284,7 @@ impl ControlMsg {
             evolution: 0,
             stamp: 0.0,
             offset: [0.0; 2],
-            link_counts: [0; 3],
+            link_counts: [0; 6],
             reject_counts: [0; 4],
             gain: 0.0,
             weight: 0,

@@ -35,6 +35,12 @@ pub enum Purpose {
     StartJitter = 6,
     /// The random graphs of a flapping leaders' graph (`net.flapping`).
     Flapping = 7,
+    /// Whether a packet is lost by the range-dependent radio (`loss = { kind = "range" }`).
+    RangeLoss = 8,
+    /// Whether the link delivers a packet a second time (`duplicate_p`).
+    Duplicate = 9,
+    /// The random part of the delay of a packet's second copy.
+    DuplicateJitter = 10,
     /// Which robots a stress profile's churn kills, restarts and adds, when and where
     /// (`corral stress`).
     Churn = 100,

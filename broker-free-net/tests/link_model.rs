@@ -2,12 +2,18 @@
 //! ticks and jitter spread, deterministically per seed and independent of arrival order.
 
 use broker_free_net::link::{
-    Admission, Delivered, Inbox, Jitter, LinkConfig, LinkCounters, LinkModel, Loss, UnknownSender,
+    Delivered, Fate, Inbox, Jitter, LinkConfig, LinkCounters, LinkModel, Loss, UnknownSender,
 };
 
 /// A model for `receiver` among `n` robots; the configurations used here are valid.
 fn model(config: LinkConfig, seed: u64, dt_s: f64, receiver: u32, n: usize) -> LinkModel {
     LinkModel::new(config, seed, dt_s, receiver, n).expect("valid link configuration")
+}
+
+/// The original's fate of the packet `sender` stamped at `tick` (at distance 0, which only a
+/// range-dependent loss reads).
+fn fate(link: &mut LinkModel, sender: u32, tick: u64) -> Result<Fate, UnknownSender> {
+    link.admit(sender, tick, 0.0).map(|a| a.original)
 }
 
 fn with_loss(loss: Loss) -> LinkConfig {
@@ -62,7 +68,7 @@ fn bernoulli_loss_rate_is_inside_the_99_percent_binomial_interval() {
         let mut link = model(with_loss(Loss::Bernoulli { p }), 11, 0.01, receiver, 7);
         for sender in 0..senders {
             for tick in 0..ticks {
-                if link.admit(sender, tick) == Ok(Admission::Dropped) {
+                if fate(&mut link, sender, tick) == Ok(Fate::Dropped) {
                     drops += 1;
                 }
             }
@@ -94,17 +100,17 @@ fn gilbert_elliott_mean_burst_length_matches_theory() {
     for sender in 0..senders {
         let mut run = 0u64;
         for tick in 0..ticks {
-            match link.admit(sender, tick) {
-                Ok(Admission::Dropped) => run += 1,
-                Ok(Admission::DeliverAt(_)) if run > 0 => {
+            match fate(&mut link, sender, tick) {
+                Ok(Fate::Dropped) => run += 1,
+                Ok(Fate::DeliverAt(_)) if run > 0 => {
                     // Only completed bursts (followed by a delivery) are counted.
                     bursts += 1;
                     burst_packets += run;
                     dropped += run;
                     run = 0;
                 }
-                Ok(Admission::DeliverAt(_)) => {}
-                Err(e) => panic!("{e}"),
+                Ok(Fate::DeliverAt(_)) => {}
+                other => panic!("no capacity is set: {other:?}"),
             }
         }
         dropped += run;
@@ -149,8 +155,8 @@ fn constant_delay_is_exact_in_ticks() {
         for sender in 0..4 {
             for sent in [0, 7, 1_000_000] {
                 assert_eq!(
-                    link.admit(sender, sent),
-                    Ok(Admission::DeliverAt(sent + ticks)),
+                    fate(&mut link, sender, sent),
+                    Ok(Fate::DeliverAt(sent + ticks)),
                     "delay {delay_s} s, sender {sender}, sent at {sent}"
                 );
                 assert_eq!(link.delay_s(sender, sent), delay_s);
@@ -169,8 +175,8 @@ fn sampled_delays(config: LinkConfig, dt_s: f64) -> Vec<f64> {
             let delay = link.delay_s(sender, sent);
             let ticks = ((delay / dt_s).round() as u64).max(1);
             assert_eq!(
-                link.admit(sender, sent),
-                Ok(Admission::DeliverAt(sent + ticks))
+                fate(&mut link, sender, sent),
+                Ok(Fate::DeliverAt(sent + ticks))
             );
             delays.push(delay);
         }
@@ -227,6 +233,7 @@ fn run_inbox(shuffle_seed: u64) -> Vec<Batch> {
             loss_good: 0.05,
             loss_bad: 0.9,
         },
+        ..LinkConfig::default()
     };
     let mut inbox = Inbox::new(model(config, 8, 0.01, 0, 8));
     let mut order = SplitMix(shuffle_seed);
@@ -237,7 +244,7 @@ fn run_inbox(shuffle_seed: u64) -> Vec<Batch> {
             order.shuffle(&mut senders);
             for &sender in &senders {
                 inbox
-                    .offer(sender, tick, (sender, tick))
+                    .offer(sender, tick, 0.0, (sender, tick))
                     .expect("known sender");
             }
         }
@@ -280,9 +287,9 @@ fn payloads<T: Copy>(due: &[Delivered<T>]) -> Vec<T> {
 fn messages_of_one_sender_with_the_same_tick_keep_their_offer_order() {
     let mut inbox = Inbox::new(model(with_delay(0.02, Jitter::None {}), 1, 0.01, 0, 3));
     for payload in ["first", "second"] {
-        inbox.offer(2, 5, payload).expect("known sender");
+        inbox.offer(2, 5, 0.0, payload).expect("known sender");
     }
-    inbox.offer(1, 5, "other").expect("known sender");
+    inbox.offer(1, 5, 0.0, "other").expect("known sender");
     assert!(
         inbox.release(6, <[_]>::is_empty),
         "0.02 s at dt 0.01 s is two ticks"
@@ -296,10 +303,10 @@ fn offer_order_holds_between_a_message_waiting_beyond_the_calendar_and_a_later_o
     // 2.56 s at dt 0.01 s is 256 ticks, just beyond the inbox's calendar when offered at once;
     // the same (sender, sent tick) offered again ten ticks later falls inside it.
     let mut inbox = Inbox::new(model(with_delay(2.56, Jitter::None {}), 1, 0.01, 0, 3));
-    inbox.offer(2, 5, "first").expect("known sender");
+    inbox.offer(2, 5, 0.0, "first").expect("known sender");
     assert!(inbox.release(10, <[_]>::is_empty));
-    inbox.offer(2, 5, "second").expect("known sender");
-    inbox.offer(1, 5, "other").expect("known sender");
+    inbox.offer(2, 5, 0.0, "second").expect("known sender");
+    inbox.offer(1, 5, 0.0, "other").expect("known sender");
     assert!(inbox.release(260, <[_]>::is_empty));
     let payloads = inbox.release(261, payloads);
     assert_eq!(payloads, ["other", "first", "second"]);
@@ -310,7 +317,7 @@ fn drops(seed: u64) -> Vec<bool> {
     let mut link = model(with_loss(Loss::Bernoulli { p: 0.3 }), seed, 0.01, 3, 6);
     (0..5)
         .flat_map(|sender| (0..2_000).map(move |tick| (sender, tick)))
-        .map(|(sender, tick)| link.admit(sender, tick) == Ok(Admission::Dropped))
+        .map(|(sender, tick)| fate(&mut link, sender, tick) == Ok(Fate::Dropped))
         .collect()
 }
 
@@ -336,10 +343,10 @@ fn out_of_range_sender_is_rejected_not_panicking() {
         loss_bad: 1.0,
     };
     for loss in [Loss::None {}, burst] {
-        let mut link = model(with_loss(loss.clone()), 1, 0.01, 0, 4);
+        let mut link = model(with_loss(loss), 1, 0.01, 0, 4);
         for sender in [4, u32::MAX] {
             assert_eq!(
-                link.admit(sender, 0),
+                fate(&mut link, sender, 0),
                 Err(UnknownSender {
                     sender,
                     n_robots: 4
@@ -347,9 +354,9 @@ fn out_of_range_sender_is_rejected_not_panicking() {
             );
         }
         let mut inbox = Inbox::new(model(with_loss(loss), 1, 0.01, 0, 4));
-        assert!(inbox.offer(4, 0, ()).is_err());
+        assert!(inbox.offer(4, 0, 0.0, ()).is_err());
         assert_eq!(inbox.counters(), LinkCounters::default());
-        assert!(inbox.offer(3, 0, ()).is_ok());
+        assert!(inbox.offer(3, 0, 0.0, ()).is_ok());
         assert_eq!(inbox.counters().offered, 1);
     }
 }
@@ -363,7 +370,7 @@ fn counters_add_up_over_receivers() {
         let mut inbox = Inbox::new(model(config.clone(), 4, 0.01, receiver, 3));
         for tick in 0..100 {
             for sender in 0..3 {
-                inbox.offer(sender, tick, ()).expect("known sender");
+                inbox.offer(sender, tick, 0.0, ()).expect("known sender");
             }
         }
         inbox.release(101, |due| out.extend_from_slice(due));
@@ -378,14 +385,14 @@ fn counters_add_up_over_receivers() {
 
 #[test]
 fn config_validation_errors_name_the_field() {
-    let message = |config: LinkConfig| config.validate().map_err(|e| e.to_string());
+    let message = |config: LinkConfig| config.validate(4).map_err(|e| e.to_string());
     assert_eq!(
         message(with_loss(Loss::Bernoulli { p: 1.5 })),
-        Err("net.link.loss.p must be in [0, 1], got 1.5".to_owned())
+        Err("net.link.loss.p: expected a probability in [0, 1], got 1.5".to_owned())
     );
     assert_eq!(
         message(with_delay(f64::NAN, Jitter::None {})),
-        Err("net.link.delay_s must be finite and >= 0, got NaN".to_owned())
+        Err("net.link.delay_s: expected a finite number >= 0, got NaN".to_owned())
     );
     assert_eq!(
         message(with_delay(
@@ -394,7 +401,7 @@ fn config_validation_errors_name_the_field() {
                 std_s: f64::INFINITY
             }
         )),
-        Err("net.link.jitter.std_s must be finite and >= 0, got inf".to_owned())
+        Err("net.link.jitter.std_s: expected a finite number >= 0, got inf".to_owned())
     );
     assert_eq!(
         message(with_delay(
@@ -403,7 +410,7 @@ fn config_validation_errors_name_the_field() {
                 half_width_s: -0.01
             }
         )),
-        Err("net.link.jitter.half_width_s must be finite and >= 0, got -0.01".to_owned())
+        Err("net.link.jitter.half_width_s: expected a finite number >= 0, got -0.01".to_owned())
     );
     let burst = Loss::GilbertElliott {
         p_good_to_bad: 0.1,
@@ -413,14 +420,14 @@ fn config_validation_errors_name_the_field() {
     };
     assert_eq!(
         message(with_loss(burst)),
-        Err("net.link.loss.p_bad_to_good must be in [0, 1], got -0.2".to_owned())
+        Err("net.link.loss.p_bad_to_good: expected a probability in [0, 1], got -0.2".to_owned())
     );
     assert_eq!(message(LinkConfig::default()), Ok(()));
 
     let bad_tick = LinkModel::new(LinkConfig::default(), 0, 0.0, 0, 2).map(|_| ());
     assert_eq!(
         bad_tick.map_err(|e| e.to_string()),
-        Err("dt_s must be finite and > 0, got 0".to_owned())
+        Err("dt_s: expected a finite number > 0, got 0".to_owned())
     );
     assert!(LinkModel::new(with_loss(Loss::Bernoulli { p: 2.0 }), 0, 0.01, 0, 2).is_err());
 }
@@ -444,6 +451,7 @@ fn toml_parsing_fills_defaults_and_rejects_unknown_fields() {
                 loss_good: 0.0,
                 loss_bad: 1.0,
             },
+            ..LinkConfig::default()
         }
     );
     assert_eq!(toml::from_str::<LinkConfig>(""), Ok(LinkConfig::default()));
@@ -479,12 +487,12 @@ fn messages_leave_at_their_delivery_tick_for_short_and_long_delays() {
             for tick in 0..400u64 {
                 if tick < 40 {
                     for sender in (1..6).rev() {
-                        let Ok(Admission::DeliverAt(at)) = oracle.admit(sender, tick) else {
+                        let Ok(Fate::DeliverAt(at)) = fate(&mut oracle, sender, tick) else {
                             panic!("no loss configured");
                         };
                         expected.push((at, sender, tick));
                         inbox
-                            .offer(sender, tick, (sender, tick))
+                            .offer(sender, tick, 0.0, (sender, tick))
                             .expect("known sender");
                     }
                 }

@@ -89,6 +89,24 @@ pub fn describe(plan: &RunPlan) -> String {
         graph += &format!(", then {} from {} s", self::graph(&switch.graph), switch.t);
     }
     let link = &s.net.link;
+    let mut link_line = format!(
+        "delay {} s, jitter {}, loss {}",
+        link.delay_s,
+        inline(&link.jitter),
+        inline(&link.loss)
+    );
+    if link.duplicate_p > 0.0 {
+        link_line += &format!(", duplicates {}", link.duplicate_p);
+    }
+    if let Some(capacity) = link.capacity_per_tick {
+        link_line += &format!(", at most {capacity} per link and tick");
+    }
+    if !link.overrides.is_empty() {
+        link_line += &format!(
+            ", {} for some links",
+            count(link.overrides.len(), "override", "overrides")
+        );
+    }
     // The first placed leader is the first id after the targets.
     let first_joiner = (team.targets.len() + starting_leaders) as u32;
     let events = [
@@ -110,12 +128,7 @@ pub fn describe(plan: &RunPlan) -> String {
             s.run.duration_s, plan.ticks, s.world.dt
         ),
         format!("  graph     {graph}"),
-        format!(
-            "  link      delay {} s, jitter {}, loss {}",
-            link.delay_s,
-            inline(&link.jitter),
-            inline(&link.loss)
-        ),
+        format!("  link      {link_line}"),
         format!("  events    {}", events.join("; ")),
     ];
     lines.join("\n") + "\n"

@@ -132,15 +132,24 @@ pub struct MissionSummary {
     pub home_s: Option<f64>,
 }
 
-/// Packets on the network, over all receivers.
+/// Packets on the network, over all receivers, as each robot last reported them. Over every
+/// receiver, and so in the sums, `sent + duplicated = dropped + congested + delivered +
+/// in_flight`.
 #[derive(Serialize)]
 pub struct NetSummary {
     /// Packets that reached a receiver's link model.
     pub sent: u64,
-    /// Delivered to the agent.
+    /// Copies delivered to the agent (duplicates included).
     pub delivered: u64,
-    /// Lost on the link (Bernoulli or Gilbert–Elliott).
+    /// Lost on the link (Bernoulli, Gilbert–Elliott or range-dependent loss).
     pub dropped: u64,
+    /// Packets the link delivered twice (`net.link.duplicate_p`).
+    pub duplicated: u64,
+    /// Copies dropped because their link already delivered `capacity_per_tick` copies at their
+    /// delivery tick.
+    pub congested: u64,
+    /// Copies still travelling when the receiver last reported (due after its last tick).
+    pub in_flight: u64,
     /// Refused before the link model.
     pub rejected: Rejected,
 }
@@ -440,7 +449,7 @@ fn mission_summary(
 
 /// Sums the counters every robot last reported.
 fn net_summary(last_seen: &[Option<ControlMsg>]) -> NetSummary {
-    let (mut link, mut rejected) = ([0u64; 3], [0u64; 4]);
+    let (mut link, mut rejected) = ([0u64; 6], [0u64; 4]);
     for c in last_seen.iter().flatten() {
         for (sum, count) in link.iter_mut().zip(c.link_counts) {
             *sum = sum.saturating_add(count);
@@ -453,6 +462,9 @@ fn net_summary(last_seen: &[Option<ControlMsg>]) -> NetSummary {
         sent: link[0],
         delivered: link[1],
         dropped: link[2],
+        duplicated: link[3],
+        congested: link[4],
+        in_flight: link[5],
         rejected: Rejected {
             malformed: rejected[0],
             from_the_future: rejected[1],

@@ -87,7 +87,8 @@ fn answers(loc: &Localization) -> Vec<Option<ControlMsg>> {
             let mut c = ControlMsg::idle(id as u32, role, loc.tick);
             c.cluster = if role == Role::Target { NO_CLUSTER } else { 0 };
             c.coupling = 1.0 + loc.tick as f64;
-            c.link_counts = [loc.tick, loc.tick, 0];
+            // offered + duplicated = dropped + congested + delivered + in flight.
+            c.link_counts = [loc.tick + 1, loc.tick, 0, 1, 2, 0];
             (role != Role::Follower || loc.tick < SILENT_TICK).then_some(c)
         })
         .collect()
@@ -262,8 +263,11 @@ fn controls_and_links_carry_every_answering_robot() {
     assert_eq!(ids(&at("/controls", 40)), [0, 1, 2, 3]);
     let link = at("/link", 40);
     assert_eq!(ids(&link), [0, 1, 2, 3]);
-    assert_eq!(link["robots"][0]["offered"], 40);
+    assert_eq!(link["robots"][0]["offered"], 41);
     assert_eq!(link["robots"][0]["dropped"], 0);
+    assert_eq!(link["robots"][0]["duplicated"], 1);
+    assert_eq!(link["robots"][0]["congested"], 2);
+    assert_eq!(link["robots"][0]["in_flight"], 0);
     assert!(controls["robots"][1]["gain"].is_number());
     assert!(controls["robots"][1]["weight"].is_number());
 }

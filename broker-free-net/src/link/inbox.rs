@@ -6,7 +6,7 @@ use std::collections::{BinaryHeap, VecDeque};
 
 use serde::Serialize;
 
-use super::model::{Admission, LinkModel, UnknownSender};
+use super::model::{Admission, Fate, LinkModel, UnknownSender};
 
 /// A message released to the receiver.
 #[derive(Clone, Debug, PartialEq)]
@@ -20,14 +20,24 @@ pub struct Delivered<T> {
 }
 
 /// Packet counts of one receiver (or, summed with [`LinkCounters::add`], of several).
+///
+/// Every packet offered is dropped or comes through the loss process; one that comes through
+/// is one copy, or two if duplicated; every copy is congested, delivered or still in flight.
+/// So at every moment `offered + duplicated = dropped + congested + delivered + in_flight`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct LinkCounters {
     /// Packets offered with a valid sender id.
     pub offered: u64,
-    /// Packets released to the receiver.
+    /// Copies released to the receiver (duplicates included).
     pub delivered: u64,
-    /// Packets the link model dropped.
+    /// Packets the loss process dropped.
     pub dropped: u64,
+    /// Packets the link delivers twice (each is one more copy).
+    pub duplicated: u64,
+    /// Copies dropped because their link's capacity at their delivery tick was booked.
+    pub congested: u64,
+    /// Copies booked for delivery and not released yet.
+    pub in_flight: u64,
 }
 
 impl LinkCounters {
@@ -36,6 +46,42 @@ impl LinkCounters {
         self.offered += other.offered;
         self.delivered += other.delivered;
         self.dropped += other.dropped;
+        self.duplicated += other.duplicated;
+        self.congested += other.congested;
+        self.in_flight += other.in_flight;
+    }
+
+    /// The counts from `ControlMsg::link_counts`, as [`LinkCounters::as_array`] wrote them.
+    pub fn from_array(counts: [u64; 6]) -> Self {
+        let [
+            offered,
+            delivered,
+            dropped,
+            duplicated,
+            congested,
+            in_flight,
+        ] = counts;
+        LinkCounters {
+            offered,
+            delivered,
+            dropped,
+            duplicated,
+            congested,
+            in_flight,
+        }
+    }
+
+    /// (offered, delivered, dropped, duplicated, congested, in flight), the order of
+    /// `ControlMsg::link_counts`.
+    pub fn as_array(&self) -> [u64; 6] {
+        [
+            self.offered,
+            self.delivered,
+            self.dropped,
+            self.duplicated,
+            self.congested,
+            self.in_flight,
+        ]
     }
 }
 
@@ -55,7 +101,8 @@ const CALENDAR_TICKS: u64 = 256;
 ///
 /// What [`Inbox::release`] hands out at a tick depends only on which messages were offered, never
 /// on the order of offers from different senders: released messages come sorted by
-/// (sender, sent tick), and messages of one sender with the same sent tick keep their offer order.
+/// (sender, sent tick), and messages of one sender with the same sent tick keep their offer order
+/// (a duplicate released at the same tick as its original comes after it).
 /// In steady state neither offering nor releasing allocates, and a message due within the
 /// calendar is moved once, when it is offered: it is released where it waited.
 pub struct Inbox<T> {
@@ -105,50 +152,79 @@ impl<T> Inbox<T> {
         &self.model
     }
 
-    /// Runs the link model on a message and keeps it until its delivery tick if it is not lost.
-    /// Returns what the link did with it; a sender id outside the run is rejected and not counted.
+    /// Runs the link model on a message from `sender` stamped `sent_tick`, `distance_m` (m)
+    /// from the receiver, and keeps each copy the link delivers until its delivery tick (a
+    /// duplicate is a clone of the payload). Returns what the link did with it; a sender id
+    /// outside the run is rejected and not counted.
     pub fn offer(
         &mut self,
         sender: u32,
         sent_tick: u64,
+        distance_m: f64,
         payload: T,
-    ) -> Result<Admission, UnknownSender> {
-        let admission = self.model.admit(sender, sent_tick)?;
+    ) -> Result<Admission, UnknownSender>
+    where
+        T: Clone,
+    {
+        let admission = self.model.admit(sender, sent_tick, distance_m)?;
         self.counters.offered += 1;
-        match admission {
-            Admission::Dropped => self.counters.dropped += 1,
-            Admission::DeliverAt(tick) => {
-                let day = tick.saturating_sub(self.calendar_start);
-                if day < CALENDAR_TICKS {
-                    let day = day as usize;
-                    while self.calendar.len() <= day {
-                        let empty = self.spare_days.pop().unwrap_or_default();
-                        self.calendar.push_back(empty);
-                    }
-                    self.calendar[day].push(Delivered {
-                        sender,
-                        sent_tick,
-                        payload,
-                    });
-                } else {
-                    let slot = match self.free.pop() {
-                        Some(slot) => {
-                            self.slots[slot] = Some(payload);
-                            slot
-                        }
-                        None => {
-                            self.slots.push(Some(payload));
-                            self.slots.len() - 1
-                        }
-                    };
-                    let seq = self.next_seq;
-                    self.next_seq += 1;
-                    self.waiting
-                        .push(Reverse(((tick, sender, sent_tick, seq), slot)));
-                }
+        if admission.duplicate.is_some() {
+            self.counters.duplicated += 1;
+        }
+        let original = self.count(admission.original);
+        let copy = admission.duplicate.and_then(|fate| self.count(fate));
+        match (original, copy) {
+            (Some(first), Some(second)) => {
+                self.book(first, sender, sent_tick, payload.clone());
+                self.book(second, sender, sent_tick, payload);
             }
+            (Some(tick), None) | (None, Some(tick)) => self.book(tick, sender, sent_tick, payload),
+            (None, None) => {}
         }
         Ok(admission)
+    }
+
+    /// Counts a copy the link did not deliver; returns the delivery tick of one it does.
+    fn count(&mut self, fate: Fate) -> Option<u64> {
+        match fate {
+            Fate::Dropped => self.counters.dropped += 1,
+            Fate::Congested => self.counters.congested += 1,
+            Fate::DeliverAt(tick) => return Some(tick),
+        }
+        None
+    }
+
+    /// Keeps a copy of the message `sender` stamped `sent_tick` until tick `tick`.
+    fn book(&mut self, tick: u64, sender: u32, sent_tick: u64, payload: T) {
+        self.counters.in_flight += 1;
+        let day = tick.saturating_sub(self.calendar_start);
+        if day < CALENDAR_TICKS {
+            let day = day as usize;
+            while self.calendar.len() <= day {
+                let empty = self.spare_days.pop().unwrap_or_default();
+                self.calendar.push_back(empty);
+            }
+            self.calendar[day].push(Delivered {
+                sender,
+                sent_tick,
+                payload,
+            });
+        } else {
+            let slot = match self.free.pop() {
+                Some(slot) => {
+                    self.slots[slot] = Some(payload);
+                    slot
+                }
+                None => {
+                    self.slots.push(Some(payload));
+                    self.slots.len() - 1
+                }
+            };
+            let seq = self.next_seq;
+            self.next_seq += 1;
+            self.waiting
+                .push(Reverse(((tick, sender, sent_tick, seq), slot)));
+        }
     }
 
     /// Lends `read` the messages whose delivery tick is <= `now_tick` and that no earlier call
@@ -190,7 +266,9 @@ impl<T> Inbox<T> {
         if !self.released.is_sorted_by_key(key) {
             self.released.sort_by_key(key);
         }
-        self.counters.delivered += self.released.len() as u64;
+        let released = self.released.len() as u64;
+        self.counters.delivered += released;
+        self.counters.in_flight -= released;
         let result = read(&self.released);
         self.released.clear();
         result

@@ -4,7 +4,7 @@
 use std::collections::VecDeque;
 
 use broker_free_net::graph::{CompiledSchedule, Graph};
-use broker_free_net::link::Jitter;
+use broker_free_net::link::{Jitter, LinkParams};
 use broker_free_net::net_config::NetConfig;
 
 use super::Scenario;
@@ -61,11 +61,23 @@ fn hops_across(graph: &Graph) -> Option<usize> {
     Some(widest)
 }
 
-/// How fast news of a leader travels, in ticks (Remark 7): a link delay d (jitter included,
-/// at least a tick), a gossip round every g = T / 10 and the heartbeat timeout T.
+/// The longest delay of a link with values `params`, in ticks of `dt`: the delay plus the
+/// largest jitter, at least one tick.
+fn longest_delay_ticks(params: &LinkParams, dt: f64) -> f64 {
+    let jitter = match params.jitter {
+        Jitter::None {} => 0.0,
+        Jitter::Uniform { half_width_s } => half_width_s,
+        Jitter::Normal { std_s } => NORMAL_JITTER_SIGMAS * std_s,
+    };
+    ((params.delay_s + jitter) / dt).round().max(1.0)
+}
+
+/// How fast news of a leader travels, in ticks (Remark 7): the slowest leader link's delay d
+/// (jitter included, at least a tick), a gossip round every g = T / 10 and the heartbeat
+/// timeout T.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct NewsTiming {
-    /// d: the largest delay of a link (ticks).
+    /// d: the largest delay of a link between two leaders (ticks).
     pub delay: f64,
     /// g: the gossip period (ticks).
     pub gossip: f64,
@@ -85,17 +97,31 @@ impl Scenario {
     pub(crate) fn news_timing(&self) -> NewsTiming {
         let dt = self.world.dt;
         let timeout = (self.agent.heartbeat_timeout_s / dt).ceil();
-        let link = &self.net.link;
-        let jitter = match link.jitter {
-            Jitter::None {} => 0.0,
-            Jitter::Uniform { half_width_s } => half_width_s,
-            Jitter::Normal { std_s } => NORMAL_JITTER_SIGMAS * std_s,
-        };
         NewsTiming {
-            delay: ((link.delay_s + jitter) / dt).round().max(1.0),
+            delay: self.longest_leader_delay(),
             gossip: (timeout / 10.0).floor().max(1.0),
             timeout,
         }
+    }
+
+    /// The longest delay (ticks) of any link between two leaders (joining ones included), with
+    /// `[[net.link.overrides]]` applied. Two leaders that no override names have links alike,
+    /// so the leaders the overrides name and two they do not stand for every link.
+    fn longest_leader_delay(&self) -> f64 {
+        let link = &self.net.link;
+        let first = self.targets.len() as u32;
+        let leaders = first..first + (self.team_size().0 + self.joins.len()) as u32;
+        let named: Vec<u32> = (link.named_robots().into_iter())
+            .filter(|id| leaders.contains(id))
+            .collect();
+        let unnamed = leaders.clone().filter(|id| !named.contains(id)).take(2);
+        let ids: Vec<u32> = named.iter().copied().chain(unnamed).collect();
+        let pairs = ids
+            .iter()
+            .flat_map(|&a| ids.iter().filter(move |&&b| b != a).map(move |&b| (a, b)));
+        pairs
+            .map(|(a, b)| longest_delay_ticks(&link.resolve(a, b), self.world.dt))
+            .fold(1.0, f64::max)
     }
 
     /// The leaders' graphs over the run (joining leaders included), if they compile.
@@ -118,8 +144,9 @@ impl Scenario {
     /// is up to d + (D − 1)(d + g) old. If that is more than the timeout, live leaders far
     /// apart take each other for gone and edit each other out of the partition: refused, for
     /// every graph of the schedule whose diameter D is known (not a disk graph, connected on
-    /// its own), unless the run is no longer than the timeout (then nobody can time out). Loss
-    /// is not counted: it delays news further, by chance.
+    /// its own), unless the run is no longer than the timeout (then nobody can time out). The
+    /// delay d is that of the slowest link between two leaders. Loss and congestion are not
+    /// counted: they delay news further, by chance.
     pub(super) fn check_heartbeat(&self, file: &str) -> Result<(), InputError> {
         let dt = self.world.dt;
         let news = self.news_timing();

@@ -205,6 +205,13 @@ impl Scenario {
             self.followers.len() + spawned(Role::Follower),
         )
     }
+
+    /// How many robots the run has: targets, leaders (joining ones included) and followers,
+    /// spawned ones included; the ids are `0..` that.
+    pub fn robot_count(&self) -> usize {
+        let (leaders, followers) = self.team_size();
+        self.targets.len() + leaders + self.joins.len() + followers
+    }
 }
 
 #[cfg(test)]

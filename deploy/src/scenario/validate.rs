@@ -70,8 +70,8 @@ impl Scenario {
         self.check_agent(file)?;
         self.net
             .link
-            .validate()
-            .map_err(|e| invalid(file, "net.link", e.to_string()))?;
+            .validate(self.robot_count())
+            .map_err(|e| invalid(file, e.field, e.problem.to_string()))?;
         if let Some(flapping) = &self.net.flapping {
             flapping.check(self.world.dt).map_err(|e| {
                 let (field, message) = e.split_once(": ").unwrap_or(("net.flapping", &e));
@@ -87,11 +87,11 @@ impl Scenario {
         }
         self.check_targets(file)?;
         self.check_leaders_and_spawn(file)?;
-        let leaders = self.check_leader_graph(file)?;
-        self.check_partitions(file, leaders)?;
+        self.check_leader_graph(file)?;
+        self.check_partitions(file)?;
         self.check_heartbeat(file)?;
         self.check_followers_and_joins(file, &obstacles)?;
-        self.check_restarts_and_faults(file, leaders)
+        self.check_restarts_and_faults(file)
     }
 
     /// At most [`MAX_ROBOTS`] robots in all, counting every spawn group.
@@ -283,9 +283,8 @@ impl Scenario {
         Ok(())
     }
 
-    /// At least one leader, and a graph (with its schedule) that connects them all. Returns
-    /// how many leaders start the run.
-    fn check_leader_graph(&self, file: &str) -> Result<usize, InputError> {
+    /// At least one leader, and a graph (with its schedule) that connects them all.
+    fn check_leader_graph(&self, file: &str) -> Result<(), InputError> {
         let leaders = self.team_size().0;
         if leaders == 0 {
             return Err(invalid(file, "leaders", "expected at least one leader"));
@@ -306,7 +305,7 @@ impl Scenario {
                 ),
             ));
         }
-        Ok(leaders)
+        Ok(())
     }
 
     /// Every `[[followers]]` and `[[joins]]` entry reachable, the joins inside the run.
@@ -348,10 +347,9 @@ impl Scenario {
     }
 
     /// Every `[[net.partitions]]` entry (see [`Partitions::compile`]) over the run's robots,
-    /// joiners included; `leaders` start the run.
-    fn check_partitions(&self, file: &str, leaders: usize) -> Result<(), InputError> {
-        let robots = self.targets.len() + leaders + self.joins.len() + self.team_size().1;
-        Partitions::compile(&self.net.partitions, robots, self.world.dt)
+    /// joiners included.
+    fn check_partitions(&self, file: &str) -> Result<(), InputError> {
+        Partitions::compile(&self.net.partitions, self.robot_count(), self.world.dt)
             .map(drop)
             .map_err(
                 |GraphError::Invalid {
@@ -363,10 +361,10 @@ impl Scenario {
     }
 
     /// Every restart follows a fault of its robot, within the lives a robot has, and every
-    /// fault names a robot of the team within the run; `leaders` start the run.
-    fn check_restarts_and_faults(&self, file: &str, leaders: usize) -> Result<(), InputError> {
+    /// fault names a robot of the team within the run.
+    fn check_restarts_and_faults(&self, file: &str) -> Result<(), InputError> {
         let r = &self.run;
-        let robots = self.targets.len() + leaders + self.joins.len() + self.team_size().1;
+        let robots = self.robot_count();
         for (i, s) in self.restarts.iter().enumerate() {
             let killed_before = self.faults.iter().any(|f| f.robot == s.robot && f.t < s.t);
             if !killed_before {

@@ -111,7 +111,7 @@ pub fn recovery_bound_s(facts: &RunFacts, loss_rate: f64) -> f64 {
 /// tries); for a Gilbert–Elliott chain, that at its long-run loss rate p̄ plus the mean rest of
 /// a bad spell met on arrival, π_bad / p_bad_to_good; for any other loss the run's measured loss
 /// rate `measured` as if Bernoulli. A loss rate is capped at [`LOSS_CAP`].
-pub fn expected_wait_ticks(loss: &Loss, _measured: f64) -> f64 {
+pub fn expected_wait_ticks(loss: &Loss, measured: f64) -> f64 {
     let geometric = |p: f64| {
         let p = p.clamp(0.0, LOSS_CAP);
         p / (1.0 - p)
@@ -139,6 +139,7 @@ pub fn expected_wait_ticks(loss: &Loss, _measured: f64) -> f64 {
             };
             geometric(rate) + spell
         }
+        Loss::Range { .. } => geometric(measured),
     }
 }
 

@@ -1,5 +1,6 @@
 //! The messages of the data channels `/localization`, `/controls` and `/link`.
 
+use broker_free_net::link::LinkCounters;
 use broker_free_net::message::ControlMsg;
 use serde::Serialize;
 
@@ -73,9 +74,9 @@ impl ControlRow {
 #[derive(Serialize)]
 pub(super) struct LinkRow {
     id: u32,
-    offered: u64,
-    delivered: u64,
-    dropped: u64,
+    /// The link model's counts, as fields of the row.
+    #[serde(flatten)]
+    link: LinkCounters,
     malformed: u64,
     from_the_future: u64,
     no_link: u64,
@@ -84,13 +85,10 @@ pub(super) struct LinkRow {
 
 impl LinkRow {
     pub(super) fn new(id: u32, c: &ControlMsg) -> LinkRow {
-        let [offered, delivered, dropped] = c.link_counts;
         let [malformed, from_the_future, no_link, partitioned] = c.reject_counts;
         LinkRow {
             id,
-            offered,
-            delivered,
-            dropped,
+            link: LinkCounters::from_array(c.link_counts),
             malformed,
             from_the_future,
             no_link,
