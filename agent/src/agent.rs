@@ -638,3 +638,185 @@ impl FollowerState {
             .map(|(k, _)| k)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::small_team_config;
+    use crate::reception::Reception;
+    use broker_free_net::link::{Jitter, LinkConfig, LinkModel};
+    use broker_free_net::partition::Partitions;
+
+    /// Target 0 at the origin, leaders 1 and 2 and followers 3–5 around it, all within the
+    /// 3 m sensing range of follower 3.
+    const START: [[f64; 2]; 6] = [
+        [0.0, 0.0],
+        [1.0, 0.0],
+        [-1.0, 0.0],
+        [0.0, 1.0],
+        [0.0, -1.0],
+        [1.0, 1.0],
+    ];
+
+    fn localization(tick: u64) -> Localization {
+        Localization {
+            tick,
+            positions: START.to_vec(),
+            stopped: vec![false; START.len()],
+        }
+    }
+
+    /// Robot `id` of the small team over links with `link`.
+    fn config_with(id: RobotId, link: LinkConfig) -> AgentConfig {
+        let mut config = small_team_config(id, &START);
+        let mut net = (*config.net).clone();
+        net.link = link;
+        config.net = Arc::new(net);
+        config
+    }
+
+    #[test]
+    fn jitter_reorders_and_duplicates_and_the_newest_sent_state_is_kept_from_its_first_copy() {
+        // Leader 1 → follower 3 over 5 ± 4 ticks of delay (uniform jitter), every packet
+        // duplicated: a packet sent later often arrives before one sent earlier, and its copy
+        // may come ticks after it.
+        let link = LinkConfig {
+            delay_s: 0.05,
+            jitter: Jitter::Uniform { half_width_s: 0.04 },
+            duplicate_p: 1.0,
+            ..LinkConfig::default()
+        };
+        let config = config_with(3, link.clone());
+        let schedule = config.net.topology().compile(2, config.dt).unwrap();
+        let partitions = Partitions::compile(&[], 6, config.dt).unwrap();
+        let model = LinkModel::new(link, 1, config.dt, 3, 6).unwrap();
+        let mut reception = Reception::new(&config, (schedule, partitions), model);
+        let mut agent = Agent::new(config).unwrap();
+        let grid = SpatialGrid::scanning();
+        let state = |tick| StateMsg {
+            sender: 1,
+            role: Role::Leader as u8,
+            cluster: NO_CLUSTER,
+            tick,
+            position: START[1],
+            ..StateMsg::ZEROED
+        };
+        // The newest sent tick delivered so far, and the tick its first copy came at.
+        let mut newest: Option<(u64, u64)> = None;
+        let (mut reordered, mut late_copies) = (0, 0);
+        for tick in 1..400u64 {
+            reception.begin(tick);
+            let packet = Packet {
+                state: state(tick - 1),
+                grape: None,
+            };
+            reception.admit(1, &packet, tick);
+            let loc = localization(tick);
+            let sent: Vec<u64> = reception.release(tick, START[3], |heard| {
+                agent.tick(&TickInput {
+                    tick,
+                    localization: &loc,
+                    grid: &grid,
+                    heard,
+                });
+                heard.iter().map(|d| d.sent_tick).collect()
+            });
+            for s in sent {
+                match newest {
+                    Some((n, _)) if s < n => reordered += 1,
+                    Some((n, _)) if s == n => late_copies += 1,
+                    _ => newest = Some((s, tick)),
+                }
+            }
+            let kept = agent.heard.get(1).map(|h| (h.state.tick, h.at_tick));
+            assert_eq!(kept, newest, "tick {tick}");
+        }
+        // Copies of one packet delivered at one tick count as late copies too; both kinds must
+        // have happened many times for the test to mean something.
+        assert!(
+            reordered > 50 && late_copies > 50,
+            "{reordered} reordered, {late_copies} late copies"
+        );
+    }
+
+    /// The packets of `sent` not from `receiver`, each `times` over, as a receiver's batch
+    /// (sorted by sender and sent tick).
+    fn batch(sent: &[Packet], receiver: RobotId, times: usize) -> Vec<Delivered<Packet>> {
+        let mut due: Vec<Delivered<Packet>> = (sent.iter())
+            .filter(|p| p.state.sender != receiver)
+            .flat_map(|p| std::iter::repeat_n(p, times))
+            .map(|p| Delivered {
+                sender: p.state.sender,
+                sent_tick: p.state.tick,
+                payload: p.clone(),
+            })
+            .collect();
+        due.sort_by_key(|d| (d.sender, d.sent_tick));
+        due
+    }
+
+    /// A leader's GRAPE state and liveness view.
+    fn leader(agent: &Agent) -> &LeaderState {
+        match &agent.state {
+            RoleState::Leader(leader) => leader,
+            _ => panic!("robot {} is not a leader", agent.config.id),
+        }
+    }
+
+    #[test]
+    fn a_duplicated_grape_message_changes_nothing_a_leader_keeps_or_sends() {
+        // Target 0 and leaders 1 and 2 run GRAPE over links of one tick. Leader 1 hears only
+        // the packets sent at every fourth tick (the others are lost), and has a twin that hears
+        // each of those twice at once and a third time two ticks later, while it is still the
+        // newest from its sender.
+        let agent = |id| Agent::new(config_with(id, LinkConfig::default())).unwrap();
+        let (mut target, mut other, mut once, mut twin) = (agent(0), agent(2), agent(1), agent(1));
+        let grid = SpatialGrid::scanning();
+        // The packets sent at each tick so far, and those of them leader 1 hears.
+        let mut sent: Vec<Vec<Packet>> = Vec::new();
+        let heard_by_one = |packets: &[Packet]| -> Vec<Packet> {
+            let through = packets.iter().filter(|p| p.state.tick % 4 == 0);
+            through.cloned().collect()
+        };
+        for tick in 0..300u64 {
+            let loc = localization(tick);
+            let step = |agent: &mut Agent, heard: &[Delivered<Packet>]| {
+                agent.tick(&TickInput {
+                    tick,
+                    localization: &loc,
+                    grid: &grid,
+                    heard,
+                })
+            };
+            let last = sent.last().map_or(&[][..], Vec::as_slice);
+            let to_one = heard_by_one(last);
+            let mut doubled = batch(&to_one, 1, 2);
+            if let Some(again) = sent.len().checked_sub(3).map(|i| heard_by_one(&sent[i])) {
+                doubled.extend(batch(&again, 1, 1));
+                doubled.sort_by_key(|d| (d.sender, d.sent_tick));
+            }
+            let from_target = step(&mut target, &[]);
+            let from_other = step(&mut other, &batch(last, 2, 1));
+            let from_once = step(&mut once, &batch(&to_one, 1, 1));
+            let from_twin = step(&mut twin, &doubled);
+            assert_eq!(from_twin.control, from_once.control, "tick {tick}");
+            assert_eq!(from_twin.packet, from_once.packet, "tick {tick}");
+            let heard = |a: &Agent| a.heard.values().copied().collect::<Vec<Heard>>();
+            assert_eq!(heard(&twin), heard(&once), "tick {tick}");
+            let (a, b) = (leader(&once), leader(&twin));
+            assert_eq!(a.grape.revision(), b.grape.revision(), "tick {tick}");
+            // Who is gone (and, in the packets above, the ages gossiped): the same.
+            assert_eq!(a.liveness.gone(), b.liveness.gone(), "tick {tick}");
+            sent.push(vec![
+                from_target.packet,
+                from_other.packet,
+                from_once.packet,
+            ]);
+        }
+        // GRAPE ran: both leaders moved into the one cluster and leader 1 adopted messages.
+        let grape = &leader(&once).grape;
+        assert!(grape.evolution() >= 2, "evolution {}", grape.evolution());
+        assert_eq!(grape.partition().as_slice(), &[0, 0]);
+        assert!(grape.revision() >= 2, "revision {}", grape.revision());
+    }
+}

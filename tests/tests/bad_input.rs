@@ -466,3 +466,89 @@ fn partitions_that_cannot_hold_are_named() {
     let good = split("0.2", "until = 0.5\n", "[[0], [1, 2]]") + &split("0.5", "", "[[0, 1]]");
     assert!(check(&with(&good)).0);
 }
+
+#[test]
+fn link_model_refusals_name_the_field() {
+    // Robots 0 (target), 1 (leader), 2 (follower).
+    let link = |body: &str| format!("{GOOD}\n[net.link]\n{body}\n");
+    let entry = |body: &str| format!("{GOOD}\n[[net.link.overrides]]\n{body}\n");
+    let cases = [
+        (
+            link("loss = { kind = \"range\", d50_m = -1.0, width_m = 1.0 }"),
+            vec!["net.link.loss.d50_m", "-1"],
+        ),
+        (
+            link("loss = { kind = \"range\", d50_m = 8.0, width_m = 0.0 }"),
+            vec!["net.link.loss.width_m", "> 0"],
+        ),
+        (link("duplicate_p = 2.0"), vec!["net.link.duplicate_p"]),
+        (
+            link("capacity_per_tick = 0"),
+            vec!["net.link.capacity_per_tick", ">= 1"],
+        ),
+        (link("capacity_per_tick = -3"), vec!["capacity_per_tick"]),
+        (
+            entry("to = 12\ndelay_s = 0.1"),
+            vec![
+                "net.link.overrides[0].to",
+                "robot 12 is not in the team of 3 robots",
+            ],
+        ),
+        (
+            entry("robots = [0, 7]\ndelay_s = 0.1"),
+            vec!["net.link.overrides[0].robots[1]", "robot 7"],
+        ),
+        (
+            entry("robots = [0]\nfrom = 1\ndelay_s = 0.1"),
+            vec!["net.link.overrides[0].robots", "not both"],
+        ),
+        (
+            entry("robots = []\ndelay_s = 0.1"),
+            vec!["net.link.overrides[0].robots", "selects no link"],
+        ),
+        (
+            entry("delay_s = 0.1"),
+            vec!["net.link.overrides[0]", "from, to or robots"],
+        ),
+        (
+            entry("from = 1\nto = 1\ndelay_s = 0.1"),
+            vec!["net.link.overrides[0].to", "same robot"],
+        ),
+        (
+            entry("from = 1"),
+            vec!["net.link.overrides[0]", "at least one of delay_s"],
+        ),
+        (
+            entry("from = 1\nloss = { kind = \"bernoulli\", p = 1.5 }"),
+            vec!["net.link.overrides[0].loss.p"],
+        ),
+        (entry("from = 1\nbogus = 2"), vec!["bogus"]),
+    ];
+    for (text, names) in &cases {
+        rejected(text, names);
+    }
+    let everything = link(
+        "loss = { kind = \"range\", d50_m = 8.0, width_m = 1.0 }\nduplicate_p = 0.1\n\
+         capacity_per_tick = 2\n[[net.link.overrides]]\nrobots = [2]\ndelay_s = 0.1\n\
+         [[net.link.overrides]]\nfrom = 0\nto = 1\nloss = { kind = \"bernoulli\", p = 0.5 }",
+    );
+    assert!(check(&everything).0);
+}
+
+#[test]
+fn a_slow_override_between_leaders_counts_in_the_heartbeat_check() {
+    // Leaders 1 and 2 (a follower is robot 3); the timeout must beat the slowest leader link.
+    let slow = |from: u32, to: u32| {
+        format!(
+            "{}\n[[leaders]]\nposition = [-1.0, 1.0]\n[agent]\nheartbeat_timeout_s = 1.5\n\
+             [[net.link.overrides]]\nfrom = {from}\nto = {to}\ndelay_s = 2.0\n",
+            GOOD.replace("duration_s = 1.0", "duration_s = 30.0")
+        )
+    };
+    rejected(
+        &slow(2, 1),
+        &["agent.heartbeat_timeout_s", "at least 2.00 s"],
+    );
+    // The same delay on a follower's link leaves the leaders' news alone.
+    assert!(check(&slow(1, 3)).0);
+}
