@@ -197,6 +197,23 @@ pub fn leftovers(run: &str) -> Vec<String> {
     found
 }
 
+/// Asserts that the run through processes written to `processes` left nothing of itself behind
+/// (no file in /dev/shm, no process holding its clock segment) and wrote the `trace.csv` of the
+/// in-process reference written to `reference`, byte for byte.
+pub fn assert_processes_match_the_reference(processes: &Path, reference: &Path) {
+    let run = run_name(processes);
+    assert!(leftovers(&run).is_empty(), "files of run {run} left");
+    assert!(
+        clock_holders(&run).is_empty(),
+        "run {run}'s clock still held"
+    );
+    let trace = |dir: &Path| std::fs::read(dir.join("trace.csv")).expect("trace.csv");
+    assert!(
+        trace(processes) == trace(reference),
+        "trace.csv through processes differs from the reference"
+    );
+}
+
 /// The name under which run `run`'s clock segment (a memfd) shows in `/proc`.
 fn clock_segment_name(run: &str) -> String {
     format!("/memfd:corral-clock-{run} ")

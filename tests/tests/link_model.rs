@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use corral_tests::{Scratch, clock_holders, leftovers, run_name, run_scenario};
+use corral_tests::{Scratch, assert_processes_match_the_reference, run_scenario};
 use serde_json::Value;
 
 fn scenario() -> String {
@@ -31,13 +31,7 @@ fn every_stage_of_the_link_model_is_the_same_through_processes_and_its_counts_ba
         p.path(),
     );
     let sm = run_scenario(&scenario(), "1", "memory", &["--no-figures"], m.path());
-    assert!(leftovers(&run_name(p.path())).is_empty());
-    assert!(clock_holders(&run_name(p.path())).is_empty());
-    let trace = |dir: &Scratch| std::fs::read(dir.join("trace.csv")).expect("trace.csv");
-    assert!(
-        trace(&p) == trace(&m),
-        "trace.csv through processes differs from the reference"
-    );
+    assert_processes_match_the_reference(p.path(), m.path());
     let keys = [
         "sent",
         "delivered",

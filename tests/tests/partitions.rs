@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use corral_tests::{
-    Scratch, TraceRow, clock_holders, exclusive, leftovers, run_name, run_scenario, trace_rows,
+    Scratch, TraceRow, assert_processes_match_the_reference, exclusive, run_scenario, trace_rows,
 };
 use serde_json::Value;
 
@@ -54,13 +54,7 @@ fn a_split_team_reclusters_on_each_side_and_re_forms_one_partition_after_the_hea
         p.path(),
     );
     let sm = run_scenario(&scenario(), "1", "memory", &[], m.path());
-    assert!(leftovers(&run_name(p.path())).is_empty());
-    assert!(clock_holders(&run_name(p.path())).is_empty());
-    let trace = |dir: &Scratch| std::fs::read(dir.join("trace.csv")).expect("trace.csv");
-    assert!(
-        trace(&p) == trace(&m),
-        "trace.csv through processes differs from the reference"
-    );
+    assert_processes_match_the_reference(p.path(), m.path());
     // The cut is judged at the send tick on links the graph has: the same in both transports
     // (unlike `no_link`, which counts packets from peers just subscribed to, see
     // process_runs.rs).
