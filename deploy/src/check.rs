@@ -88,6 +88,24 @@ pub fn describe(plan: &RunPlan) -> String {
     for switch in &s.net.schedule {
         graph += &format!(", then {} from {} s", self::graph(&switch.graph), switch.t);
     }
+    if let Some(f) = &s.net.flapping {
+        let until = f.until_s.map_or(String::new(), |u| format!(" until {u} s"));
+        graph += &format!(
+            ", flapping every {} s{until} among random connected graphs (each other pair with p = {})",
+            f.period_s, f.edge_probability
+        );
+    }
+    for p in &s.net.partitions {
+        let until = p
+            .until
+            .map_or("never healing".to_string(), |u| format!("until {u} s"));
+        let groups: Vec<String> = p.groups.iter().map(|g| format!("{g:?}")).collect();
+        graph += &format!(
+            "; split into {} from {} s, {until}",
+            groups.join(" | "),
+            p.t
+        );
+    }
     let link = &s.net.link;
     let mut link_line = format!(
         "delay {} s, jitter {}, loss {}",
@@ -158,6 +176,21 @@ mod tests {
         ));
         assert!(formation.contains("events    no faults; no joins; no restarts\n"));
         assert_eq!(formation.lines().count(), 6);
+
+        let split = plan_run(
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../tests/data/split_halves.toml"
+            ),
+            None,
+        )
+        .expect("the partition test's scenario");
+        assert!(
+            describe(&split)
+                .contains("; split into [0, 2, 3, 4, 8] | [1, 5, 6, 7, 9] from 5 s, until 15 s\n"),
+            "{}",
+            describe(&split)
+        );
 
         let impaired = described("impaired");
         assert!(impaired.contains(
