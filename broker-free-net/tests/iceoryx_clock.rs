@@ -377,12 +377,17 @@ fn a_count_complete_before_the_answers_wakes_the_world_again_for_each_later_answ
         // SAFETY: gettid has no preconditions.
         let world_thread = unsafe { libc::gettid() };
         let (ns_one, clock_one) = (ns.clone(), run.clock(2));
+        let (ready, made) = std::sync::mpsc::channel();
         let late = std::thread::spawn(move || {
             let node = ns_one.node("agent-1").unwrap();
             let one = AgentPorts::new(&node, &ns_one, 1, 2, clock_one).unwrap();
+            // As in a run (the world waits for every agent's ports before its first tick): robot
+            // 1's publisher exists before the world collects.
+            ready.send(()).unwrap();
             until_asleep_in_futex(world_thread);
             one.reply(&answer(1, 9)).unwrap();
         });
+        made.recv().expect("robot 1's ports are made");
         let before = Instant::now();
         let deadline = before + TICK_DEADLINE;
         let mut answers = [None; 2];
