@@ -7,6 +7,7 @@ pub mod experiment;
 pub mod figures;
 pub mod grape_cmd;
 pub mod input_error;
+pub mod live;
 pub mod processes;
 pub mod progress;
 pub mod reference;

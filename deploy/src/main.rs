@@ -76,6 +76,8 @@ enum Command {
         /// summary, errors.csv and the recording do not depend on it).
         #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
         trace_every: Option<u64>,
+        #[command(flatten)]
+        live: corral::live::LiveArgs,
     },
     /// Sweep a scenario over one or two axes of values, many trials each, every trial a real
     /// run; writes trials.csv, curves.csv, experiment.json and experiment.png.
@@ -163,13 +165,19 @@ fn print_summary(summary: &Summary, out: &std::path::Path) {
             r.ticks_behind
         )
     });
+    let live = summary.live.as_ref().map_or(String::new(), |l| {
+        format!(
+            "; served live on {} ({} connections, {} messages)",
+            l.url, l.connections, l.messages_served
+        )
+    });
     let metres = |v: Option<f64>| v.map_or("none".to_string(), |v| format!("{v:.4} m"));
     let f = &summary.formation_error;
     let settled = f.settling_time_s.map_or("not settled".to_string(), |t| {
         format!("settled at {t:.2} s")
     });
     println!(
-        "{} ({}, {}): {} ticks in {:.2} s wall{pacing}; slot error {} -> {} ({settled}); followers inside hull {}/{}; collisions {}; wrote {}",
+        "{} ({}, {}): {} ticks in {:.2} s wall{pacing}{live}; slot error {} -> {} ({settled}); followers inside hull {}/{}; collisions {}; wrote {}",
         summary.scenario,
         summary.transport,
         summary.clock,
@@ -204,6 +212,7 @@ fn execute(command: Command) -> anyhow::Result<()> {
             extra,
             no_figures,
             trace_every,
+            live,
         } => {
             let mut plan = plan_run(&scenario, seed)?;
             if let Some(n) = trace_every {
@@ -220,14 +229,29 @@ fn execute(command: Command) -> anyhow::Result<()> {
                             "--clock realtime needs --transport iceoryx2: the in-process reference is lockstep"
                         );
                     }
+                    if live.any() {
+                        bail!(
+                            "--live and --pace need --transport iceoryx2: the world process serves the live view"
+                        );
+                    }
                     run_reference(&plan, &out)?
                 }
-                TransportChoice::Iceoryx2 => run_through_processes(
-                    &plan,
-                    &out,
-                    ProcessOptions { clock, deadline_ms },
-                    &Intruders { overrides, extra },
-                )?,
+                TransportChoice::Iceoryx2 => {
+                    let pace = match clock {
+                        Clock::Lockstep => live.lockstep_pace(),
+                        Clock::Realtime if live.pace.is_some() => bail!(
+                            "--pace needs --clock lockstep: the realtime clock runs at 1 simulated second per wall second"
+                        ),
+                        Clock::Realtime => None,
+                    };
+                    let options = ProcessOptions {
+                        clock,
+                        deadline_ms,
+                        live: live.live,
+                        pace,
+                    };
+                    run_through_processes(&plan, &out, options, &Intruders { overrides, extra })?
+                }
             };
             print_summary(&summary, &out);
             if no_figures {

@@ -62,6 +62,7 @@ pub fn run_reference(plan: &RunPlan, out: &Path) -> anyhow::Result<Summary> {
         wall_time_s: started.elapsed().as_secs_f64(),
         realtime: None,
         processes: None,
+        live: None,
     };
     let report = sim.report();
     let summary = summarize(plan, &report, info);
@@ -86,6 +87,7 @@ pub fn run_through_processes(
         wall_time_s: report.wall_time_s,
         realtime: report.realtime,
         processes: Some(stats),
+        live: report.live,
     };
     let summary = summarize(plan, &report.world, info);
     write_summary(&summary, out)?;

@@ -12,6 +12,7 @@ use corral_world::effort::EffortSample;
 use corral_world::events::Event;
 use corral_world::observer::{ErrorSample, FollowerOutcome, follower_outcomes, settling_time};
 use corral_world::pacing::RealtimeTiming;
+use corral_world::recorder::LiveReport;
 use corral_world::simulation::WorldReport;
 use serde::Serialize;
 
@@ -190,6 +191,9 @@ pub struct Summary {
     /// How closely a run on the realtime clock kept to the wall clock (realtime runs only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub realtime: Option<RealtimeTiming>,
+    /// What the live view served (runs served live only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub live: Option<LiveReport>,
     /// Robots by role.
     pub robots: RoleCounts,
     /// Clustering.
@@ -226,6 +230,8 @@ pub struct RunInfo {
     pub realtime: Option<RealtimeTiming>,
     /// The processes of a run through processes.
     pub processes: Option<ProcessStats>,
+    /// What the live view served, if the run was served live.
+    pub live: Option<LiveReport>,
 }
 
 /// The GRAPE problem of a plan among the leaders `leaders` (ids), with eq. (3) weights: the
@@ -294,6 +300,7 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
         sim_time_s: samples.len() as f64 * plan.scenario.world.dt,
         wall_time_s: info.wall_time_s,
         realtime: info.realtime,
+        live: info.live,
         robots: RoleCounts {
             targets: p,
             leaders: team.leaders,

@@ -46,6 +46,18 @@ pub struct TrialOptions {
     pub full_trace: bool,
     /// More arguments for every trial's `corral run` (a clock, an extra program).
     pub extra_args: Vec<String>,
+    /// The trial served live, if any.
+    pub live: Option<LiveTrial>,
+}
+
+/// One trial of a sweep served live: its index among the jobs, and the `corral run` arguments
+/// that serve and pace it.
+#[derive(Clone, Debug)]
+pub struct LiveTrial {
+    /// The job's index.
+    pub index: usize,
+    /// `--live ADDR` and `--pace X`.
+    pub args: Vec<String>,
 }
 
 /// How a trial's `corral run` ended.
@@ -185,6 +197,9 @@ fn start(
         .args(["--deadline-ms", &options.deadline_ms.to_string()])
         .arg("--no-figures")
         .args(&options.extra_args);
+    if let Some(live) = options.live.as_ref().filter(|l| l.index == index) {
+        cmd.args(&live.args);
+    }
     if !options.full_trace {
         cmd.args(["--trace-every", &u64::MAX.to_string()]);
     }

@@ -37,6 +37,39 @@ impl RealtimeTiming {
     }
 }
 
+/// Holds a lockstep run to `pace` simulated seconds per wall second, for a person watching it
+/// live: tick k ends no earlier than k·dt/pace after the first. It only waits between ticks,
+/// so what the robots compute is the same as unpaced.
+pub struct LockstepPace {
+    wall_per_tick: Duration,
+    /// When the tick now running is due to end.
+    due: Instant,
+}
+
+impl LockstepPace {
+    /// Pacing for ticks of `dt` simulated seconds at `pace` simulated seconds per wall second
+    /// (both finite and > 0), the first tick starting now.
+    pub fn new(dt: f64, pace: f64) -> Self {
+        let wall_per_tick = Duration::from_secs_f64(dt / pace);
+        LockstepPace {
+            wall_per_tick,
+            due: Instant::now() + wall_per_tick,
+        }
+    }
+
+    /// Sleeps until the tick that just ended is due to end. A late tick is not made up for by
+    /// rushing the next ones beyond the pace: the schedule restarts from now.
+    pub fn wait_after_tick(&mut self) {
+        let now = Instant::now();
+        if self.due > now {
+            std::thread::sleep(self.due - now);
+            self.due += self.wall_per_tick;
+        } else {
+            self.due = now + self.wall_per_tick;
+        }
+    }
+}
+
 /// Paces the world on the wall clock and keeps its [`RealtimeTiming`].
 pub struct RealtimePacing {
     period: Duration,
@@ -147,5 +180,26 @@ mod tests {
             "{}",
             t.mean_lag_s
         );
+    }
+
+    #[test]
+    fn a_paced_lockstep_run_is_never_faster_than_its_pace() {
+        // 20 ticks of 10 ms at 4 simulated seconds per wall second: 2.5 ms each, 50 ms in all.
+        let start = Instant::now();
+        let mut pace = LockstepPace::new(0.01, 4.0);
+        for _ in 0..20 {
+            pace.wait_after_tick();
+        }
+        assert!(start.elapsed() >= Duration::from_millis(50));
+    }
+
+    #[test]
+    fn a_late_tick_is_not_made_up_by_rushing_the_next() {
+        let mut pace = LockstepPace::new(0.01, 1.0);
+        std::thread::sleep(Duration::from_millis(30)); // a tick three periods long
+        pace.wait_after_tick();
+        let after_late = Instant::now();
+        pace.wait_after_tick();
+        assert!(after_late.elapsed() >= Duration::from_millis(10));
     }
 }

@@ -99,4 +99,8 @@ pub struct WorldPlan {
     pub team_errors: crate::team_error::TeamErrorSpec,
     /// Where trace.csv, run.mcap and world_report.json go.
     pub out_dir: PathBuf,
+    /// Serve the recording's channels live on this address (Foxglove WebSocket), if given.
+    pub live: Option<std::net::SocketAddr>,
+    /// Lockstep: hold each tick to this many simulated seconds per wall second, if given.
+    pub pace: Option<f64>,
 }

@@ -27,8 +27,9 @@ use broker_free_net::memory::MemoryReport;
 use broker_free_net::message::{ControlMsg, RobotId};
 
 use crate::events::Event;
-use crate::pacing::{RealtimePacing, RealtimeTiming};
+use crate::pacing::{LockstepPace, RealtimePacing, RealtimeTiming};
 use crate::plan::{Clock, WorldPlan};
+use crate::recorder::{LiveReport, LiveView};
 use crate::simulation::{Robots, Simulation, WorldReport};
 
 /// Set by SIGTERM (the launcher died or asks the run to end).
@@ -311,6 +312,15 @@ pub fn run(plan: &WorldPlan) -> Result<(), WorldProcessError> {
 
 fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> {
     let robots = plan.bodies.len();
+    // Served before the robots connect, so that a viewer can be there from the first tick.
+    let live = plan
+        .live
+        .map(LiveView::start)
+        .transpose()
+        .map_err(|e| WorldProcessError::Config(e.to_string()))?;
+    if let Some(live) = &live {
+        tell_launcher(&format!("live {}", live.url()))?;
+    }
     let clock = ClockSegment::inherited(robots)?;
     let node = ns.node("world")?;
     let mut ports = WorldPorts::new(&node, ns, robots, clock)?;
@@ -334,7 +344,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         plan.trace_every,
     )
     .map_err(|e| WorldProcessError::Config(e.to_string()))?;
-    sim.record_to(&plan.out_dir.join("run.mcap"), &plan.world)
+    sim.record_to(&plan.out_dir.join("run.mcap"), &plan.world, live)
         .map_err(|e| WorldProcessError::Config(e.to_string()))?;
     if let Some(settings) = &plan.phases {
         sim.watch_phases(settings.clone());
@@ -358,6 +368,15 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         dt: plan.world.dt,
         ns: ns.clone(),
         crashed: Vec::new(),
+    };
+    let mut pace = match (plan.pace, plan.clock) {
+        (None, _) => None,
+        (Some(pace), Clock::Lockstep) => Some(LockstepPace::new(plan.world.dt, pace)),
+        (Some(_), Clock::Realtime) => {
+            return Err(WorldProcessError::Config(
+                "the realtime clock keeps its own pace".into(),
+            ));
+        }
     };
     let mut stdin = std::io::stdin().lock();
     let started = Instant::now();
@@ -393,6 +412,9 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         if tick.is_multiple_of(plan.progress_every.max(1)) {
             tell_launcher(&format!("tick {tick}"))?;
         }
+        if let Some(pace) = &mut pace {
+            pace.wait_after_tick();
+        }
     }
     let wall = started.elapsed().as_secs_f64();
     remote
@@ -407,6 +429,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         connect_s: connected.as_secs_f64(),
         memory: MemoryReport::own(),
         realtime: remote.realtime_timing(),
+        live: sim.live_report(),
     };
     sim.finish()
         .map_err(|e| WorldProcessError::Config(e.to_string()))?;
@@ -431,6 +454,8 @@ pub struct ProcessReport {
     pub memory: Option<MemoryReport>,
     /// How closely a run on the realtime clock kept to the wall clock (`None` in lockstep).
     pub realtime: Option<RealtimeTiming>,
+    /// What the live view served (`None` unless the run was served live).
+    pub live: Option<LiveReport>,
 }
 
 #[cfg(test)]

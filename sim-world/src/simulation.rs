@@ -17,7 +17,7 @@ use crate::events::Event;
 use crate::motion::{BodySpec, World};
 use crate::observer::{ErrorSample, Observer};
 use crate::phases::{PhaseSettings, Phases};
-use crate::recorder::{Recorder, RecorderError, SceneInfo};
+use crate::recorder::{LiveReport, LiveView, Recorder, RecorderError, SceneInfo};
 use crate::team_error::TeamErrorSpec;
 use crate::tick_time::TickTime;
 
@@ -87,11 +87,13 @@ impl<W: Write> Simulation<W> {
         })
     }
 
-    /// Also records the run into the MCAP file at `path`, at 10 Hz of simulated time.
+    /// Also records the run into the MCAP file at `path`, at 10 Hz of simulated time, and
+    /// serves the same channels on `live` if given.
     pub fn record_to(
         &mut self,
         path: &std::path::Path,
         config: &WorldConfig,
+        live: Option<LiveView>,
     ) -> Result<(), RecorderError> {
         let file = File::create(path).map_err(RecorderError::Flush)?;
         let every = ((0.1 / config.dt).round() as u64).max(1);
@@ -104,7 +106,7 @@ impl<W: Write> Simulation<W> {
             every,
             scene_every: every,
         };
-        self.recorder = Some(Recorder::create(BufWriter::new(file), scene)?);
+        self.recorder = Some(Recorder::create_live(BufWriter::new(file), scene, live)?);
         Ok(())
     }
 
@@ -222,6 +224,11 @@ impl<W: Write> Simulation<W> {
     pub fn push_event(&mut self, event: Event) {
         self.events.push(event);
         self.round_event_times();
+    }
+
+    /// What the live view served so far, if the run is served live.
+    pub fn live_report(&self) -> Option<LiveReport> {
+        self.recorder.as_ref().and_then(Recorder::live_report)
     }
 
     /// What the run measured, for the summary.
@@ -400,7 +407,7 @@ mod tests {
         let mut sim =
             Simulation::new(&config, (Vec::new(), &errors), &bodies, std::io::sink(), 1).unwrap();
         let path = std::env::temp_dir().join(format!("corral-times-{}.mcap", std::process::id()));
-        sim.record_to(&path, &config).unwrap();
+        sim.record_to(&path, &config, None).unwrap();
         // Tick 70 is at 70 × 0.01 = 0.7000000000000001 s in floating point, and recorded
         // (every 10th tick is).
         for _ in 0..70 {

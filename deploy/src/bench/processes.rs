@@ -83,6 +83,8 @@ fn process_run_row(
     let options = ProcessOptions {
         clock,
         deadline_ms: 5000,
+        live: None,
+        pace: None,
     };
     let summary = run_through_processes(&plan, out, options, intruders)?;
     for bulky in ["trace.csv", "run.mcap"] {

@@ -94,6 +94,8 @@ pub struct ExperimentArgs {
     /// Keep every trial's run directory (trace, recording, summary) under OUT/runs.
     #[arg(long)]
     pub keep_runs: bool,
+    #[command(flatten)]
+    pub live: crate::live::SweepLiveArgs,
 }
 
 /// `experiment.json`: the experiment as run and what came of it.
@@ -188,6 +190,7 @@ pub fn run(args: &ExperimentArgs) -> Result<SweepOutcome> {
         // No outcome comes from the trace: a removed run needs none.
         full_trace: args.keep_runs,
         extra_args: Vec::new(),
+        live: args.live.chosen(jobs.len())?,
     };
     let bar = crate::progress::count_bar(&experiment.name, "trials", jobs.len() as u64);
     let labels = |v: usize| experiment.variants[v].labels.clone();

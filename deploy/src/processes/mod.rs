@@ -109,6 +109,10 @@ pub struct ProcessOptions {
     /// Lockstep deadline per tick (ms); on the realtime clock, the silence after which the
     /// world checks that a robot's process is still there.
     pub deadline_ms: u64,
+    /// Serve the run live (Foxglove WebSocket) on this address.
+    pub live: Option<std::net::SocketAddr>,
+    /// Lockstep: simulated seconds per wall second to hold the run to.
+    pub pace: Option<f64>,
 }
 
 /// Replaces robot `robot`'s process with another program (misbehaving peers in tests, the idle
@@ -211,6 +215,8 @@ pub fn run_processes(
         starts: plan.starts.clone(),
         progress_every: progress::report_every(plan.ticks),
         out_dir: out.to_path_buf(),
+        live: options.live,
+        pace: options.pace,
     };
     let plan_path = out.join("world_plan.json");
     std::fs::write(&plan_path, serde_json::to_string(&world_plan)?)

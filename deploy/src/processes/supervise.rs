@@ -44,8 +44,10 @@ pub(super) struct Launch<'a> {
 }
 
 /// One line the world writes to the launcher (its standard output).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 enum WorldRequest {
+    /// `live URL`: the world serves the run live at URL; no answer.
+    Live(String),
     /// `connected`: every present agent is connected, the first tick follows.
     Connected,
     /// `tick K`: how far the run is.
@@ -72,6 +74,7 @@ impl WorldRequest {
             "kill" => arg.parse().ok().map(WorldRequest::Kill),
             "start" => arg.parse().ok().map(WorldRequest::Start),
             "crashed" => arg.parse().ok().map(WorldRequest::Crashed),
+            "live" => Some(WorldRequest::Live(arg.to_string())),
             _ => None,
         }
     }
@@ -238,6 +241,13 @@ impl<'a> Supervisor<'a> {
         for line in from_world.lines() {
             let line = line.context("reading the world's requests")?;
             match WorldRequest::parse(&line) {
+                Some(WorldRequest::Live(url)) => {
+                    bar.suspend(|| {
+                        eprintln!(
+                            "corral: serving the run live on {url} (Foxglove: Open connection, then Foxglove WebSocket)"
+                        )
+                    });
+                }
                 Some(WorldRequest::Connected) => {
                     self.startup_s = Some(self.launched.elapsed().as_secs_f64());
                     self.state = RunState::Running;
@@ -383,6 +393,10 @@ mod tests {
         );
         assert_eq!(WorldRequest::parse("tick 40"), Some(WorldRequest::Tick(40)));
         assert_eq!(WorldRequest::parse("kill 5"), Some(WorldRequest::Kill(5)));
+        assert_eq!(
+            WorldRequest::parse("live ws://127.0.0.1:8765"),
+            Some(WorldRequest::Live("ws://127.0.0.1:8765".into()))
+        );
         assert_eq!(WorldRequest::parse("start 7"), Some(WorldRequest::Start(7)));
         assert_eq!(
             WorldRequest::parse("crashed 5"),

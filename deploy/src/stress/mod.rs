@@ -60,6 +60,8 @@ pub struct StressArgs {
     /// machine is not held still and the outcome stays the seed's.
     #[arg(long, default_value_t = 5000, value_parser = clap::value_parser!(u64).range(1..))]
     pub deadline_ms: u64,
+    #[command(flatten)]
+    pub live: crate::live::SweepLiveArgs,
 }
 
 /// Seeds A..B, both included.
@@ -155,6 +157,7 @@ pub fn run(args: &StressArgs) -> Result<StressOutcome> {
         keep_runs: true,
         full_trace: args.keep_runs,
         extra_args,
+        live: args.live.chosen(jobs.len())?,
     };
     let bar = crate::progress::count_bar(
         &format!("stress {}", profile.name),

@@ -11,9 +11,12 @@
 //! | `/scene` | `foxglove.SceneUpdate` | robots, target labels, obstacles, arena, cluster hulls | every `scene_every` ticks |
 //!
 //! Every channel is JSON with a JSON Schema. Log times are simulated time in nanoseconds and
-//! never decrease; the scene lies in the plane z = 0 of frame `arena`.
+//! never decrease; the scene lies in the plane z = 0 of frame `arena`. A run served live
+//! ([`LiveView`]) logs every message on the same topic, schema and log time over the Foxglove
+//! WebSocket protocol as well.
 
 mod foxglove;
+mod live;
 mod rows;
 mod scene;
 mod schema;
@@ -34,6 +37,8 @@ use foxglove::Time;
 use rows::{ControlRow, LinkRow, LocalizationMsg, per_robot};
 use scene::Scene;
 use sink::{Sink, Topic};
+
+pub use live::{LiveError, LiveReport, LiveView};
 
 /// What the recorder needs to know about a run before its first tick.
 #[derive(Clone, Debug, PartialEq)]
@@ -120,11 +125,20 @@ impl<W: Write + Seek> Recorder<W> {
     /// Starts a zstd-compressed recording into `writer`: writes the header, the schemas and the
     /// channels.
     pub fn create(writer: W, scene: SceneInfo) -> Result<Self, RecorderError> {
+        Self::create_live(writer, scene, None)
+    }
+
+    /// Like [`Recorder::create`], and also serves every message on `live` if given.
+    pub fn create_live(
+        writer: W,
+        scene: SceneInfo,
+        live: Option<LiveView>,
+    ) -> Result<Self, RecorderError> {
         if !(scene.dt.is_finite() && scene.dt > 0.0) {
             return Err(RecorderError::InvalidDt(scene.dt));
         }
         Ok(Recorder {
-            sink: Sink::open(writer)?,
+            sink: Sink::open(writer, live)?,
             dt: scene.dt,
             time: TickTime::new(scene.dt),
             every: scene.every.max(1),
@@ -172,8 +186,16 @@ impl<W: Write + Seek> Recorder<W> {
         if scene {
             let update = self.scene.update(loc, answers, Time::from_nanos(log_time));
             self.sink.write(Topic::Scene, log_time, &update)?;
+            if let Some(live) = self.sink.live() {
+                live.broadcast_time(log_time);
+            }
         }
         Ok(())
+    }
+
+    /// What the live view served so far, if the run is served live.
+    pub fn live_report(&self) -> Option<LiveReport> {
+        self.sink.live().map(LiveView::report)
     }
 
     /// Records `event` on `/events`, logged at its time `event.t` (or at the latest log time

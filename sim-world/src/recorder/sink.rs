@@ -9,6 +9,7 @@ use serde::Serialize;
 use serde_json::Value;
 
 use super::RecorderError;
+use super::live::LiveView;
 use super::schema;
 
 /// The recording's channels.
@@ -23,7 +24,7 @@ pub(super) enum Topic {
 }
 
 impl Topic {
-    const ALL: [Topic; 6] = [
+    pub(super) const ALL: [Topic; 6] = [
         Topic::Localization,
         Topic::Controls,
         Topic::Link,
@@ -32,7 +33,7 @@ impl Topic {
         Topic::Scene,
     ];
 
-    fn name(self) -> &'static str {
+    pub(super) fn name(self) -> &'static str {
         match self {
             Topic::Localization => "/localization",
             Topic::Controls => "/controls",
@@ -43,7 +44,7 @@ impl Topic {
         }
     }
 
-    fn schema_name(self) -> &'static str {
+    pub(super) fn schema_name(self) -> &'static str {
         match self {
             Topic::Localization => "corral.Localization",
             Topic::Controls => "corral.Controls",
@@ -54,7 +55,7 @@ impl Topic {
         }
     }
 
-    fn schema(self) -> Value {
+    pub(super) fn schema(self) -> Value {
         match self {
             Topic::Localization => schema::localization(),
             Topic::Controls => schema::controls(),
@@ -66,9 +67,11 @@ impl Topic {
     }
 }
 
-/// The MCAP writer with one channel per [`Topic`]: serializes a message to JSON and writes it.
+/// The MCAP writer with one channel per [`Topic`]: serializes a message to JSON and writes it,
+/// and logs the same bytes on the live view's channel of that topic if there is one.
 pub(super) struct Sink<W: Write + Seek> {
     mcap: Writer<W>,
+    live: Option<LiveView>,
     channels: [u16; Topic::ALL.len()],
     sequences: [u32; Topic::ALL.len()],
     buf: Vec<u8>,
@@ -76,7 +79,7 @@ pub(super) struct Sink<W: Write + Seek> {
 }
 
 impl<W: Write + Seek> Sink<W> {
-    pub(super) fn open(writer: W) -> Result<Self, RecorderError> {
+    pub(super) fn open(writer: W, live: Option<LiveView>) -> Result<Self, RecorderError> {
         // Compress on the calling thread: the cores belong to the robots' processes.
         let mut mcap = WriteOptions::new()
             .compression(Some(Compression::Zstd))
@@ -89,6 +92,7 @@ impl<W: Write + Seek> Sink<W> {
         }
         Ok(Sink {
             mcap,
+            live,
             channels,
             sequences: [0; Topic::ALL.len()],
             buf: Vec::new(),
@@ -124,12 +128,20 @@ impl<W: Write + Seek> Sink<W> {
             publish_time: log_time,
         };
         *sequence = sequence.wrapping_add(1);
+        if let Some(live) = &mut self.live {
+            live.log(topic, &self.buf, log_time);
+        }
         self.mcap
             .write_to_known_channel(&header, &self.buf)
             .map_err(|source| RecorderError::Write {
                 topic: topic.name(),
                 source,
             })
+    }
+
+    /// The live view, if the run is served live.
+    pub(super) fn live(&self) -> Option<&LiveView> {
+        self.live.as_ref()
     }
 
     /// Writes the summary and footer, flushes and returns the writer.
