@@ -181,6 +181,44 @@ impl Loss {
         // (p = 1): both ends are exact.
         1.0 / (1.0 + (-(distance_m - d50_m) / width_m).exp())
     }
+
+    /// The expected number of ticks this loss makes a sender wait, beyond the delay, until one
+    /// of its packets (one per tick) gets through: p / (1 − p) for Bernoulli loss (a geometric
+    /// number of tries); for a Gilbert–Elliott chain, that at its long-run loss rate p̄ plus the
+    /// mean rest of a bad spell met on arrival, π_bad / p_bad_to_good; for range loss, whose
+    /// rate depends on where the robots are, `measured` (a run's loss rate) as if Bernoulli. A
+    /// loss rate is capped at `cap` < 1.
+    pub fn expected_wait_ticks(&self, measured: f64, cap: f64) -> f64 {
+        let geometric = |p: f64| {
+            let p = p.clamp(0.0, cap);
+            p / (1.0 - p)
+        };
+        match *self {
+            Loss::None {} => 0.0,
+            Loss::Bernoulli { p } => geometric(p),
+            Loss::GilbertElliott {
+                p_good_to_bad,
+                p_bad_to_good,
+                loss_good,
+                loss_bad,
+            } => {
+                let switching = p_good_to_bad + p_bad_to_good;
+                let bad = if switching > 0.0 {
+                    p_good_to_bad / switching
+                } else {
+                    0.0
+                };
+                let rate = bad * loss_bad + (1.0 - bad) * loss_good;
+                let spell = if p_bad_to_good > 0.0 {
+                    bad / p_bad_to_good
+                } else {
+                    f64::INFINITY
+                };
+                geometric(rate) + spell
+            }
+            Loss::Range { .. } => geometric(measured),
+        }
+    }
 }
 
 /// Why a link configuration (or the tick length it is used with) cannot be used.
@@ -484,4 +522,37 @@ impl LinkOverride {
 /// Checks the tick length (s) the link model turns delays into ticks with.
 pub(super) fn check_tick(dt_s: f64) -> Result<(), LinkConfigError> {
     Range::Positive.check("dt_s".to_owned(), dt_s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_expected_wait_is_geometric_and_a_bad_spell_adds_its_mean_rest() {
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        assert_eq!(Loss::None {}.expected_wait_ticks(0.3, 0.95), 0.0);
+        assert!(close(
+            Loss::Bernoulli { p: 0.5 }.expected_wait_ticks(0.0, 0.95),
+            1.0
+        ));
+        // pi_bad = 0.1 / 0.5 = 0.2, the loss rate 0.2 (0.25 ticks), a bad spell's rest 0.2 / 0.4.
+        let bursts = Loss::GilbertElliott {
+            p_good_to_bad: 0.1,
+            p_bad_to_good: 0.4,
+            loss_good: 0.0,
+            loss_bad: 1.0,
+        };
+        assert!(close(bursts.expected_wait_ticks(0.0, 0.95), 0.75));
+        let radio = Loss::Range {
+            d50_m: 5.0,
+            width_m: 1.0,
+        };
+        assert!(close(radio.expected_wait_ticks(0.5, 0.95), 1.0));
+        // A certain loss is capped: 0.95 / 0.05 ticks, not infinity.
+        assert!(close(
+            Loss::Bernoulli { p: 1.0 }.expected_wait_ticks(0.0, 0.95),
+            19.0
+        ));
+    }
 }

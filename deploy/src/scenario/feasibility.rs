@@ -110,7 +110,7 @@ impl Scenario {
     fn longest_leader_delay(&self) -> f64 {
         let link = &self.net.link;
         let first = self.targets.len() as u32;
-        let leaders = first..first + (self.team_size().0 + self.joins.len()) as u32;
+        let leaders = first..first + self.leaders_over_the_run() as u32;
         let named: Vec<u32> = (link.named_robots().into_iter())
             .filter(|id| leaders.contains(id))
             .collect();
@@ -126,7 +126,7 @@ impl Scenario {
 
     /// The leaders' graphs over the run (joining leaders included), if they compile.
     fn leader_schedule(&self) -> Option<CompiledSchedule> {
-        let leaders = self.team_size().0 + self.joins.len();
+        let leaders = self.leaders_over_the_run();
         self.net.topology().compile(leaders, self.world.dt).ok()
     }
 }

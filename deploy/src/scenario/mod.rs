@@ -18,6 +18,7 @@ use std::path::Path;
 pub use built_in::{BUILT_IN, text as built_in_text};
 pub(crate) use feasibility::{NewsTiming, final_leader_hops};
 pub use plan::RunPlan;
+pub(crate) use plan::flapped;
 pub use sections::{
     FaultEntry, FollowerEntry, JoinEntry, LeaderEntry, MissionSection, RestartEntry, RunSection,
     Scenario, SpawnEntry, TargetEntry,

@@ -193,6 +193,11 @@ impl Scenario {
         moved
     }
 
+    /// How many leaders take part over the run: those it starts with and the `[[joins]]`.
+    pub fn leaders_over_the_run(&self) -> usize {
+        self.team_size().0 + self.joins.len()
+    }
+
     /// How many leaders and followers the run starts with (without the `[[joins]]`).
     pub fn team_size(&self) -> (usize, usize) {
         let spawned = |role| -> usize {

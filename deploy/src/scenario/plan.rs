@@ -41,7 +41,7 @@ pub struct RunPlan {
 
 /// The scenario's `[net]` with a flapping graph (`net.flapping`) written out, for `leaders`
 /// leaders and `seed`, as the schedule every robot and the world follow.
-fn flapped(scenario: &Scenario, leaders: usize, seed: u64) -> NetConfig {
+pub(crate) fn flapped(scenario: &Scenario, leaders: usize, seed: u64) -> NetConfig {
     let mut net = scenario.net.clone();
     if let Some(flapping) = net.flapping.take() {
         (net.graph, net.schedule) = flapping.graphs(leaders, scenario.run.duration_s, seed);

@@ -323,7 +323,7 @@ pub fn for_seed(
 /// less those killed and not restarted after.
 pub fn leaders_at_end(scenario: &Scenario) -> usize {
     let p = scenario.targets.len() as u32;
-    let leaders = (scenario.team_size().0 + scenario.joins.len()) as u32;
+    let leaders = scenario.leaders_over_the_run() as u32;
     let dead = (p..p + leaders)
         .filter(|&id| {
             let last_kill = (scenario.faults.iter())

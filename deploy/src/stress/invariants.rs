@@ -16,7 +16,6 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use super::generate::{Disturbances, leaders_at_end};
-use broker_free_net::link::Loss;
 
 use crate::scenario::{NewsTiming, Scenario};
 
@@ -81,7 +80,7 @@ pub struct RunFacts<'a> {
 /// with T the heartbeat timeout, d the largest link delay, g the gossip period (Remark 7 and
 /// `corral check`'s bound on news), n the leaders alive at the end, D the diameter of the
 /// leaders' graph in force then (n − 1 if unknown), and w the expected wait of a link for a
-/// packet that gets through ([`expected_wait_ticks`]). The first term is the time for every
+/// packet that gets through ([`broker_free_net::link::Loss::expected_wait_ticks`]). The first term is the time for every
 /// survivor to learn of a loss (a leader dead, or cut off by a split): counted only if the
 /// scenario has faults or splits, otherwise only the news' travel d + (D − 1)(d + g). The
 /// second is GRAPE's m iterations, each one the winning partition's trip across D hops:
@@ -96,7 +95,7 @@ pub fn recovery_bound_s(facts: &RunFacts, loss_rate: f64) -> f64 {
     let hops = facts.final_hops.unwrap_or(n.saturating_sub(1)).max(1);
     let losses = !s.faults.is_empty() || !s.net.partitions.is_empty();
     let learn = if losses { news.timeout } else { 0.0 } + news.age(hops);
-    let hop = news.delay + expected_wait_ticks(&s.net.link.loss, loss_rate);
+    let hop = news.delay + s.net.link.loss.expected_wait_ticks(loss_rate, LOSS_CAP);
     let iterations = if facts.disturbances.last_s > 0.0 {
         n
     } else {
@@ -104,43 +103,6 @@ pub fn recovery_bound_s(facts: &RunFacts, loss_rate: f64) -> f64 {
     };
     let regroup = iterations as f64 * hops as f64 * hop;
     (learn + regroup) * s.world.dt
-}
-
-/// The expected number of ticks a link makes a sender wait, beyond the delay, until one of its
-/// packets (one per tick) gets through: p / (1 − p) for Bernoulli loss (a geometric number of
-/// tries); for a Gilbert–Elliott chain, that at its long-run loss rate p̄ plus the mean rest of
-/// a bad spell met on arrival, π_bad / p_bad_to_good; for any other loss the run's measured loss
-/// rate `measured` as if Bernoulli. A loss rate is capped at [`LOSS_CAP`].
-pub fn expected_wait_ticks(loss: &Loss, measured: f64) -> f64 {
-    let geometric = |p: f64| {
-        let p = p.clamp(0.0, LOSS_CAP);
-        p / (1.0 - p)
-    };
-    match *loss {
-        Loss::None {} => 0.0,
-        Loss::Bernoulli { p } => geometric(p),
-        Loss::GilbertElliott {
-            p_good_to_bad,
-            p_bad_to_good,
-            loss_good,
-            loss_bad,
-        } => {
-            let switching = p_good_to_bad + p_bad_to_good;
-            let bad = if switching > 0.0 {
-                p_good_to_bad / switching
-            } else {
-                0.0
-            };
-            let rate = bad * loss_bad + (1.0 - bad) * loss_good;
-            let spell = if p_bad_to_good > 0.0 {
-                bad / p_bad_to_good
-            } else {
-                f64::INFINITY
-            };
-            geometric(rate) + spell
-        }
-        Loss::Range { .. } => geometric(measured),
-    }
 }
 
 /// The outcome of one seed.

@@ -18,7 +18,7 @@ pub use invariants::{SeedOutcome, Verdict};
 pub use profile::BUILT_IN;
 pub use report::StressReport;
 
-use crate::scenario::{RunPlan, final_leader_hops};
+use crate::scenario::{final_leader_hops, flapped};
 use crate::trials::{self, Ending, TrialJob, TrialOptions};
 use generate::SeedScenario;
 use invariants::RunFacts;
@@ -172,7 +172,7 @@ pub fn run(args: &StressArgs) -> Result<StressOutcome> {
             let facts = RunFacts {
                 scenario: &s.scenario,
                 disturbances: s.last_disturbance,
-                final_hops: final_hops(&profile.name, s, job.seed),
+                final_hops: final_hops(s, job.seed),
                 failure: match ending {
                     Ending::Done => None,
                     Ending::Failed(why) => Some(why),
@@ -222,11 +222,12 @@ pub fn run(args: &StressArgs) -> Result<StressOutcome> {
     })
 }
 
-/// The diameter of the leaders' graph in force at the end of seed `seed`'s run.
-fn final_hops(name: &str, s: &SeedScenario, seed: u64) -> Option<usize> {
-    let plan = RunPlan::new(name.to_string(), s.scenario.clone(), seed);
-    let net = &plan.agents.first()?.net;
-    final_leader_hops(net, plan.team.leaders, s.scenario.world.dt)
+/// The diameter of the leaders' graph in force at the end of seed `seed`'s run (a flapping
+/// graph drawn for that seed, as the run draws it).
+fn final_hops(s: &SeedScenario, seed: u64) -> Option<usize> {
+    let leaders = s.scenario.leaders_over_the_run();
+    let net = flapped(&s.scenario, leaders, seed);
+    final_leader_hops(&net, leaders, s.scenario.world.dt)
 }
 
 /// What failed on a seed, and the command that reruns it alone with its run directory kept.
