@@ -134,7 +134,47 @@ impl Scenario {
 /// The diameter (hops) of the last graph of `net`'s schedule over `leaders` leaders with ticks
 /// of `dt` s, if it is known (see [`hops_across`]); `net` with its flapping written out.
 pub(crate) fn final_leader_hops(net: &NetConfig, leaders: usize, dt: f64) -> Option<usize> {
-    hops_across(net.topology().compile(leaders, dt).ok()?.graphs().last()?)
+    hops_across(&final_leader_graph(net, leaders, dt)?)
+}
+
+/// The leaders' graph `net` has in force at the end of a run, among `leaders` leaders with
+/// ticks of `dt`, if it compiles.
+pub(crate) fn final_leader_graph(net: &NetConfig, leaders: usize, dt: f64) -> Option<Graph> {
+    net.topology()
+        .compile(leaders, dt)
+        .ok()?
+        .graphs()
+        .last()
+        .cloned()
+}
+
+/// The connected components of the nodes `alive` (indices into `graph`) in the graph they span
+/// alone, each in increasing order, by their smallest node.
+pub(crate) fn components_among(graph: &Graph, alive: &[usize]) -> Vec<Vec<usize>> {
+    let mut seen = vec![false; graph.node_count()];
+    let live = |i: usize| alive.contains(&i) && i < graph.node_count();
+    let mut parts = Vec::new();
+    let mut starts: Vec<usize> = alive.iter().copied().filter(|&i| live(i)).collect();
+    starts.sort_unstable();
+    for start in starts {
+        if seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        let (mut part, mut stack) = (Vec::new(), vec![start]);
+        while let Some(i) = stack.pop() {
+            part.push(i);
+            for j in graph.neighbours_static(i).unwrap_or_default() {
+                if live(j) && !seen[j] {
+                    seen[j] = true;
+                    stack.push(j);
+                }
+            }
+        }
+        part.sort_unstable();
+        parts.push(part);
+    }
+    parts
 }
 
 impl Scenario {
@@ -284,5 +324,20 @@ mod tests {
         };
         assert_eq!(hops(split, 4), None, "not connected on its own");
         assert_eq!(hops(GraphSpec::Complete {}, 1), Some(0));
+    }
+
+    #[test]
+    fn the_dead_cut_a_line_into_the_parts_the_living_span() {
+        let line = GraphSpec::Edges {
+            edges: vec![[0, 1], [1, 2], [2, 3], [3, 4]],
+        }
+        .compile(5)
+        .unwrap();
+        assert_eq!(
+            components_among(&line, &[4, 0, 2, 3]),
+            [vec![0], vec![2, 3, 4]]
+        );
+        assert_eq!(components_among(&line, &[0, 1, 2]), [vec![0, 1, 2]]);
+        assert!(components_among(&line, &[]).is_empty());
     }
 }

@@ -16,7 +16,7 @@ mod validate;
 use std::path::Path;
 
 pub use built_in::{BUILT_IN, text as built_in_text};
-pub(crate) use feasibility::{NewsTiming, final_leader_hops};
+pub(crate) use feasibility::{NewsTiming, components_among, final_leader_graph, final_leader_hops};
 pub use plan::RunPlan;
 pub(crate) use plan::flapped;
 pub use sections::{

@@ -319,12 +319,12 @@ pub fn for_seed(
     })
 }
 
-/// Leaders of `scenario` that are alive at its end: the starting ones and the joining ones,
-/// less those killed and not restarted after.
-pub fn leaders_at_end(scenario: &Scenario) -> usize {
+/// The leaders of `scenario` alive at its end (robot ids): the starting ones and the joining
+/// ones, less those killed and not restarted after.
+pub fn live_leaders_at_end(scenario: &Scenario) -> Vec<u32> {
     let p = scenario.targets.len() as u32;
     let leaders = scenario.leaders_over_the_run() as u32;
-    let dead = (p..p + leaders)
+    (p..p + leaders)
         .filter(|&id| {
             let last_kill = (scenario.faults.iter())
                 .filter(|f| f.robot == id)
@@ -334,10 +334,9 @@ pub fn leaders_at_end(scenario: &Scenario) -> usize {
                 .filter(|r| r.robot == id)
                 .map(|r| r.t)
                 .reduce(f64::max);
-            last_kill.is_some_and(|k| last_restart.is_none_or(|r| r < k))
+            !last_kill.is_some_and(|k| last_restart.is_none_or(|r| r < k))
         })
-        .count();
-    leaders as usize - dead
+        .collect()
 }
 
 #[cfg(test)]
@@ -380,7 +379,7 @@ mod tests {
         let ends = a.last_disturbance.last_s;
         assert!((s.run.duration_s - ends - p.settle_s.unwrap()).abs() < 1e-9);
         assert_eq!(
-            leaders_at_end(s),
+            live_leaders_at_end(s).len(),
             leaders + s.joins.len() - (s.faults.len() - s.restarts.len())
         );
     }

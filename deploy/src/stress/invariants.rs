@@ -15,7 +15,7 @@ use broker_free_net::iceoryx::RunNamespace;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-use super::generate::{Disturbances, leaders_at_end};
+use super::generate::{Disturbances, live_leaders_at_end};
 
 use crate::scenario::{NewsTiming, Scenario};
 
@@ -65,6 +65,9 @@ pub struct RunFacts<'a> {
     pub disturbances: Disturbances,
     /// The diameter of the leaders' graph in force at the end, if known.
     pub final_hops: Option<usize>,
+    /// The live leaders' connected components (robot ids) in the graph in force at the end,
+    /// when it cuts them apart (empty when they are connected, or the graph is not known).
+    pub cut_apart: Vec<Vec<u32>>,
     /// Why the run itself failed, if it did (`corral run`'s exit or a timeout).
     pub failure: Option<String>,
     /// Whether it ran through processes (which record run.mcap and count their processes);
@@ -91,7 +94,7 @@ pub struct RunFacts<'a> {
 pub fn recovery_bound_s(facts: &RunFacts, loss_rate: f64) -> f64 {
     let s = facts.scenario;
     let news: NewsTiming = s.news_timing();
-    let n = leaders_at_end(s);
+    let n = live_leaders_at_end(s).len();
     let hops = facts.final_hops.unwrap_or(n.saturating_sub(1)).max(1);
     let losses = !s.faults.is_empty() || !s.net.partitions.is_empty();
     let learn = if losses { news.timeout } else { 0.0 } + news.age(hops);
@@ -175,9 +178,19 @@ fn agreement(
     }
     let grape = &s["grape"];
     let Some(recovery) = recovery.filter(|_| grape["partition_agreed"] == true) else {
+        let cut = if facts.cut_apart.is_empty() {
+            String::new()
+        } else {
+            let parts: Vec<String> = (facts.cut_apart.iter()).map(|c| format!("{c:?}")).collect();
+            format!(
+                ": the graph in force at the end cuts them into {} (a leader's only neighbours \
+                 are dead), and no agreement is promised across a cut",
+                parts.join(" | ")
+            )
+        };
         return Verdict::new(
             false,
-            "the live leaders do not agree on a partition at the end",
+            format!("the live leaders do not agree on a partition at the end{cut}"),
         );
     };
     let stable = grape["nash_stable"] == true;
