@@ -6,10 +6,15 @@ use broker_free_net::seeded::{Purpose, unit};
 
 use super::profile::{Churn, Profile, Split};
 use crate::input_error::InputError;
-use crate::scenario::{self, RunPlan, Scenario};
+use crate::scenario::{
+    self, RunPlan, Scenario, components_among, final_leader_graph, final_leader_hops, flapped,
+};
 
 /// Draws of a join's place before giving up on finding a clear one.
 const JOIN_PLACE_ATTEMPTS: u64 = 200;
+/// Draws of which leaders die, before a seed whose final graph always cuts its living leaders
+/// apart is refused.
+const CHURN_ATTEMPTS: u64 = 20;
 
 /// A joining leader keeps this far from every target and obstacle (m): it enters where the
 /// formations are not.
@@ -151,11 +156,13 @@ fn draw(seed: u64, what: u64, k: u64) -> f64 {
 }
 
 /// Adds the churn of `seed` to `doc`: `[[faults]]`, `[[restarts]]` and `[[joins]]` entries.
+/// `attempt` 0 is the seed's first draw of which leaders die; a later attempt draws them again
+/// (the times stay the seed's).
 fn add_churn(
     doc: &mut toml::Table,
     scenario: &Scenario,
     churn: &Churn,
-    seed: u64,
+    (seed, attempt): (u64, u64),
     file: &str,
 ) -> Result<(), InputError> {
     let p = scenario.targets.len() as u64;
@@ -176,8 +183,9 @@ fn add_churn(
     let window = churn.until_s - churn.from_s;
     // A random order of the starting leaders (Fisher–Yates); the first ones die.
     let mut order: Vec<u64> = (p..p + leaders).collect();
+    let shuffle = if attempt == 0 { 0 } else { 3 + attempt };
     for i in (1..order.len()).rev() {
-        let j = (draw(seed, 0, i as u64) * (i + 1) as f64) as usize;
+        let j = (draw(seed, shuffle, i as u64) * (i + 1) as f64) as usize;
         order.swap(i, j.min(i));
     }
     let kills = (churn.kill_share * leaders as f64).round() as usize;
@@ -277,9 +285,36 @@ fn add_split(doc: &mut toml::Table, plan: &RunPlan, split: &Split) {
 
 /// The scenario of `profile` for `seed`, its team resized to `robots` (leaders and followers)
 /// if given (else to the profile's own `robots`, if it sets one).
+///
+/// Churn is drawn so that the leaders alive at the end stay connected in the graph in force at
+/// the end, as the paper's agreement presumes: a draw whose permanent kills would cut them apart
+/// (a leader whose only neighbours die) is drawn again, up to [`CHURN_ATTEMPTS`] times.
 pub fn for_seed(
     profile: &Profile,
     seed: u64,
+    robots: Option<usize>,
+) -> Result<SeedScenario, InputError> {
+    for attempt in 0..CHURN_ATTEMPTS {
+        let s = draw_seed(profile, (seed, attempt), robots)?;
+        if profile.churn.is_none() || final_graph(&s, seed).1.is_empty() {
+            return Ok(s);
+        }
+    }
+    Err(invalid(
+        &profile.file,
+        "churn",
+        format!(
+            "in {CHURN_ATTEMPTS} draws of seed {seed}'s kills the final graph always cut the \
+             leaders alive at the end apart: expected a smaller kill_share, a larger \
+             restart_share or a denser graph"
+        ),
+    ))
+}
+
+/// One draw of seed `seed`'s scenario, its churn drawn for the `attempt`-th time.
+fn draw_seed(
+    profile: &Profile,
+    (seed, attempt): (u64, u64),
     robots: Option<usize>,
 ) -> Result<SeedScenario, InputError> {
     let file = profile.file.as_str();
@@ -291,7 +326,7 @@ pub fn for_seed(
     }
     if let Some(churn) = &profile.churn {
         let resized = read(&doc, &place)?;
-        add_churn(&mut doc, &resized, churn, seed, file)?;
+        add_churn(&mut doc, &resized, churn, (seed, attempt), file)?;
     }
     if let Some(split) = &profile.split {
         let joined = read(&doc, &place)?;
@@ -319,6 +354,29 @@ pub fn for_seed(
     })
 }
 
+/// The leaders' graph in force at the end of seed `seed`'s run (a flapping graph drawn for
+/// that seed, as the run draws it): its diameter, and the live leaders' components (robot ids)
+/// if it cuts them apart.
+pub fn final_graph(s: &SeedScenario, seed: u64) -> (Option<usize>, Vec<Vec<u32>>) {
+    let leaders = s.scenario.leaders_over_the_run();
+    let net = flapped(&s.scenario, leaders, seed);
+    let dt = s.scenario.world.dt;
+    let first = s.scenario.targets.len() as u32;
+    let cut_apart = final_leader_graph(&net, leaders, dt).map_or_else(Vec::new, |graph| {
+        let alive: Vec<usize> = (live_leaders_at_end(&s.scenario).iter())
+            .map(|&id| (id - first) as usize)
+            .collect();
+        let parts = components_among(&graph, &alive);
+        let ids = |part: Vec<usize>| part.into_iter().map(|i| i as u32 + first).collect();
+        if parts.len() > 1 {
+            parts.into_iter().map(ids).collect()
+        } else {
+            Vec::new()
+        }
+    });
+    (final_leader_hops(&net, leaders, dt), cut_apart)
+}
+
 /// The leaders of `scenario` alive at its end (robot ids): the starting ones and the joining
 /// ones, less those killed and not restarted after.
 pub fn live_leaders_at_end(scenario: &Scenario) -> Vec<u32> {
@@ -343,6 +401,25 @@ pub fn live_leaders_at_end(scenario: &Scenario) -> Vec<u32> {
 mod tests {
     use super::*;
     use crate::stress::profile;
+
+    #[test]
+    fn kills_that_would_cut_the_living_apart_are_drawn_again() {
+        let p = profile::load("everything").unwrap();
+        // Seed 5's first draw kills robot 9 for good, robot 3's one neighbour in its final
+        // flapping graph: the living would be [3] | the other 13.
+        let first = draw_seed(&p, (5, 0), None).unwrap();
+        assert_eq!(final_graph(&first, 5).1[0], [3]);
+        let drawn = for_seed(&p, 5, None).unwrap();
+        assert!(
+            final_graph(&drawn, 5).1.is_empty(),
+            "the living are connected"
+        );
+        assert_eq!(drawn.scenario.faults.len(), first.scenario.faults.len());
+        // A seed whose first draw keeps them connected keeps that draw.
+        let kept = draw_seed(&p, (1, 0), None).unwrap();
+        assert!(final_graph(&kept, 1).1.is_empty());
+        assert_eq!(for_seed(&p, 1, None).unwrap().toml, kept.toml);
+    }
 
     #[test]
     fn churn_is_drawn_from_the_seed_within_its_window() {

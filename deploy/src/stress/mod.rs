@@ -18,9 +18,8 @@ pub use invariants::{SeedOutcome, Verdict};
 pub use profile::BUILT_IN;
 pub use report::StressReport;
 
-use crate::scenario::{components_among, final_leader_graph, final_leader_hops, flapped};
 use crate::trials::{self, Ending, TrialJob, TrialOptions};
-use generate::{SeedScenario, live_leaders_at_end};
+use generate::{SeedScenario, final_graph};
 use invariants::RunFacts;
 
 /// `corral stress`'s arguments.
@@ -222,29 +221,6 @@ pub fn run(args: &StressArgs) -> Result<StressOutcome> {
         written: vec![json, png],
         interrupted,
     })
-}
-
-/// The leaders' graph in force at the end of seed `seed`'s run (a flapping graph drawn for
-/// that seed, as the run draws it): its diameter, and the live leaders' components (robot ids)
-/// if it cuts them apart.
-fn final_graph(s: &SeedScenario, seed: u64) -> (Option<usize>, Vec<Vec<u32>>) {
-    let leaders = s.scenario.leaders_over_the_run();
-    let net = flapped(&s.scenario, leaders, seed);
-    let dt = s.scenario.world.dt;
-    let first = s.scenario.targets.len() as u32;
-    let cut_apart = final_leader_graph(&net, leaders, dt).map_or_else(Vec::new, |graph| {
-        let alive: Vec<usize> = (live_leaders_at_end(&s.scenario).iter())
-            .map(|&id| (id - first) as usize)
-            .collect();
-        let parts = components_among(&graph, &alive);
-        let ids = |part: Vec<usize>| part.into_iter().map(|i| i as u32 + first).collect();
-        if parts.len() > 1 {
-            parts.into_iter().map(ids).collect()
-        } else {
-            Vec::new()
-        }
-    });
-    (final_leader_hops(&net, leaders, dt), cut_apart)
 }
 
 /// What failed on a seed, and the command that reruns it alone with its run directory kept.
