@@ -105,9 +105,17 @@ impl Scenario {
     }
 
     /// The longest delay (ticks) of any link between two leaders (joining ones included), with
-    /// `[[net.link.overrides]]` applied. Two leaders that no override names have links alike,
-    /// so the leaders the overrides name and two they do not stand for every link.
+    /// `[[net.link.overrides]]` applied.
     fn longest_leader_delay(&self) -> f64 {
+        (self.leader_links().iter())
+            .map(|params| longest_delay_ticks(params, self.world.dt))
+            .fold(1.0, f64::max)
+    }
+
+    /// The parameters of the links between leaders (joining ones included) that can differ,
+    /// `[[net.link.overrides]]` applied: two leaders that no override names have links alike,
+    /// so the links among the leaders the overrides name and two they do not stand for all.
+    pub(crate) fn leader_links(&self) -> Vec<LinkParams> {
         let link = &self.net.link;
         let first = self.targets.len() as u32;
         let leaders = first..first + self.leaders_over_the_run() as u32;
@@ -119,9 +127,7 @@ impl Scenario {
         let pairs = ids
             .iter()
             .flat_map(|&a| ids.iter().filter(move |&&b| b != a).map(move |&b| (a, b)));
-        pairs
-            .map(|(a, b)| longest_delay_ticks(&link.resolve(a, b), self.world.dt))
-            .fold(1.0, f64::max)
+        pairs.map(|(a, b)| link.resolve(a, b)).collect()
     }
 
     /// The leaders' graphs over the run (joining leaders included), if they compile.

@@ -82,8 +82,9 @@ pub struct RunFacts<'a> {
 ///
 /// with T the heartbeat timeout, d the largest link delay, g the gossip period (Remark 7 and
 /// `corral check`'s bound on news), n the leaders alive at the end, D the diameter of the
-/// leaders' graph in force then (n − 1 if unknown), and w the expected wait of a link for a
-/// packet that gets through ([`broker_free_net::link::Loss::expected_wait_ticks`]). The first term is the time for every
+/// leaders' graph in force then (n − 1 if unknown), and w the longest expected wait of a link
+/// between leaders (overrides applied) for a packet that gets through
+/// ([`broker_free_net::link::Loss::expected_wait_ticks`]). The first term is the time for every
 /// survivor to learn of a loss (a leader dead, or cut off by a split): counted only if the
 /// scenario has faults or splits, otherwise only the news' travel d + (D − 1)(d + g). The
 /// second is GRAPE's m iterations, each one the winning partition's trip across D hops:
@@ -98,7 +99,10 @@ pub fn recovery_bound_s(facts: &RunFacts, loss_rate: f64) -> f64 {
     let hops = facts.final_hops.unwrap_or(n.saturating_sub(1)).max(1);
     let losses = !s.faults.is_empty() || !s.net.partitions.is_empty();
     let learn = if losses { news.timeout } else { 0.0 } + news.age(hops);
-    let hop = news.delay + s.net.link.loss.expected_wait_ticks(loss_rate, LOSS_CAP);
+    let wait = (s.leader_links().iter())
+        .map(|link| link.loss.expected_wait_ticks(loss_rate, LOSS_CAP))
+        .fold(0.0, f64::max);
+    let hop = news.delay + wait;
     let iterations = if facts.disturbances.last_s > 0.0 {
         n
     } else {
@@ -331,4 +335,39 @@ fn processes_of(run: &str, dir: &Path) -> Vec<u32> {
         })
     })
     .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stress::{generate, profile};
+
+    fn bound(scenario: &Scenario, loss_rate: f64) -> f64 {
+        let facts = RunFacts {
+            scenario,
+            disturbances: Disturbances::of(scenario),
+            final_hops: Some(2),
+            cut_apart: Vec::new(),
+            failure: None,
+            through_processes: true,
+        };
+        recovery_bound_s(&facts, loss_rate)
+    }
+
+    #[test]
+    fn a_lossier_link_between_leaders_widens_the_recovery_bound() {
+        // `radio`: range loss on every link, measured at 10 % (w = 1/9 tick), and robot 3's
+        // links at 50 % Bernoulli (w = 1 tick): the bound takes the worse.
+        let p = profile::load("radio").unwrap();
+        let radio = generate::for_seed(&p, 1, None).unwrap().scenario;
+        let mut plain = radio.clone();
+        plain.net.link.overrides.clear();
+        let (with, without) = (bound(&radio, 0.1), bound(&plain, 0.1));
+        // B = m·D·(d + w)·dt with m = n² = 225 from scratch, D = 2, d = 1 tick: the regroup
+        // term grows by 225 · 2 · (1 − 1/9) ticks = 4 s.
+        assert!(
+            (with - without - 4.0).abs() < 1e-6,
+            "{with} against {without}"
+        );
+    }
 }
