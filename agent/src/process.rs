@@ -7,6 +7,10 @@
 //! memory (peak resident set and proportional set) for the launcher; a robot the world shows as
 //! stopped does nothing.
 //!
+//! With [`ZENOH_VAR`] set, the same robot runs over Zenoh instead (a peer of the run's session,
+//! possibly on another host than the world): its packets, the tick and its answers go over the
+//! network, and no clock segment is inherited.
+//!
 //! [`run_idle`] is the same process without the robot: it opens only the tick channel and
 //! answers every tick with a zero control, so that a benchmark can time a run's skeleton (world,
 //! localization, recording and replies) apart from what the robots compute.
@@ -14,13 +18,19 @@
 use std::time::Duration;
 
 use broker_free_net::broadcast::{ClockError, ClockSegment};
-use broker_free_net::iceoryx::clock::{AgentPorts, TickWait};
+use broker_free_net::iceoryx::clock::AgentPorts;
 use broker_free_net::iceoryx::namespace::agent_node_name;
 use broker_free_net::iceoryx::peer::{PeerLinks, PeerSizing};
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::{Localization, SpatialGrid};
 use broker_free_net::memory::MemoryReport;
 use broker_free_net::message::{ControlMsg, RobotId, Role};
+use broker_free_net::tick::{AgentEnd, TickWait};
+use broker_free_net::zenoh::ZenohError;
+use broker_free_net::zenoh::clock::ZenohAgent;
+use broker_free_net::zenoh::keys::RunKeys;
+use broker_free_net::zenoh::peer::{PeerInbox, ZenohPeer};
+use broker_free_net::zenoh::session::{self, Session, SessionOptions};
 
 use crate::config::{AgentConfig, Team};
 use crate::runner::{AgentRunner, RunnerError};
@@ -31,6 +41,12 @@ pub enum AgentProcessError {
     /// iceoryx2 failed.
     #[error(transparent)]
     Iceoryx(#[from] IceoryxError),
+    /// Zenoh failed.
+    #[error(transparent)]
+    Zenoh(#[from] ZenohError),
+    /// The Zenoh settings in the environment do not parse.
+    #[error("{ZENOH_VAR}: {0}")]
+    ZenohSettings(String),
     /// The run's clock segment is missing or not the run's.
     #[error(transparent)]
     Clock(#[from] ClockError),
@@ -44,6 +60,43 @@ pub enum AgentProcessError {
 
 /// How long an agent waits for the next tick before it gives up on the world.
 const WORLD_SILENCE: Duration = Duration::from_secs(60);
+
+/// The environment variable that puts a robot on Zenoh: its session's
+/// [`SessionOptions`] as JSON (set by `corral run --transport zenoh` and `corral node`).
+pub const ZENOH_VAR: &str = "CORRAL_ZENOH";
+
+/// How long a robot on Zenoh waits for its handshake, and a tick for the packets of the tick
+/// before (see [`broker_free_net::zenoh::peer::PeerInbox::wait_for_round`]).
+const ZENOH_PATIENCE: Duration = Duration::from_secs(10);
+
+/// The Zenoh session options in [`ZENOH_VAR`], if it is set.
+fn zenoh_options() -> Result<Option<SessionOptions>, AgentProcessError> {
+    match std::env::var(ZENOH_VAR) {
+        Err(_) => Ok(None),
+        Ok(text) => serde_json::from_str(&text)
+            .map(Some)
+            .map_err(|e| AgentProcessError::ZenohSettings(e.to_string())),
+    }
+}
+
+/// Robot `me`'s session and tick over Zenoh in run `run`, whose packets arrive in `inbox`.
+fn zenoh_tick(
+    run: &str,
+    options: &SessionOptions,
+    (me, robots): (RobotId, usize),
+    peer: impl FnOnce(&Session, &RunKeys) -> Result<std::sync::Arc<PeerInbox>, AgentProcessError>,
+) -> Result<ZenohAgent, AgentProcessError> {
+    let keys = RunKeys::new(run)?;
+    let session = session::open(options)?;
+    let inbox = peer(&session, &keys)?;
+    Ok(ZenohAgent::new(
+        &session,
+        &keys,
+        (me, robots),
+        inbox,
+        ZENOH_PATIENCE,
+    )?)
+}
 
 /// The sizing every robot of a run gives the peer services. Boards are read by followers (each
 /// reads the robots in its sensing range), and a target's board by every leader as well (see
@@ -83,6 +136,9 @@ fn tell_launcher(line: &str) {
 
 /// Runs robot `config.id` in run `run` until the world stops the run.
 pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
+    if let Some(options) = zenoh_options()? {
+        return run_over_zenoh(run, config, &options);
+    }
     let clock = ClockSegment::inherited(config.team.robots())?;
     let ns = RunNamespace::new(run)?;
     let node = ns.node(&agent_node_name(config.id))?;
@@ -97,31 +153,65 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
         peer_sizing(&config.team),
     )?;
     let mut runner = AgentRunner::new(config, links)?;
-    let ports = AgentPorts::new(&node, &ns, me, robots, clock)?;
+    let mut ports = AgentPorts::new(&node, &ns, me, robots, clock)?;
     // Two neighbour queries a tick: scanning N bodies beats indexing them.
     let grid = SpatialGrid::scanning();
-    serve(ports, me, |loc| Ok(runner.step(loc, &grid)?))
+    serve(&mut ports, me, |loc| Ok(runner.step(loc, &grid)?))
+}
+
+/// [`run`] over Zenoh: the runner's subscriptions are made before the handshake, so that every
+/// process of the run holds the robot's subscriber before its first tick.
+fn run_over_zenoh(
+    run: &str,
+    config: AgentConfig,
+    options: &SessionOptions,
+) -> Result<(), AgentProcessError> {
+    let (me, robots) = (config.id, config.team.robots());
+    let mut runner = None;
+    let mut ports = zenoh_tick(run, options, (me, robots), |session, keys| {
+        let links = ZenohPeer::new(session, keys, me, robots)?;
+        let inbox = links.inbox();
+        runner = Some(AgentRunner::new(config, links)?);
+        Ok(inbox)
+    })?;
+    let mut runner = runner.expect("made by the handshake's first step");
+    let grid = SpatialGrid::scanning();
+    let outcome = serve(&mut ports, me, |loc| Ok(runner.step(loc, &grid)?));
+    ports.close();
+    outcome
 }
 
 /// Runs robot `config.id`'s place in run `run` without the robot: no peer links, no runner,
 /// a zero control ([`ControlMsg::idle`]) for every tick until the world stops the run.
 pub fn run_idle(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
-    let clock = ClockSegment::inherited(config.team.robots())?;
-    let ns = RunNamespace::new(run)?;
-    let node = ns.node(&agent_node_name(config.id))?;
-    let me = config.id;
+    let (me, robots) = (config.id, config.team.robots());
     let role = config.team.role_of(me).unwrap_or(Role::Follower);
-    let ports = AgentPorts::new(&node, &ns, me, config.team.robots(), clock)?;
-    serve(ports, me, |loc| Ok(ControlMsg::idle(me, role, loc.tick)))
+    let answer = |loc: &Localization| Ok(ControlMsg::idle(me, role, loc.tick));
+    if let Some(options) = zenoh_options()? {
+        let mut ports = zenoh_tick(run, &options, (me, robots), |_, _| {
+            Ok(PeerInbox::new(robots))
+        })?;
+        let outcome = serve(&mut ports, me, answer);
+        ports.close();
+        return outcome;
+    }
+    let clock = ClockSegment::inherited(robots)?;
+    let ns = RunNamespace::new(run)?;
+    let node = ns.node(&agent_node_name(me))?;
+    let mut ports = AgentPorts::new(&node, &ns, me, robots, clock)?;
+    serve(&mut ports, me, answer)
 }
 
 /// The tick loop of robot `me`: waits for each tick and replies with `answer`'s control, unless
 /// the world shows the robot as stopped; ends on the world's stop.
-fn serve(
-    mut ports: AgentPorts,
+fn serve<P: AgentEnd>(
+    ports: &mut P,
     me: RobotId,
     mut answer: impl FnMut(&Localization) -> Result<ControlMsg, AgentProcessError>,
-) -> Result<(), AgentProcessError> {
+) -> Result<(), AgentProcessError>
+where
+    AgentProcessError: From<P::Error>,
+{
     // Tell a launcher that waits (a robot started mid-run) that the next tick will reach us.
     tell_launcher("ready");
     let mut loc = Localization::default();
@@ -180,6 +270,7 @@ pub fn agent_main<E: std::fmt::Display>(
     use std::io::Read;
     use std::process::ExitCode;
     broker_free_net::iceoryx::quiet_logs();
+    session::logs_from_env();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [robot, run] = args.as_slice() else {
         eprintln!("usage: {program} rID RUN < CONFIG.json");

@@ -5,6 +5,7 @@ pub mod bench;
 pub mod check;
 pub mod experiment;
 pub mod figures;
+pub mod fleet;
 pub mod grape_cmd;
 pub mod input_error;
 pub mod live;

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand, ValueEnum};
-use corral::processes::{AgentOverride, Intruders, ProcessOptions};
+use corral::processes::{AgentOverride, Intruders, ProcessOptions, Wire};
 use corral::run::{run_reference, run_through_processes};
 use corral::scenario::{BUILT_IN, built_in_text, plan_run};
 use corral::summary::Summary;
@@ -26,6 +26,8 @@ struct Cli {
 enum TransportChoice {
     /// One process per robot and one for the world, over iceoryx2 shared memory.
     Iceoryx2,
+    /// One process per robot and one for the world, every one a Zenoh peer (TCP on loopback).
+    Zenoh,
     /// Every robot in this process, over the in-memory transport (the reference).
     Memory,
 }
@@ -78,7 +80,12 @@ enum Command {
         trace_every: Option<u64>,
         #[command(flatten)]
         live: corral::live::LiveArgs,
+        #[command(flatten)]
+        zenoh: corral::fleet::ZenohArgs,
     },
+    /// Run robots of a run whose world is on another host, over Zenoh (the world's `corral run
+    /// --transport zenoh --listen ENDPOINT --remote IDS`).
+    Node(corral::fleet::node::NodeArgs),
     /// Sweep a scenario over one or two axes of values, many trials each, every trial a real
     /// run; writes trials.csv, curves.csv, experiment.json and experiment.png.
     Experiment(corral::experiment::ExperimentArgs),
@@ -213,7 +220,11 @@ fn execute(command: Command) -> anyhow::Result<()> {
             no_figures,
             trace_every,
             live,
+            zenoh,
         } => {
+            if zenoh.any() && transport != TransportChoice::Zenoh {
+                bail!("--listen, --remote and --tls-config need --transport zenoh");
+            }
             let mut plan = plan_run(&scenario, seed)?;
             if let Some(n) = trace_every {
                 plan.scenario.run.trace_every = n;
@@ -226,17 +237,17 @@ fn execute(command: Command) -> anyhow::Result<()> {
                 TransportChoice::Memory => {
                     if clock == Clock::Realtime {
                         bail!(
-                            "--clock realtime needs --transport iceoryx2: the in-process reference is lockstep"
+                            "--clock realtime needs processes (--transport iceoryx2 or zenoh): the in-process reference is lockstep"
                         );
                     }
                     if live.any() {
                         bail!(
-                            "--live and --pace need --transport iceoryx2: the world process serves the live view"
+                            "--live and --pace need processes (--transport iceoryx2 or zenoh): the world process serves the live view"
                         );
                     }
                     run_reference(&plan, &out)?
                 }
-                TransportChoice::Iceoryx2 => {
+                TransportChoice::Iceoryx2 | TransportChoice::Zenoh => {
                     let pace = match clock {
                         Clock::Lockstep => live.lockstep_pace(),
                         Clock::Realtime if live.pace.is_some() => bail!(
@@ -245,6 +256,11 @@ fn execute(command: Command) -> anyhow::Result<()> {
                         Clock::Realtime => None,
                     };
                     let options = ProcessOptions {
+                        wire: if transport == TransportChoice::Zenoh {
+                            Wire::Zenoh(zenoh.setup()?)
+                        } else {
+                            Wire::Iceoryx2
+                        },
                         clock,
                         deadline_ms,
                         live: live.live,
@@ -259,6 +275,7 @@ fn execute(command: Command) -> anyhow::Result<()> {
             }
             print_figures(&out, corral::figures::Scale::Linear)
         }
+        Command::Node(args) => corral::fleet::node::run(&args),
         Command::Experiment(args) => {
             let outcome = corral::experiment::run(&args)?;
             for path in &outcome.written {

@@ -72,7 +72,8 @@ pub fn run_reference(plan: &RunPlan, out: &Path) -> anyhow::Result<Summary> {
     Ok(summary)
 }
 
-/// Runs `plan` with one process per robot over iceoryx2 and writes its outputs into `out`.
+/// Runs `plan` with one process per robot (over iceoryx2 or Zenoh, as `options` say) and
+/// writes its outputs into `out`.
 pub fn run_through_processes(
     plan: &RunPlan,
     out: &Path,
@@ -80,9 +81,9 @@ pub fn run_through_processes(
     intruders: &Intruders,
 ) -> anyhow::Result<Summary> {
     create_out(out)?;
-    let (report, stats) = run_processes(plan, out, options, intruders)?;
+    let (report, stats) = run_processes(plan, out, &options, intruders)?;
     let info = RunInfo {
-        transport: "iceoryx2",
+        transport: options.wire.name(),
         clock: options.clock.name(),
         wall_time_s: report.wall_time_s,
         realtime: report.realtime,

@@ -103,4 +103,17 @@ pub struct WorldPlan {
     pub live: Option<std::net::SocketAddr>,
     /// Lockstep: hold each tick to this many simulated seconds per wall second, if given.
     pub pace: Option<f64>,
+    /// Run the tick over Zenoh (the world listens; robots connect), instead of iceoryx2 and the
+    /// inherited clock segment.
+    #[serde(default)]
+    pub zenoh: Option<ZenohPlan>,
+}
+
+/// The world's part of a run over Zenoh.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ZenohPlan {
+    /// The world's session: where it listens.
+    pub session: broker_free_net::zenoh::session::SessionOptions,
+    /// What the world answers a host that joins the run with (its robots check it first).
+    pub manifest: String,
 }

@@ -1,6 +1,7 @@
 //! The world as its own process: robots answer over iceoryx2 and are woken through the run's
-//! clock segment (inherited from the launcher, see [`broker_free_net::broadcast`]), faults are
-//! carried out by the launcher, and the run's report is written for the launcher to summarize.
+//! clock segment (inherited from the launcher, see [`broker_free_net::broadcast`]) or, when the
+//! plan says so, over Zenoh ([`broker_free_net::zenoh`]); faults are carried out by the
+//! launcher, and the run's report is written for the launcher to summarize.
 //!
 //! The fault protocol runs over the world's standard streams: before publishing a tick at which
 //! a robot must die, the world writes `kill <id>` to stdout and waits for `killed <id>` on stdin,
@@ -10,7 +11,7 @@
 //! A robot whose process ended without a fault (it crashed, or a user killed it) is found by
 //! both clocks on one path: a robot that gave no answer within the deadline (lockstep: this
 //! tick's; realtime: for the deadline's worth of ticks) is looked up among the run's live
-//! iceoryx2 nodes, and if its node is gone its body stops, a `crashed` event is recorded and
+//! iceoryx2 nodes (Zenoh: ready tokens), and if it is gone its body stops, a `crashed` event is recorded and
 //! the world tells the launcher `crashed <id>` (no answer), which reaps it.
 
 use std::fs::File;
@@ -19,16 +20,19 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use broker_free_net::broadcast::{ClockError, ClockSegment};
-use broker_free_net::iceoryx::clock::{TickHeader, WorldPorts};
-use broker_free_net::iceoryx::namespace::agent_node_name;
+use broker_free_net::iceoryx::clock::WorldPorts;
 use broker_free_net::iceoryx::{IceoryxError, RunNamespace};
 use broker_free_net::localization::Localization;
 use broker_free_net::memory::MemoryReport;
 use broker_free_net::message::{ControlMsg, RobotId};
+use broker_free_net::tick::{TickHeader, WorldEnd};
+use broker_free_net::zenoh::clock::ZenohWorld;
+use broker_free_net::zenoh::keys::RunKeys;
+use broker_free_net::zenoh::{self as wire_zenoh, ZenohError};
 
 use crate::events::Event;
 use crate::pacing::{LockstepPace, RealtimePacing, RealtimeTiming};
-use crate::plan::{Clock, WorldPlan};
+use crate::plan::{Clock, WorldPlan, ZenohPlan};
 use crate::recorder::{LiveReport, LiveView};
 use crate::simulation::{Robots, Simulation, WorldReport};
 
@@ -45,6 +49,9 @@ pub enum WorldProcessError {
     /// iceoryx2 failed.
     #[error(transparent)]
     Iceoryx(#[from] IceoryxError),
+    /// Zenoh failed.
+    #[error(transparent)]
+    Zenoh(#[from] ZenohError),
     /// The run's clock segment is missing or not the run's.
     #[error(transparent)]
     Clock(#[from] ClockError),
@@ -131,31 +138,22 @@ impl Hearing {
     }
 }
 
-/// The robots as the world process sees them: iceoryx2 ports.
-struct RemoteRobots {
-    ports: WorldPorts,
+/// The robots as the world process sees them: the world's end of the tick.
+struct RemoteRobots<C> {
+    ports: C,
     gathering: Gathering,
     dt: f64,
-    /// To ask whether a late robot's process is still there.
-    ns: RunNamespace,
     /// Robots found late whose process has ended on its own (not a scenario's fault).
     crashed: Vec<usize>,
 }
 
-impl RemoteRobots {
+impl<C: WorldEnd> RemoteRobots<C> {
     /// Of the `late` robots (no answer within the deadline), those whose process has ended on
     /// its own answer no tick again: they are noted as crashed, to become stopped bodies instead
     /// of costing the deadline every tick. Both clocks come here.
     fn note_crashed(&mut self, late: &[RobotId]) {
-        if late.is_empty() {
-            return;
-        }
-        let alive = self.ns.alive_node_names();
-        for &id in late {
-            if !alive.contains(&agent_node_name(id)) {
-                self.crashed.push(id as usize);
-            }
-        }
+        let ended = self.ports.ended(late);
+        self.crashed.extend(ended.into_iter().map(|id| id as usize));
     }
 
     /// The `deadline_missed` events of the lockstep clock (none on the realtime clock).
@@ -175,7 +173,10 @@ impl RemoteRobots {
     }
 }
 
-impl Robots for RemoteRobots {
+impl<C: WorldEnd> Robots for RemoteRobots<C>
+where
+    WorldProcessError: From<C::Error>,
+{
     type Error = WorldProcessError;
 
     fn answer(
@@ -299,8 +300,16 @@ pub fn run(plan: &WorldPlan) -> Result<(), WorldProcessError> {
             on_terminate as *const () as libc::sighandler_t,
         );
     }
+    if let Some(zenoh) = &plan.zenoh {
+        let outcome = run_over_zenoh(plan, zenoh);
+        return if launcher_gone(&outcome) {
+            Err(WorldProcessError::Terminated)
+        } else {
+            outcome
+        };
+    }
     let ns = RunNamespace::new(&plan.run)?;
-    let outcome = run_in(&ns, plan);
+    let outcome = run_over_iceoryx(&ns, plan);
     // A SIGTERM also interrupts iceoryx2's waits, which then fail: either way the run is over
     // and its launcher gone, so the world removes what the run left.
     if launcher_gone(&outcome) {
@@ -310,9 +319,9 @@ pub fn run(plan: &WorldPlan) -> Result<(), WorldProcessError> {
     outcome
 }
 
-fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> {
-    let robots = plan.bodies.len();
-    // Served before the robots connect, so that a viewer can be there from the first tick.
+/// The live view, served before the robots connect so that a viewer can be there from the
+/// first tick.
+fn start_live(plan: &WorldPlan) -> Result<Option<LiveView>, WorldProcessError> {
     let live = plan
         .live
         .map(LiveView::start)
@@ -321,14 +330,42 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
     if let Some(live) = &live {
         tell_launcher(&format!("live {}", live.url()))?;
     }
-    let clock = ClockSegment::inherited(robots)?;
+    Ok(live)
+}
+
+fn run_over_iceoryx(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> {
+    let live = start_live(plan)?;
+    let clock = ClockSegment::inherited(plan.bodies.len())?;
     let node = ns.node("world")?;
-    let mut ports = WorldPorts::new(&node, ns, robots, clock)?;
+    let ports = WorldPorts::new(&node, ns, plan.bodies.len(), clock)?;
+    run_with(ports, plan, live)
+}
+
+/// The world over Zenoh: it listens where `zenoh` says, and the robots connect there.
+fn run_over_zenoh(plan: &WorldPlan, zenoh: &ZenohPlan) -> Result<(), WorldProcessError> {
+    let live = start_live(plan)?;
+    let keys = RunKeys::new(&plan.run)?;
+    let session = wire_zenoh::session::open(&zenoh.session)?;
+    let manifest = zenoh.manifest.clone().into_bytes();
+    let ports = ZenohWorld::new(&session, &keys, plan.bodies.len(), manifest)?;
+    run_with(ports, plan, live)
+}
+
+/// Runs the world of `plan` over `ports` to its end, serving it on `live` if given.
+fn run_with<C: WorldEnd>(
+    mut ports: C,
+    plan: &WorldPlan,
+    live: Option<LiveView>,
+) -> Result<(), WorldProcessError>
+where
+    WorldProcessError: From<C::Error>,
+{
+    let robots = plan.bodies.len();
     let present = plan.bodies.iter().filter(|b| !b.joins_later).count();
     let connected = ports.wait_for_agents(
         present,
         Duration::from_secs_f64(plan.connect_timeout_s),
-        || TERMINATE.load(Ordering::SeqCst),
+        &|| TERMINATE.load(Ordering::SeqCst),
     )?;
     tell_launcher("connected")?;
     let obstacles = plan
@@ -366,7 +403,6 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
         ports,
         gathering,
         dt: plan.world.dt,
-        ns: ns.clone(),
         crashed: Vec::new(),
     };
     let mut pace = match (plan.pace, plan.clock) {
@@ -420,6 +456,7 @@ fn run_in(ns: &RunNamespace, plan: &WorldPlan) -> Result<(), WorldProcessError> 
     remote
         .ports
         .publish_tick(sim.localization(), TickHeader::FLAG_STOP)?;
+    remote.ports.close();
     for e in remote.take_late_events() {
         sim.push_event(e);
     }

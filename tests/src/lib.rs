@@ -1,6 +1,8 @@
 //! Helpers for corral's whole-run tests: find (and if needed build) the binaries, run them,
 //! and give each test its own scratch directory that is removed afterwards.
 
+pub mod netns;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
@@ -60,6 +62,18 @@ pub fn become_sibling(me: &str, name: &str, env: &[(&str, &str)]) -> std::proces
         .exec();
     eprintln!("{me}: starting {}: {error}", program.display());
     std::process::ExitCode::FAILURE
+}
+
+/// The pids of the processes whose command line mentions `needle` (a run's name: every agent's
+/// command line holds it).
+pub fn processes_mentioning(needle: &str) -> Vec<u32> {
+    broker_free_net::iceoryx::process_ids()
+        .into_iter()
+        .filter(|p| {
+            std::fs::read(format!("/proc/{p}/cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains(needle))
+        })
+        .collect()
 }
 
 /// Runs `corral` with `args` and returns its output.

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use corral_tests::{Scratch, binary, corral, exclusive};
+use corral_tests::{Scratch, binary, corral, exclusive, processes_mentioning};
 
 /// Two values of Q/R, three trials each, on ten rescuers for `seconds` s.
 fn small_sweep(seconds: f64) -> String {
@@ -193,20 +193,6 @@ fn a_failing_trial_is_recorded_and_the_sweep_goes_on() {
             .iter()
             .all(String::is_empty)
     );
-}
-
-/// The pids of the processes whose command line mentions `needle`.
-fn processes_mentioning(needle: &str) -> Vec<u32> {
-    std::fs::read_dir("/proc")
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
-        .filter(|p| {
-            std::fs::read(format!("/proc/{p}/cmdline"))
-                .is_ok_and(|c| String::from_utf8_lossy(&c).contains(needle))
-        })
-        .collect()
 }
 
 /// Files of any run in /dev/shm (while this test holds the lock, no other run is live).

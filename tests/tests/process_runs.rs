@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use corral_tests::{
     Scratch, binary, clock_holders, corral, eventually, exclusive, leftovers, mapped_clock_segment,
-    run_name, run_scenario, summary,
+    processes_mentioning, run_name, run_scenario, summary,
 };
 use serde_json::Value;
 
@@ -44,20 +44,6 @@ fn children_of(pid: u32) -> Vec<u32> {
                 .nth(1)
                 .and_then(|s| s.parse::<u32>().ok())
                 == Some(pid)
-        })
-        .collect()
-}
-
-/// Processes whose command line mentions `needle`.
-fn processes_mentioning(needle: &str) -> Vec<u32> {
-    std::fs::read_dir("/proc")
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
-        .filter(|p| {
-            let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
-            String::from_utf8_lossy(&cmd).contains(needle)
         })
         .collect()
 }

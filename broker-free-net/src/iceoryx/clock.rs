@@ -35,10 +35,12 @@ use iceoryx2::prelude::{
 };
 use iceoryx2::service::port_factory::publish_subscribe;
 
+use super::namespace::agent_node_name;
 use super::{IceoryxError, RunNamespace};
 use crate::broadcast::{ClockSegment, Waited};
 use crate::localization::Localization;
 use crate::message::{ControlMsg, RobotId};
+pub use crate::tick::{AgentEnd, Collected, Drained, TickHeader, TickWait, WorldEnd};
 
 /// Ports and nodes allowed beyond the run's robots (tools, tests, a restarted world).
 const SPARE: usize = 4;
@@ -62,55 +64,6 @@ pub struct BodyState {
     pub stopped: u8,
     /// Padding, always zero.
     pub reserved: [u8; 7],
-}
-
-/// The header of a localization sample.
-#[repr(C)]
-#[derive(ZeroCopySend, Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct TickHeader {
-    /// The tick the localization belongs to.
-    pub tick: u64,
-    /// The number of bodies in the sample.
-    pub robots: u32,
-    /// Bit flags, see [`TickHeader::FLAG_STOP`].
-    pub flags: u32,
-}
-
-impl TickHeader {
-    /// The run is over: agents exit.
-    pub const FLAG_STOP: u32 = 1;
-}
-
-/// What [`WorldPorts::collect`] gathered for one tick.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct Collected {
-    /// Awaited robots that answered the tick.
-    pub answered: usize,
-    /// Awaited robots that did not answer before the deadline, ascending.
-    pub late: Vec<RobotId>,
-    /// Replies dropped: for another tick, from a robot not awaited or not of this run, or a
-    /// second answer of the same robot.
-    pub dropped: usize,
-}
-
-/// What [`WorldPorts::collect_available`] drained.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Drained {
-    /// Replies stored (each at least as new as the one it replaced).
-    pub stored: usize,
-    /// Replies dropped: from a robot not of this run, or older than the stored one.
-    pub dropped: usize,
-}
-
-/// How [`AgentPorts::wait_tick`] ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum TickWait {
-    /// A tick newer than the last one arrived; the localization was filled.
-    Tick(TickHeader),
-    /// The world ended the run (the localization was filled with the final state).
-    Stop,
-    /// No new tick before the timeout.
-    TimedOut,
 }
 
 type LocalizationService = publish_subscribe::PortFactory<ipc::Service, [BodyState], TickHeader>;
@@ -204,6 +157,8 @@ pub struct WorldPorts {
     /// Every controls shard with the world's subscriber to it.
     controls: Vec<(ControlShard, Subscriber<ipc::Service, ControlMsg, ()>)>,
     segment: ClockSegment,
+    /// To ask whether a late robot's process is still there.
+    ns: RunNamespace,
 }
 
 impl WorldPorts {
@@ -240,6 +195,7 @@ impl WorldPorts {
             localization,
             controls,
             segment,
+            ns: ns.clone(),
         })
     }
 
@@ -428,6 +384,52 @@ impl WorldPorts {
     }
 }
 
+impl WorldEnd for WorldPorts {
+    type Error = IceoryxError;
+
+    fn wait_for_agents(
+        &mut self,
+        count: usize,
+        timeout: Duration,
+        give_up: &dyn Fn() -> bool,
+    ) -> Result<Duration, IceoryxError> {
+        WorldPorts::wait_for_agents(self, count, timeout, give_up)
+    }
+
+    fn publish_tick(&mut self, loc: &Localization, flags: u32) -> Result<(), IceoryxError> {
+        WorldPorts::publish_tick(self, loc, flags)
+    }
+
+    fn collect(
+        &mut self,
+        tick: u64,
+        awaited: &[bool],
+        deadline: Instant,
+        answers: &mut [Option<ControlMsg>],
+    ) -> Result<Collected, IceoryxError> {
+        WorldPorts::collect(self, tick, awaited, deadline, answers)
+    }
+
+    fn collect_available(
+        &mut self,
+        answers: &mut [Option<ControlMsg>],
+    ) -> Result<Drained, IceoryxError> {
+        WorldPorts::collect_available(self, answers)
+    }
+
+    /// A robot's process has ended when its iceoryx2 node is no longer alive.
+    fn ended(&self, late: &[RobotId]) -> Vec<RobotId> {
+        if late.is_empty() {
+            return Vec::new();
+        }
+        let alive = self.ns.alive_node_names();
+        late.iter()
+            .copied()
+            .filter(|&id| !alive.contains(&agent_node_name(id)))
+            .collect()
+    }
+}
+
 /// A wait on the clock segment cut short by a signal.
 fn interrupted() -> IceoryxError {
     IceoryxError::Interrupted {
@@ -586,5 +588,21 @@ impl AgentPorts {
     /// The run's clock segment (test peers watch its count of answers).
     pub fn segment(&self) -> &ClockSegment {
         &self.segment
+    }
+}
+
+impl AgentEnd for AgentPorts {
+    type Error = IceoryxError;
+
+    fn wait_tick(
+        &mut self,
+        loc: &mut Localization,
+        timeout: Duration,
+    ) -> Result<TickWait, IceoryxError> {
+        AgentPorts::wait_tick(self, loc, timeout)
+    }
+
+    fn reply(&mut self, msg: &ControlMsg) -> Result<(), IceoryxError> {
+        AgentPorts::reply(self, msg)
     }
 }

@@ -26,15 +26,13 @@ use iceoryx2::prelude::{
 };
 
 use super::IceoryxError;
+use crate::run_name::invalid_run_name;
 
 /// Where POSIX shared memory objects appear as files on Linux.
 const SHM_DIR: &str = "/dev/shm";
 
 /// Where iceoryx2 keeps its other files for corral's runs: a directory on tmpfs.
 const ROOT_DIR: &str = "/dev/shm/iceoryx2/";
-
-/// The longest accepted run name.
-pub const MAX_RUN_NAME_LEN: usize = 24;
 
 /// The iceoryx2 node name of robot `id`'s agent process: how the world tells whether a robot's
 /// process is still there.
@@ -61,24 +59,15 @@ pub struct RunNamespace {
 }
 
 impl RunNamespace {
-    /// The namespace of run `run`: 1 to [`MAX_RUN_NAME_LEN`] characters of `[a-z0-9_-]`. Pass a
+    /// The namespace of run `run`: a name [`invalid_run_name`] accepts. Pass a
     /// name unique on this machine (for instance with the launcher's process id in it).
     pub fn new(run: &str) -> Result<Self, IceoryxError> {
         let invalid = |reason| IceoryxError::InvalidRunName {
             name: run.to_string(),
             reason,
         };
-        if run.is_empty() {
-            return Err(invalid("empty"));
-        }
-        if run.len() > MAX_RUN_NAME_LEN {
-            return Err(invalid("longer than 24 characters"));
-        }
-        if !run
-            .bytes()
-            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-')
-        {
-            return Err(invalid("only a-z, 0-9, '_' and '-' are allowed"));
+        if let Some(reason) = invalid_run_name(run) {
+            return Err(invalid(reason));
         }
         let prefix = format!("corral_{run}.");
         let mut config = Config::default();

@@ -28,7 +28,9 @@ use anyhow::Context;
 
 pub use barrier::{barrier_row, floor_row};
 pub use grape::{grape_row, grape_rows};
-pub use processes::{idle_row, process_rows, processes_row, realtime_row, realtime_rows};
+pub use processes::{
+    idle_row, process_rows, processes_row, realtime_row, realtime_rows, zenoh_row, zenoh_rows,
+};
 pub use reference::{reference_row, reference_rows, reference_scenario};
 pub use row::{BenchRow, table};
 
@@ -54,6 +56,10 @@ pub struct BenchArgs {
     /// row, instead of 1,000 (200 with `--quick`): 1 to 10,000,000.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
     pub ticks: Option<u64>,
+    /// `zenoh`: the `processes` rows become a `reference`, a `processes` (iceoryx2) and a
+    /// `zenoh` row per size (the robots over Zenoh on loopback), with the ratios between them.
+    #[arg(long, default_value = "iceoryx2", value_parser = ["iceoryx2", "zenoh"])]
+    pub transport: String,
 }
 
 /// A group of rows of `corral bench`.
@@ -104,7 +110,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<Vec<BenchRow>> {
     let wants = |kind| args.kinds.contains(&kind);
     let mut rows = Vec::new();
     let sizes = args.sizes.as_deref();
-    if wants(BenchKind::Processes) {
+    if wants(BenchKind::Processes) && args.transport == "zenoh" {
+        rows.extend(zenoh_rows(args.quick, sizes, args.ticks, &args.out)?);
+    } else if wants(BenchKind::Processes) {
         rows.extend(process_rows(args.quick, sizes, args.ticks, &args.out)?);
     }
     if wants(BenchKind::Realtime) {

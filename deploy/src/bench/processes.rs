@@ -9,7 +9,8 @@ use corral_world::plan::Clock;
 use super::barrier::{barrier_row, floor_row};
 use super::reference::{reference_row, reference_scenario};
 use super::row::{BenchRow, per_tick_ratio};
-use crate::processes::{AgentOverride, Intruders, ProcessOptions, sibling};
+use crate::fleet::ZenohSetup;
+use crate::processes::{AgentOverride, Intruders, ProcessOptions, Wire, sibling};
 use crate::run::run_through_processes;
 use crate::scenario::RunPlan;
 
@@ -28,7 +29,19 @@ fn process_ticks(n: usize, quick: bool) -> u64 {
 /// 5 s deadline), its outputs in `out`, of which only summary.json is kept.
 pub fn processes_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
     process_run_row(
-        "processes",
+        ("processes", Wire::Iceoryx2),
+        n,
+        ticks,
+        out,
+        &Intruders::default(),
+        Clock::Lockstep,
+    )
+}
+
+/// [`processes_row`] over Zenoh on loopback (row kind `zenoh`).
+pub fn zenoh_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
+    process_run_row(
+        ("zenoh", Wire::Zenoh(ZenohSetup::default())),
         n,
         ticks,
         out,
@@ -43,7 +56,7 @@ pub fn processes_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRo
 /// many answers kept up.
 pub fn realtime_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
     process_run_row(
-        "realtime",
+        ("realtime", Wire::Iceoryx2),
         n,
         ticks,
         out,
@@ -66,13 +79,20 @@ pub fn idle_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
             .collect(),
         extra: Vec::new(),
     };
-    process_run_row("idle", n, ticks, out, &intruders, Clock::Lockstep)
+    process_run_row(
+        ("idle", Wire::Iceoryx2),
+        n,
+        ticks,
+        out,
+        &intruders,
+        Clock::Lockstep,
+    )
 }
 
-/// A row of kind `kind` timing a run of [`reference_scenario`] through processes on `clock`
-/// (lockstep with a 5 s deadline).
+/// A row of kind `kind` timing a run of [`reference_scenario`] through processes over `wire` on
+/// `clock` (lockstep with a 5 s deadline).
 fn process_run_row(
-    kind: &str,
+    (kind, wire): (&str, Wire),
     n: usize,
     ticks: u64,
     out: &Path,
@@ -81,6 +101,7 @@ fn process_run_row(
 ) -> anyhow::Result<BenchRow> {
     let plan = RunPlan::new(format!("bench-{n}"), reference_scenario(n, ticks)?, 1);
     let options = ProcessOptions {
+        wire,
         clock,
         deadline_ms: 5000,
         live: None,
@@ -120,6 +141,21 @@ fn process_run_row(
     })
 }
 
+/// The `reference` and `processes` rows of `n` robots and `ticks` ticks, the latter with its
+/// ratio to the former; the process run writes into `out`/processes-`n`.
+fn reference_and_processes(
+    n: usize,
+    ticks: u64,
+    out: &Path,
+) -> anyhow::Result<(BenchRow, BenchRow)> {
+    let reference =
+        reference_row(n, ticks).with_context(|| format!("reference benchmark, {n} robots"))?;
+    let mut processes = processes_row(n, ticks, &out.join(format!("processes-{n}")))
+        .with_context(|| format!("process benchmark, {n} robots"))?;
+    processes.vs_reference = per_tick_ratio(&processes, &reference);
+    Ok((reference, processes))
+}
+
 /// For every size of `sizes` (by default `PROCESS_SIZES`, the first two with `quick`): a
 /// `reference`, a `processes`, an `idle`, a `barrier` and a `floor` row of the same tick count
 /// (`ticks`, or [`process_ticks`] of the size), the `processes` row with its ratios to the
@@ -136,10 +172,7 @@ pub fn process_rows(
     let mut rows = Vec::with_capacity(5 * sizes.len());
     for n in sizes {
         let ticks = ticks.unwrap_or_else(|| process_ticks(n, quick));
-        let reference =
-            reference_row(n, ticks).with_context(|| format!("reference benchmark, {n} robots"))?;
-        let mut processes = processes_row(n, ticks, &out.join(format!("processes-{n}")))
-            .with_context(|| format!("process benchmark, {n} robots"))?;
+        let (reference, mut processes) = reference_and_processes(n, ticks, out)?;
         let mut idle = idle_row(n, ticks, &out.join(format!("idle-{n}")))
             .with_context(|| format!("idle-agent benchmark, {n} robots"))?;
         let mut barrier =
@@ -149,9 +182,31 @@ pub fn process_rows(
             row.vs_barrier = per_tick_ratio(row, &barrier);
             row.vs_floor = per_tick_ratio(row, &floor);
         }
-        processes.vs_reference = per_tick_ratio(&processes, &reference);
         barrier.vs_floor = per_tick_ratio(&barrier, &floor);
         rows.extend([reference, processes, idle, barrier, floor]);
+    }
+    Ok(rows)
+}
+
+/// For every size of `sizes` (as [`process_rows`]): a `reference`, a `processes` (iceoryx2) and
+/// a `zenoh` row of the same tick count, the last with its ratios to the other two. Process
+/// runs write into `out`/processes-`n` and `out`/zenoh-`n`.
+pub fn zenoh_rows(
+    quick: bool,
+    sizes: Option<&[u64]>,
+    ticks: Option<u64>,
+    out: &Path,
+) -> anyhow::Result<Vec<BenchRow>> {
+    let sizes = process_sizes(quick, sizes);
+    let mut rows = Vec::with_capacity(3 * sizes.len());
+    for n in sizes {
+        let ticks = ticks.unwrap_or_else(|| process_ticks(n, quick));
+        let (reference, processes) = reference_and_processes(n, ticks, out)?;
+        let mut zenoh = zenoh_row(n, ticks, &out.join(format!("zenoh-{n}")))
+            .with_context(|| format!("zenoh benchmark, {n} robots"))?;
+        zenoh.vs_reference = per_tick_ratio(&zenoh, &reference);
+        zenoh.vs_iceoryx2 = per_tick_ratio(&zenoh, &processes);
+        rows.extend([reference, processes, zenoh]);
     }
     Ok(rows)
 }

@@ -55,6 +55,10 @@ pub struct BenchRow {
     /// Wall time per tick of this row over that of the `floor` row of the same `n`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vs_floor: Option<f64>,
+    /// Wall time per tick of this row over that of the `processes` row (iceoryx2) of the same
+    /// `n` and ticks.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vs_iceoryx2: Option<f64>,
     /// Wall time per tick of this row over that of the `reference` row of the same `n` and ticks.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vs_reference: Option<f64>,
@@ -81,7 +85,7 @@ fn fixed(v: Option<f64>, digits: usize) -> String {
 /// The rows as a plain-text table.
 pub fn table(rows: &[BenchRow]) -> String {
     let mut out = format!(
-        "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9} {:>9} {:>8}\n",
+        "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9} {:>9} {:>9} {:>8}\n",
         "kind",
         "n",
         "ticks",
@@ -91,17 +95,19 @@ pub fn table(rows: &[BenchRow]) -> String {
         "robot-steps/s",
         "x realtime",
         "setup_s",
+        "down_s",
         "agent_kib",
         "world_kib",
         "pss_mib",
         "x barrier",
         "x floor",
         "x ref",
+        "x iox2",
         "on_time%"
     );
     for r in rows {
         out += &format!(
-            "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9} {:>9} {:>8}\n",
+            "{:<10} {:>7} {:>7} {:>8} {:>9} {:>12} {:>14} {:>10} {:>9} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9} {:>9} {:>9} {:>8}\n",
             r.kind,
             r.n,
             shown(r.ticks),
@@ -111,12 +117,14 @@ pub fn table(rows: &[BenchRow]) -> String {
             shown(r.robot_steps_per_s.map(|v| format!("{v:.3e}"))),
             fixed(r.real_time_factor, 1),
             fixed(r.startup_s, 2),
+            fixed(r.shutdown_s, 2),
             shown(r.agent_peak_rss_kib),
             shown(r.world_peak_rss_kib),
             fixed(r.run_pss_kib.map(|kib| kib as f64 / 1024.0), 1),
             fixed(r.vs_barrier, 2),
             fixed(r.vs_floor, 2),
             fixed(r.vs_reference, 2),
+            fixed(r.vs_iceoryx2, 2),
             fixed(
                 r.realtime
                     .as_ref()

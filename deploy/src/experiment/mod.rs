@@ -75,7 +75,7 @@ pub struct ExperimentArgs {
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub jobs: Option<u64>,
     /// How robots talk in every trial.
-    #[arg(long, default_value = "iceoryx2", value_parser = ["iceoryx2", "memory"])]
+    #[arg(long, default_value = "iceoryx2", value_parser = ["iceoryx2", "zenoh", "memory"])]
     pub transport: String,
     /// The first trial's seed; trial i runs with seed + i.
     #[arg(long, default_value_t = 1)]

@@ -12,6 +12,7 @@ mod child;
 mod pids;
 mod supervise;
 
+use std::collections::BTreeSet;
 use std::os::fd::AsFd;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicI32, AtomicPtr, Ordering};
@@ -19,6 +20,7 @@ use std::sync::atomic::{AtomicI32, AtomicPtr, Ordering};
 use anyhow::{Context, bail};
 use broker_free_net::broadcast::create_segment;
 use broker_free_net::iceoryx::RunNamespace;
+use corral_world::plan::ZenohPlan;
 use corral_world::plan::{Clock, WorldPlan};
 use corral_world::process::ProcessReport;
 use serde::Serialize;
@@ -26,6 +28,9 @@ use serde::Serialize;
 pub(crate) use child::{on_interrupt_signals, spawn};
 use supervise::{Launch, Supervisor};
 
+use crate::fleet::ids::format_ids;
+use crate::fleet::manifest::Manifest;
+use crate::fleet::{self, ZenohSetup};
 use crate::progress;
 use crate::scenario::RunPlan;
 
@@ -101,9 +106,30 @@ pub struct ProcessStats {
     pub shutdown_s: f64,
 }
 
+/// What carries a process run's messages.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Wire {
+    /// iceoryx2 shared memory, woken through the run's clock segment: one host.
+    Iceoryx2,
+    /// Zenoh peers over TCP or TLS, laid out as the set-up says (loopback by default).
+    Zenoh(ZenohSetup),
+}
+
+impl Wire {
+    /// The name summaries and tables give it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Wire::Iceoryx2 => "iceoryx2",
+            Wire::Zenoh(_) => "zenoh",
+        }
+    }
+}
+
 /// Options of a process run.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct ProcessOptions {
+    /// What carries the messages.
+    pub wire: Wire,
     /// The clock.
     pub clock: Clock,
     /// Lockstep deadline per tick (ms); on the realtime clock, the silence after which the
@@ -186,9 +212,17 @@ pub(crate) fn unique_run_name() -> String {
 pub fn run_processes(
     plan: &RunPlan,
     out: &Path,
-    options: ProcessOptions,
+    options: &ProcessOptions,
     intruders: &Intruders,
 ) -> anyhow::Result<(ProcessReport, ProcessStats)> {
+    let no_one = BTreeSet::new();
+    let remote = match &options.wire {
+        Wire::Zenoh(setup) => {
+            check_remote(plan, &setup.remote)?;
+            &setup.remote
+        }
+        Wire::Iceoryx2 => &no_one,
+    };
     let world_bin = sibling("corral-world")?;
     let agent_bin = sibling("corral-agent")?;
     for stale in RunNamespace::remove_stale_runs(launcher_alive) {
@@ -199,7 +233,39 @@ pub fn run_processes(
     let ns = RunNamespace::new(&run)?;
     // Held until every child is reaped (restarted robots inherit it too); it goes with the last
     // process of the run that holds it, however the run ends.
-    let clock = create_segment(&run, plan.bodies.len()).context("creating the run's clock")?;
+    let clock = match options.wire {
+        Wire::Iceoryx2 => {
+            Some(create_segment(&run, plan.bodies.len()).context("creating the run's clock")?)
+        }
+        Wire::Zenoh(_) => None,
+    };
+    let (zenoh, robots_session) = match &options.wire {
+        Wire::Iceoryx2 => (None, None),
+        Wire::Zenoh(setup) => {
+            let (world, robots) = fleet::sessions(setup)?;
+            let manifest = serde_json::to_string(&Manifest::of(plan, remote)?)?;
+            if !remote.is_empty() {
+                eprintln!(
+                    "corral: waiting up to {:.0} s for robots {} to join: on their host, corral node {} --connect {} --robots {} --seed {}",
+                    setup.join_timeout_s,
+                    format_ids(remote),
+                    plan.name,
+                    world.listen[0],
+                    format_ids(remote),
+                    plan.seed
+                );
+            }
+            let plan = ZenohPlan {
+                session: world,
+                manifest,
+            };
+            (Some(plan), Some(serde_json::to_string(&robots)?))
+        }
+    };
+    let join_timeout = match &options.wire {
+        Wire::Zenoh(setup) if !remote.is_empty() => setup.join_timeout_s,
+        _ => 0.0,
+    };
     let world_plan = WorldPlan {
         run: run.clone(),
         world: plan.scenario.world.clone(),
@@ -208,7 +274,7 @@ pub fn run_processes(
         trace_every: plan.scenario.run.trace_every,
         clock: options.clock,
         deadline_ms: options.deadline_ms,
-        connect_timeout_s: 30.0 + plan.bodies.len() as f64 * 0.05,
+        connect_timeout_s: (30.0 + plan.bodies.len() as f64 * 0.05).max(join_timeout),
         faults: plan.faults.clone(),
         phases: Some(plan.phases.clone()),
         team_errors: plan.team_errors.clone(),
@@ -217,6 +283,7 @@ pub fn run_processes(
         out_dir: out.to_path_buf(),
         live: options.live,
         pace: options.pace,
+        zenoh,
     };
     let plan_path = out.join("world_plan.json");
     std::fs::write(&plan_path, serde_json::to_string(&world_plan)?)
@@ -228,13 +295,29 @@ pub fn run_processes(
         world_bin: &world_bin,
         agent_bin: &agent_bin,
         intruders,
-        clock: clock.as_fd(),
+        clock: clock.as_ref().map(|c| c.as_fd()),
+        zenoh: robots_session.as_deref(),
+        remote,
     });
     // Every child has been reaped: what is left is garbage, deleted as plain files (iceoryx2's
     // dead-node cleanup could wait forever on a file a killed child was still creating).
     ns.remove_leftovers()
         .context("removing the run's shared memory")?;
     outcome
+}
+
+/// Refuses remote robots that are not in the run, or that a scenario's fault or start names:
+/// the launcher carries those out on processes of its own host only.
+fn check_remote(plan: &RunPlan, remote: &BTreeSet<u32>) -> anyhow::Result<()> {
+    fleet::ids::check_in_run(remote, plan.agents.len()).map_err(anyhow::Error::msg)?;
+    let faulted = plan.faults.iter().map(|f| f.robot);
+    let started = plan.starts.iter().map(|s| s.robot);
+    if let Some(id) = faulted.chain(started).find(|id| remote.contains(id)) {
+        bail!(
+            "robot {id} is remote (--remote) and the scenario kills or starts it: faults and starts are carried out on the world's host only"
+        );
+    }
+    Ok(())
 }
 
 /// Supervises the run `launch` describes, step by step, to its end.

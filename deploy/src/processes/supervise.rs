@@ -3,7 +3,7 @@
 //! the run, [`Supervisor::shut_down`] reaps every child and [`Supervisor::report`] gathers
 //! what the world and the children reported.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, BufReader, Write};
 use std::os::fd::BorrowedFd;
 use std::path::Path;
@@ -19,7 +19,7 @@ use corral_world::process::ProcessReport;
 use super::child::{Child, Ending, shut_down, spawn};
 use super::pids::{PidFile, RunState};
 use super::{AGENTS_GROUP, Intruders, ProcessCounts, ProcessStats, WORLD_PID, on_interrupt};
-use corral_agent::process::robot_arg;
+use corral_agent::process::{ZENOH_VAR, robot_arg};
 
 use crate::progress;
 use crate::scenario::RunPlan;
@@ -39,8 +39,12 @@ pub(super) struct Launch<'a> {
     pub(super) agent_bin: &'a Path,
     /// Programs that take a robot's place or join beside the robots.
     pub(super) intruders: &'a Intruders,
-    /// The run's clock segment, inherited by the world and every agent.
-    pub(super) clock: BorrowedFd<'a>,
+    /// The run's clock segment, inherited by the world and every agent (none over Zenoh).
+    pub(super) clock: Option<BorrowedFd<'a>>,
+    /// Over Zenoh: the robots' session options as [`ZENOH_VAR`] carries them.
+    pub(super) zenoh: Option<&'a str>,
+    /// Robots that join from other hosts: not started here.
+    pub(super) remote: &'a BTreeSet<u32>,
 }
 
 /// One line the world writes to the launcher (its standard output).
@@ -117,7 +121,7 @@ impl<'a> Supervisor<'a> {
             .arg(launch.plan_path)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped());
-        let (mut world_child, world_pid) = spawn(world_cmd, 0, libc::SIGTERM, Some(launch.clock))?;
+        let (mut world_child, world_pid) = spawn(world_cmd, 0, libc::SIGTERM, launch.clock)?;
         WORLD_PID.store(world_pid, Ordering::SeqCst);
         super::child::on_interrupt_signals(on_interrupt);
         let pipes = WorldPipes {
@@ -142,7 +146,7 @@ impl<'a> Supervisor<'a> {
         };
         let plan = run.launch.plan;
         for body in 0..plan.agents.len() {
-            if !plan.bodies[body].joins_later {
+            if !plan.bodies[body].joins_later && !run.launch.remote.contains(&(body as u32)) {
                 run.start_agent(body, false)?;
             }
         }
@@ -179,7 +183,10 @@ impl<'a> Supervisor<'a> {
             .arg(&launch.world_plan.run)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped());
-        let (mut child, pid) = spawn(cmd, self.group, libc::SIGKILL, Some(launch.clock))?;
+        if let Some(options) = launch.zenoh {
+            cmd.env(ZENOH_VAR, options);
+        }
+        let (mut child, pid) = spawn(cmd, self.group, libc::SIGKILL, launch.clock)?;
         if self.group == 0 {
             self.group = pid;
             AGENTS_GROUP.store(pid, Ordering::SeqCst);

@@ -41,7 +41,7 @@ pub struct StressArgs {
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub robots: Option<u64>,
     /// How robots talk.
-    #[arg(long, default_value = "iceoryx2", value_parser = ["iceoryx2", "memory"])]
+    #[arg(long, default_value = "iceoryx2", value_parser = ["iceoryx2", "zenoh", "memory"])]
     pub transport: String,
     /// How the world's clock advances: `realtime` adds the machine's own load as a disturbance.
     #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
@@ -178,7 +178,7 @@ pub fn run(args: &StressArgs) -> Result<StressOutcome> {
                     Ending::Done => None,
                     Ending::Failed(why) => Some(why),
                 },
-                through_processes: args.transport == "iceoryx2",
+                through_processes: args.transport != "memory",
             };
             let outcome = invariants::check(&job.run_dir, job.seed, &facts);
             if outcome.passed && !args.keep_runs {

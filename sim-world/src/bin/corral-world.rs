@@ -6,6 +6,7 @@ use corral_world::plan::WorldPlan;
 
 fn main() -> ExitCode {
     broker_free_net::iceoryx::quiet_logs();
+    broker_free_net::zenoh::session::logs_from_env();
     let Some(path) = std::env::args().nth(1) else {
         eprintln!("usage: corral-world PLAN.json");
         return ExitCode::from(2);

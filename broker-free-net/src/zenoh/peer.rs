@@ -1,0 +1,355 @@
+//! Robot-to-robot packets over Zenoh: [`ZenohPeer`] implements [`Transport`].
+//!
+//! Every robot puts its packet on `peer/<id>` and hears `peer/*` with one subscriber declared
+//! before its first tick: subscribing to a peer is then a change of the robot's own filter, not a
+//! declaration that would take a round trip to reach the publisher (and miss what it published
+//! meanwhile). Whom a robot hears is its [`PeerInbox`]'s business: packets of peers it does not
+//! hear are dropped as they arrive, those of a peer it hears are kept from the tick it
+//! subscribed at on, as a new iceoryx2 subscriber hears what is published from then on.
+//!
+//! The inbox is also where a lockstep tick waits ([`PeerInbox::wait_for_round`]): the world's
+//! tick says which robots answered the tick before, and each of them had published its packet
+//! of that tick before answering, so a robot that hears them waits until their packets are in.
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::Instant;
+
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
+use zenoh::{Session, Wait};
+
+use super::ZenohError;
+use super::keys::RunKeys;
+use super::wire::{decode_packet, encode_packet};
+use crate::message::{Packet, RobotId};
+use crate::transport::Transport;
+
+/// Packets an inbox keeps per peer before it drops the oldest: in lockstep one or two are
+/// waiting (this tick's and perhaps the next one's), so more means a peer that floods.
+const QUEUE_LIMIT: usize = 16;
+
+/// What arrived from the network for one robot, shared with Zenoh's receiving threads.
+pub struct PeerInbox {
+    state: Mutex<InboxState>,
+    arrived: Condvar,
+}
+
+/// What a [`PeerInbox`] counts of what it did not hand on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct InboxCounts {
+    /// Packets whose bytes do not decode, or put on a key that names no robot of the run.
+    pub undecodable: u64,
+    /// Packets dropped because their peer's queue was full.
+    pub overflowed: u64,
+    /// Rounds whose awaited packets were not all in when the wait gave up.
+    pub rounds_incomplete: u64,
+}
+
+struct InboxState {
+    /// Per peer: the first tick whose packets are kept, while the robot hears it.
+    hearing: Vec<Option<u64>>,
+    /// Per peer: packets kept and not yet received, oldest first.
+    queues: Vec<VecDeque<Packet>>,
+    /// Per peer: the newest tick of a packet that arrived while the robot heard it.
+    newest: Vec<Option<u64>>,
+    /// The tick the robot is at (subscriptions made now keep packets from this tick on).
+    tick: u64,
+    /// The first tick this robot took part in: it cannot have heard anything published before.
+    first_tick: Option<u64>,
+    counts: InboxCounts,
+}
+
+impl PeerInbox {
+    /// An empty inbox for a run of `robots` robots, hearing nobody.
+    pub fn new(robots: usize) -> Arc<PeerInbox> {
+        Arc::new(PeerInbox {
+            state: Mutex::new(InboxState {
+                hearing: vec![None; robots],
+                queues: (0..robots).map(|_| VecDeque::new()).collect(),
+                newest: vec![None; robots],
+                tick: 0,
+                first_tick: None,
+                counts: InboxCounts::default(),
+            }),
+            arrived: Condvar::new(),
+        })
+    }
+
+    fn lock(&self) -> MutexGuard<'_, InboxState> {
+        // A receiving thread that panicked cannot leave the state half-changed: every change
+        // below is one assignment or one push.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Files the bytes `payload` put on `peer`'s key (`None`: a key that names no robot).
+    pub fn arrive(&self, peer: Option<RobotId>, payload: &[u8]) {
+        let packet = peer.and_then(|p| Some((p as usize, decode_packet(payload).ok()?)));
+        let mut s = self.lock();
+        let Some((p, packet)) = packet else {
+            s.counts.undecodable += 1;
+            return;
+        };
+        let Some(from) = s.hearing[p] else { return };
+        let tick = packet.state.tick;
+        if tick < from {
+            return;
+        }
+        s.newest[p] = Some(s.newest[p].map_or(tick, |n| n.max(tick)));
+        if s.queues[p].len() >= QUEUE_LIMIT {
+            s.queues[p].pop_front();
+            s.counts.overflowed += 1;
+        }
+        s.queues[p].push_back(packet);
+        drop(s);
+        self.arrived.notify_all();
+    }
+
+    /// The robot is at `tick` now. Its first tick also starts everything it heard so far there:
+    /// nothing published before it took part can reach it.
+    pub fn begin_tick(&self, tick: u64) {
+        let mut s = self.lock();
+        s.tick = tick;
+        if s.first_tick.is_none() {
+            s.first_tick = Some(tick);
+            for from in s.hearing.iter_mut().flatten() {
+                *from = (*from).max(tick);
+            }
+        }
+    }
+
+    /// Lockstep: blocks until, of every peer `p` with `answered[p]` that the robot heard at
+    /// `tick` already, a packet of `tick` or later is in, or `until` passes (then counted in
+    /// [`InboxCounts::rounds_incomplete`]). Returns the peers whose packets did not come.
+    pub fn wait_for_round(&self, tick: u64, answered: &[bool], until: Instant) -> Vec<RobotId> {
+        let mut s = self.lock();
+        if s.first_tick.is_none_or(|first| tick < first) {
+            return Vec::new();
+        }
+        loop {
+            let missing = |s: &InboxState| {
+                let waited = s.hearing.iter().zip(&s.newest).enumerate();
+                waited
+                    .filter(|(p, (h, n))| {
+                        answered.get(*p).copied().unwrap_or(false)
+                            && h.is_some_and(|from| from <= tick)
+                            && n.is_none_or(|n| n < tick)
+                    })
+                    .map(|(p, _)| p as RobotId)
+                    .collect::<Vec<_>>()
+            };
+            let now = Instant::now();
+            if now >= until {
+                let absent = missing(&s);
+                if !absent.is_empty() {
+                    s.counts.rounds_incomplete += 1;
+                }
+                return absent;
+            }
+            if missing(&s).is_empty() {
+                return Vec::new();
+            }
+            s = self
+                .arrived
+                .wait_timeout(s, until - now)
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+        }
+    }
+
+    /// What was dropped or given up on so far.
+    pub fn counts(&self) -> InboxCounts {
+        self.lock().counts
+    }
+
+    fn hear(&self, peer: RobotId) {
+        let mut s = self.lock();
+        let tick = s.tick;
+        if let Some(h) = s.hearing.get_mut(peer as usize)
+            && h.is_none()
+        {
+            *h = Some(tick);
+        }
+    }
+
+    fn stop_hearing(&self, peer: RobotId) {
+        let mut s = self.lock();
+        let p = peer as usize;
+        if p < s.hearing.len() {
+            s.hearing[p] = None;
+            s.queues[p].clear();
+            s.newest[p] = None;
+        }
+    }
+
+    /// Hands every kept packet to `sink`, peers in ascending order, each peer's in the order
+    /// they arrived. The lock is held meanwhile: `sink` must not use the inbox.
+    fn drain(&self, sink: &mut dyn FnMut(RobotId, &Packet)) {
+        let mut s = self.lock();
+        for (p, queue) in s.queues.iter_mut().enumerate() {
+            for packet in queue.drain(..) {
+                sink(p as RobotId, &packet);
+            }
+        }
+    }
+}
+
+/// One robot's packets over Zenoh.
+pub struct ZenohPeer {
+    inbox: Arc<PeerInbox>,
+    key: String,
+    publisher: Publisher<'static>,
+    /// Kept for as long as the robot hears its peers.
+    _subscriber: Subscriber<()>,
+}
+
+impl ZenohPeer {
+    /// Robot `me`'s packets in run `keys` of `robots` robots, on `session`: a publisher on
+    /// `peer/<me>` and a subscriber to `peer/*` filing into a fresh inbox.
+    pub fn new(
+        session: &Session,
+        keys: &RunKeys,
+        me: RobotId,
+        robots: usize,
+    ) -> Result<ZenohPeer, ZenohError> {
+        let inbox = PeerInbox::new(robots);
+        let key = keys.of("peer", me);
+        let publisher = session
+            .declare_publisher(key.clone())
+            // Lockstep needs every packet: a full queue waits instead of dropping.
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .wait()
+            .map_err(|e| ZenohError::declare("a publisher", &key, e))?;
+        let all = keys.all("peer");
+        let filing = Arc::clone(&inbox);
+        let run_keys = keys.clone();
+        let subscriber = session
+            .declare_subscriber(all.clone())
+            .callback(move |sample| {
+                let peer = run_keys.id_in("peer", sample.key_expr().as_str(), robots);
+                filing.arrive(peer, &sample.payload().to_bytes());
+            })
+            .wait()
+            .map_err(|e| ZenohError::declare("a subscriber", &all, e))?;
+        Ok(ZenohPeer {
+            inbox,
+            key,
+            publisher,
+            _subscriber: subscriber,
+        })
+    }
+
+    /// The inbox the robot's tick waits on.
+    pub fn inbox(&self) -> Arc<PeerInbox> {
+        Arc::clone(&self.inbox)
+    }
+}
+
+impl Transport for ZenohPeer {
+    type Error = ZenohError;
+
+    fn publish(&mut self, packet: &Packet) -> Result<(), ZenohError> {
+        self.publisher
+            .put(encode_packet(packet))
+            .wait()
+            .map_err(|e| ZenohError::send(&self.key, e))
+    }
+
+    fn receive(&mut self, sink: &mut dyn FnMut(RobotId, &Packet)) -> Result<(), ZenohError> {
+        self.inbox.drain(sink);
+        Ok(())
+    }
+
+    fn subscribe(&mut self, peer: RobotId) -> Result<(), ZenohError> {
+        self.inbox.hear(peer);
+        Ok(())
+    }
+
+    fn unsubscribe(&mut self, peer: RobotId) -> Result<(), ZenohError> {
+        self.inbox.stop_hearing(peer);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::Duration;
+
+    use super::*;
+    use crate::message::{Role, StateMsg};
+
+    fn packet(sender: RobotId, tick: u64) -> Vec<u8> {
+        let state = StateMsg {
+            sender,
+            role: Role::Leader as u8,
+            tick,
+            ..StateMsg::ZEROED
+        };
+        encode_packet(&Packet { state, grape: None })
+    }
+
+    fn drained(inbox: &PeerInbox) -> Vec<(RobotId, u64)> {
+        let mut got = Vec::new();
+        inbox.drain(&mut |p, packet| got.push((p, packet.state.tick)));
+        got
+    }
+
+    #[test]
+    fn an_inbox_keeps_only_the_peers_it_hears_from_the_tick_it_began_hearing_them() {
+        let inbox = PeerInbox::new(3);
+        inbox.begin_tick(5);
+        inbox.hear(1);
+        inbox.arrive(Some(1), &packet(1, 4)); // published before the subscription
+        inbox.arrive(Some(1), &packet(1, 5));
+        inbox.arrive(Some(2), &packet(2, 5)); // not heard
+        inbox.arrive(None, &packet(0, 5)); // a key naming no robot
+        inbox.arrive(Some(0), b"garbage");
+        assert_eq!(drained(&inbox), [(1, 5)]);
+        assert_eq!(inbox.counts().undecodable, 2);
+        inbox.stop_hearing(1);
+        inbox.arrive(Some(1), &packet(1, 6));
+        assert!(drained(&inbox).is_empty());
+        // A flooding peer costs its own queue, not the robot's memory.
+        inbox.hear(2);
+        for t in 0..40 {
+            inbox.arrive(Some(2), &packet(2, 5 + t));
+        }
+        assert_eq!(drained(&inbox).len(), QUEUE_LIMIT);
+        assert_eq!(inbox.counts().overflowed, 40 - QUEUE_LIMIT as u64);
+    }
+
+    #[test]
+    fn a_round_waits_for_the_packets_of_the_peers_that_answered_and_only_those() {
+        let inbox = PeerInbox::new(4);
+        inbox.hear(1);
+        inbox.hear(2);
+        inbox.hear(3);
+        inbox.begin_tick(0);
+        inbox.arrive(Some(1), &packet(1, 0));
+        inbox.begin_tick(1);
+        // Robot 3 did not answer tick 0 (it died): only 1 and 2 are waited for.
+        let answered = [false, true, true, false];
+        let soon = Instant::now() + Duration::from_millis(20);
+        assert_eq!(
+            inbox.wait_for_round(0, &answered, soon),
+            [2],
+            "2's packet is missing"
+        );
+        assert_eq!(inbox.counts().rounds_incomplete, 1);
+        let late = Arc::clone(&inbox);
+        let sender = std::thread::spawn(move || late.arrive(Some(2), &packet(2, 0)));
+        let patient = Instant::now() + Duration::from_secs(10);
+        assert!(inbox.wait_for_round(0, &answered, patient).is_empty());
+        sender.join().unwrap();
+        // A robot cannot wait for what was published before its first tick.
+        let newcomer = PeerInbox::new(4);
+        newcomer.hear(1);
+        newcomer.begin_tick(7);
+        assert!(
+            newcomer
+                .wait_for_round(6, &answered, Instant::now())
+                .is_empty()
+        );
+    }
+}
