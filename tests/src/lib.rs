@@ -32,6 +32,24 @@ pub fn binary(name: &str) -> PathBuf {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
         cmd.args(["build", "--quiet", "--workspace", "--bins"]);
+        // What cargo set for this test (its package's name, manifest, output directory): build
+        // scripts that watch these variables (ring's does) would otherwise be run again, and
+        // everything above them rebuilt, as if the workspace had changed.
+        for (key, _) in std::env::vars_os() {
+            let key = key.to_string_lossy();
+            let set_for_test = [
+                "CARGO_PKG_",
+                "CARGO_MANIFEST_",
+                "CARGO_BIN_",
+                "CARGO_CRATE_",
+            ]
+            .iter()
+            .any(|p| key.starts_with(p))
+                || ["CARGO_PRIMARY_PACKAGE", "CARGO_TARGET_TMPDIR", "OUT_DIR"].contains(&&*key);
+            if set_for_test {
+                cmd.env_remove(&*key);
+            }
+        }
         if profile() == "release" {
             cmd.arg("--release");
         }
