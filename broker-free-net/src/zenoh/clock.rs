@@ -28,7 +28,7 @@ use zenoh::{Session, Wait};
 
 use super::ZenohError;
 use super::keys::RunKeys;
-use super::peer::PeerInbox;
+use super::peer::{InboxCounts, PeerInbox};
 use super::wire::{TickMsg, decode_control, decode_tick, encode_control, encode_tick};
 use crate::localization::Localization;
 use crate::message::{ControlMsg, RobotId};
@@ -189,11 +189,6 @@ impl ZenohWorld {
             _queryables: [hello, manifest],
             _alive: alive,
         })
-    }
-
-    /// The robots that are ready now, ascending.
-    pub fn ready(&self) -> Vec<RobotId> {
-        self.membership.lock().ready.iter().copied().collect()
     }
 
     /// The robot a control came from, if its key names one and the control says the same.
@@ -483,8 +478,16 @@ impl ZenohAgent {
         Ok(Some(sample))
     }
 
-    /// Closes the session once the run is over, so that the last answer goes out first.
+    /// Closes the session once the run is over, so that the last answer goes out first, and
+    /// says what the robot's inbox refused or gave up on, if anything.
     pub fn close(self) {
+        let counts = self.inbox.counts();
+        if counts != InboxCounts::default() {
+            eprintln!(
+                "corral-agent {}: over Zenoh, {} packets did not decode, {} were dropped from a full queue, {} ticks went on without every packet",
+                self.me, counts.undecodable, counts.overflowed, counts.rounds_incomplete
+            );
+        }
         super::session::close(&self.session);
     }
 }

@@ -228,7 +228,10 @@ impl ZenohPeer {
             .declare_subscriber(all.clone())
             .callback(move |sample| {
                 let peer = run_keys.id_in("peer", sample.key_expr().as_str(), robots);
-                filing.arrive(peer, &sample.payload().to_bytes());
+                // The robot's own packets come back through the wildcard: not heard.
+                if peer != Some(me) {
+                    filing.arrive(peer, &sample.payload().to_bytes());
+                }
             })
             .wait()
             .map_err(|e| ZenohError::declare("a subscriber", &all, e))?;
