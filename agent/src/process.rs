@@ -79,23 +79,24 @@ fn zenoh_options() -> Result<Option<SessionOptions>, AgentProcessError> {
     }
 }
 
-/// Robot `me`'s session and tick over Zenoh in run `run`, whose packets arrive in `inbox`.
-fn zenoh_tick(
+/// A robot's Zenoh session in run `run`, and the run's keys.
+fn zenoh_session(
     run: &str,
     options: &SessionOptions,
-    (me, robots): (RobotId, usize),
-    peer: impl FnOnce(&Session, &RunKeys) -> Result<std::sync::Arc<PeerInbox>, AgentProcessError>,
-) -> Result<ZenohAgent, AgentProcessError> {
+) -> Result<(Session, RunKeys), AgentProcessError> {
     let keys = RunKeys::new(run)?;
-    let session = session::open(options)?;
-    let inbox = peer(&session, &keys)?;
-    Ok(ZenohAgent::new(
-        &session,
-        &keys,
-        (me, robots),
-        inbox,
-        ZENOH_PATIENCE,
-    )?)
+    Ok((session::open(options)?, keys))
+}
+
+/// [`serve`] over Zenoh, then closes the session (the last answer goes out first).
+fn serve_over_zenoh(
+    mut ports: ZenohAgent,
+    me: RobotId,
+    answer: impl FnMut(&Localization) -> Result<ControlMsg, AgentProcessError>,
+) -> Result<(), AgentProcessError> {
+    let outcome = serve(&mut ports, me, answer);
+    ports.close();
+    outcome
 }
 
 /// The sizing every robot of a run gives the peer services. Boards are read by followers (each
@@ -167,18 +168,13 @@ fn run_over_zenoh(
     options: &SessionOptions,
 ) -> Result<(), AgentProcessError> {
     let (me, robots) = (config.id, config.team.robots());
-    let mut runner = None;
-    let mut ports = zenoh_tick(run, options, (me, robots), |session, keys| {
-        let links = ZenohPeer::new(session, keys, me, robots)?;
-        let inbox = links.inbox();
-        runner = Some(AgentRunner::new(config, links)?);
-        Ok(inbox)
-    })?;
-    let mut runner = runner.expect("made by the handshake's first step");
+    let (session, keys) = zenoh_session(run, options)?;
+    let links = ZenohPeer::new(&session, &keys, me, robots)?;
+    let inbox = links.inbox();
+    let mut runner = AgentRunner::new(config, links)?;
+    let ports = ZenohAgent::new(&session, &keys, (me, robots), inbox, ZENOH_PATIENCE)?;
     let grid = SpatialGrid::scanning();
-    let outcome = serve(&mut ports, me, |loc| Ok(runner.step(loc, &grid)?));
-    ports.close();
-    outcome
+    serve_over_zenoh(ports, me, |loc| Ok(runner.step(loc, &grid)?))
 }
 
 /// Runs robot `config.id`'s place in run `run` without the robot: no peer links, no runner,
@@ -188,12 +184,10 @@ pub fn run_idle(run: &str, config: AgentConfig) -> Result<(), AgentProcessError>
     let role = config.team.role_of(me).unwrap_or(Role::Follower);
     let answer = |loc: &Localization| Ok(ControlMsg::idle(me, role, loc.tick));
     if let Some(options) = zenoh_options()? {
-        let mut ports = zenoh_tick(run, &options, (me, robots), |_, _| {
-            Ok(PeerInbox::new(robots))
-        })?;
-        let outcome = serve(&mut ports, me, answer);
-        ports.close();
-        return outcome;
+        let (session, keys) = zenoh_session(run, &options)?;
+        let inbox = PeerInbox::new(robots);
+        let ports = ZenohAgent::new(&session, &keys, (me, robots), inbox, ZENOH_PATIENCE)?;
+        return serve_over_zenoh(ports, me, answer);
     }
     let clock = ClockSegment::inherited(robots)?;
     let ns = RunNamespace::new(run)?;

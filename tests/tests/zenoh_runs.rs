@@ -256,11 +256,12 @@ fn a_peer_without_the_fleets_certificate_is_refused_and_the_run_goes_on() {
         .replace("duration_s = 40.0", "duration_s = 0.3");
     let scenario = dir.write("short.toml", &short);
     let scenario = scenario.to_str().unwrap();
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
+    // QUIC runs over UDP: a free UDP port.
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
         .unwrap()
         .port();
-    let endpoint = format!("tls/127.0.0.1:{port}");
+    let endpoint = format!("quic/127.0.0.1:{port}");
     let out = dir.join("out");
     let mut world = Command::new(binary("corral"))
         .args([
@@ -313,10 +314,8 @@ fn a_peer_without_the_fleets_certificate_is_refused_and_the_run_goes_on() {
     assert!(status.success(), "{err}");
     let s = summary(&out);
     assert_eq!(s["ticks"], 30);
-    // Not asserted: that every robot's process exits cleanly. Over TLS a message can fail to
-    // arrive (docs/fleet.md, "A known defect of TLS runs"); when it is the stop, that robot
-    // ends on the world's leaving instead, with an error.
     assert_eq!(s["processes"]["spawned"], 9, "world and robots 0..7");
+    assert_eq!(s["processes"]["exited_clean"], 9, "{}", s["processes"]);
     let crashed = s["events"]
         .as_array()
         .unwrap()

@@ -57,9 +57,18 @@ pub fn open(options: &SessionOptions) -> Result<Session, ZenohError> {
         .map_err(|e| ZenohError::Open(e.to_string()))
 }
 
-/// Lets Zenoh log as `RUST_LOG` says (e.g. `RUST_LOG=zenoh=debug`), and not at all without it.
+/// Lets Zenoh log to stderr as `RUST_LOG` says (e.g. `RUST_LOG=zenoh=debug`), and not at all
+/// without it. Never to stdout: a robot's and the world's stdout carry what they tell the
+/// launcher.
 pub fn logs_from_env() {
-    zenoh::try_init_log_from_env();
+    let Ok(filter) = tracing_subscriber::EnvFilter::try_from_default_env() else {
+        return;
+    };
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .try_init();
 }
 
 /// Closes `session`, flushing what it still has to send; a failure to close leaves nothing to
@@ -126,7 +135,7 @@ fn config(options: &SessionOptions) -> Result<Config, ZenohError> {
         set("transport/link/tls/enable_mtls", "true".into())?;
         // Robots are named by their certificates, not by the addresses they have on a network.
         set("transport/link/tls/verify_name_on_connect", "false".into())?;
-        set("transport/link/protocols", "[\"tls\"]".into())?;
+        set("transport/link/protocols", "[\"quic\"]".into())?;
     } else {
         set("transport/link/protocols", "[\"tcp\"]".into())?;
     }

@@ -25,47 +25,7 @@ fn process_ticks(n: usize, quick: bool) -> u64 {
     (robot_ticks / n.max(1) as u64).max(floor)
 }
 
-/// Runs [`reference_scenario`] of `n` robots for `ticks` ticks through processes (lockstep,
-/// 5 s deadline), its outputs in `out`, of which only summary.json is kept.
-pub fn processes_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
-    process_run_row(
-        ("processes", Wire::Iceoryx2),
-        n,
-        ticks,
-        out,
-        &Intruders::default(),
-        Clock::Lockstep,
-    )
-}
-
-/// [`processes_row`] over Zenoh on loopback (row kind `zenoh`).
-pub fn zenoh_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
-    process_run_row(
-        ("zenoh", Wire::Zenoh(ZenohSetup::default())),
-        n,
-        ticks,
-        out,
-        &Intruders::default(),
-        Clock::Lockstep,
-    )
-}
-
-/// Runs [`reference_scenario`] of `n` robots for `ticks` ticks through processes on the
-/// realtime clock: the world ticks every dt of wall time whether or not the robots have
-/// answered, and the row's [`RealtimeTiming`](corral_world::pacing::RealtimeTiming) says how
-/// many answers kept up.
-pub fn realtime_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
-    process_run_row(
-        ("realtime", Wire::Iceoryx2),
-        n,
-        ticks,
-        out,
-        &Intruders::default(),
-        Clock::Realtime,
-    )
-}
-
-/// Like [`processes_row`], with every robot's process replaced by `corral-idle-agent`, which
+/// Like the `processes` row, with every robot's process replaced by `corral-idle-agent`, which
 /// answers each tick with a zero control: the run's skeleton (world, localization, recording,
 /// replies) without what the robots hear and compute.
 pub fn idle_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
@@ -89,8 +49,13 @@ pub fn idle_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
     )
 }
 
-/// A row of kind `kind` timing a run of [`reference_scenario`] through processes over `wire` on
-/// `clock` (lockstep with a 5 s deadline).
+/// A row of kind `kind` timing a run of [`reference_scenario`] of `n` robots for `ticks` ticks
+/// through processes over `wire` on `clock` (lockstep with a 5 s deadline), its outputs in `out`,
+/// of which only summary.json is kept. The rows: `processes` (iceoryx2, lockstep), `zenoh`
+/// (Zenoh on loopback, lockstep), `realtime` (iceoryx2, the world ticking every dt of wall time
+/// whether or not the robots answered; the row's
+/// [`RealtimeTiming`](corral_world::pacing::RealtimeTiming) says how many answers kept up), and
+/// `idle`.
 fn process_run_row(
     (kind, wire): (&str, Wire),
     n: usize,
@@ -150,8 +115,15 @@ fn reference_and_processes(
 ) -> anyhow::Result<(BenchRow, BenchRow)> {
     let reference =
         reference_row(n, ticks).with_context(|| format!("reference benchmark, {n} robots"))?;
-    let mut processes = processes_row(n, ticks, &out.join(format!("processes-{n}")))
-        .with_context(|| format!("process benchmark, {n} robots"))?;
+    let mut processes = process_run_row(
+        ("processes", Wire::Iceoryx2),
+        n,
+        ticks,
+        &out.join(format!("processes-{n}")),
+        &Intruders::default(),
+        Clock::Lockstep,
+    )
+    .with_context(|| format!("process benchmark, {n} robots"))?;
     processes.vs_reference = per_tick_ratio(&processes, &reference);
     Ok((reference, processes))
 }
@@ -202,8 +174,15 @@ pub fn zenoh_rows(
     for n in sizes {
         let ticks = ticks.unwrap_or_else(|| process_ticks(n, quick));
         let (reference, processes) = reference_and_processes(n, ticks, out)?;
-        let mut zenoh = zenoh_row(n, ticks, &out.join(format!("zenoh-{n}")))
-            .with_context(|| format!("zenoh benchmark, {n} robots"))?;
+        let mut zenoh = process_run_row(
+            ("zenoh", Wire::Zenoh(ZenohSetup::default())),
+            n,
+            ticks,
+            &out.join(format!("zenoh-{n}")),
+            &Intruders::default(),
+            Clock::Lockstep,
+        )
+        .with_context(|| format!("zenoh benchmark, {n} robots"))?;
         zenoh.vs_reference = per_tick_ratio(&zenoh, &reference);
         zenoh.vs_iceoryx2 = per_tick_ratio(&zenoh, &processes);
         rows.extend([reference, processes, zenoh]);
@@ -239,8 +218,15 @@ pub fn realtime_rows(
     process_sizes(quick, sizes)
         .into_iter()
         .map(|n| {
-            realtime_row(n, ticks, &out.join(format!("realtime-{n}")))
-                .with_context(|| format!("realtime benchmark, {n} robots"))
+            process_run_row(
+                ("realtime", Wire::Iceoryx2),
+                n,
+                ticks,
+                &out.join(format!("realtime-{n}")),
+                &Intruders::default(),
+                Clock::Realtime,
+            )
+            .with_context(|| format!("realtime benchmark, {n} robots"))
         })
         .collect()
 }

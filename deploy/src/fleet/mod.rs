@@ -31,10 +31,10 @@ pub struct ZenohArgs {
     #[arg(long, value_name = "IDS", value_parser = ids::parse_ids)]
     pub remote: Option<BTreeSet<u32>>,
     /// Zenoh: how long the run waits for its remote robots to join (s).
-    #[arg(long, default_value_t = 120.0, value_name = "S")]
+    #[arg(long, default_value_t = 120.0, value_name = "S", value_parser = positive_seconds)]
     pub join_timeout_s: f64,
-    /// Zenoh: mutual TLS with the certificates FILE names (see docs/fleet.md); without it the
-    /// traffic is open to anyone on the network.
+    /// Zenoh: mutual TLS inside QUIC (quic/ endpoints) with the certificates FILE names (see
+    /// docs/fleet.md); without it the traffic is open to anyone on the network.
     #[arg(long, value_name = "FILE")]
     pub tls_config: Option<PathBuf>,
 }
@@ -48,15 +48,20 @@ impl ZenohArgs {
     /// The set-up these options describe.
     pub fn setup(&self) -> anyhow::Result<ZenohSetup> {
         let tls = self.tls_config.as_deref().map(tls::load).transpose()?;
-        if !(self.join_timeout_s.is_finite() && self.join_timeout_s > 0.0) {
-            bail!("--join-timeout-s must be a positive number of seconds");
-        }
         Ok(ZenohSetup {
             listen: self.listen.clone(),
             remote: self.remote.clone().unwrap_or_default(),
             join_timeout_s: self.join_timeout_s,
             tls,
         })
+    }
+}
+
+/// Parses a time in seconds that must be positive and finite (a wait that can end).
+pub fn positive_seconds(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(s) if s.is_finite() && s > 0.0 => Ok(s),
+        _ => Err(format!("{text:?} is not a positive number of seconds")),
     }
 }
 
@@ -73,9 +78,10 @@ pub struct ZenohSetup {
     pub tls: Option<TlsFiles>,
 }
 
-/// The protocol of a session's endpoints: `tls` with certificates, else `tcp`.
+/// The protocol of a session's endpoints: `quic` (TLS 1.3 inside QUIC) with certificates, else
+/// `tcp`.
 fn protocol(tls: &Option<TlsFiles>) -> &'static str {
-    if tls.is_some() { "tls" } else { "tcp" }
+    if tls.is_some() { "quic" } else { "tcp" }
 }
 
 /// `endpoint` with port 0: a listener on the same address, on a free port.
@@ -92,13 +98,19 @@ pub fn check_endpoint(endpoint: &str, tls: &Option<TlsFiles>) -> anyhow::Result<
     let Some((proto, rest)) = endpoint.split_once('/') else {
         bail!("{endpoint:?} is not an endpoint such as {want}/10.0.0.1:7447");
     };
+    if proto == "tls" {
+        bail!(
+            "{endpoint:?}: Zenoh's tls/ links drop under load (docs/fleet.md, \"Why QUIC\"); \
+             use quic/ endpoints, TLS 1.3 inside QUIC, with the same --tls-config"
+        );
+    }
     if proto != want {
         bail!(
             "{endpoint:?}: expected a {want}/ endpoint ({})",
             if tls.is_some() {
                 "--tls-config is given"
             } else {
-                "give --tls-config for tls/"
+                "give --tls-config for quic/"
             }
         );
     }
@@ -117,9 +129,13 @@ pub fn sessions(setup: &ZenohSetup) -> anyhow::Result<(SessionOptions, SessionOp
         Some(endpoint) => endpoint.clone(),
         None => {
             // The port is free now; the world takes it a moment later (another process taking
-            // it in between makes the world fail to listen, with that message).
-            let port = std::net::TcpListener::bind("127.0.0.1:0")
-                .and_then(|l| l.local_addr())
+            // it in between makes the world fail to listen, with that message). QUIC runs over
+            // UDP, so its port is looked for among UDP's.
+            let free = match setup.tls {
+                Some(_) => std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()),
+                None => std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()),
+            };
+            let port = free
                 .context("finding a free port for the world's Zenoh session")?
                 .port();
             format!("{}/127.0.0.1:{port}", protocol(&setup.tls))
@@ -160,8 +176,32 @@ mod tests {
             "udp/10.0.0.1:7447",
             "tcp/10.0.0.1",
             "tls/10.0.0.1:1",
+            "quic/10.0.0.1:1",
         ] {
             assert!(check_endpoint(bad, &None).is_err(), "{bad}");
+        }
+        let tls = Some(TlsFiles {
+            ca: "ca.pem".into(),
+            certificate: "host.pem".into(),
+            private_key: "host.key".into(),
+        });
+        assert!(check_endpoint("quic/10.0.0.1:7447", &tls).is_ok());
+        let refused = check_endpoint("tls/10.0.0.1:7447", &tls).unwrap_err();
+        assert!(refused.to_string().contains("use quic/"), "{refused}");
+        let (secure, robots) = sessions(&ZenohSetup {
+            tls: tls.clone(),
+            ..ZenohSetup::default()
+        })
+        .unwrap();
+        assert!(secure.listen[0].starts_with("quic/127.0.0.1:"));
+        assert_eq!(robots.connect, secure.listen);
+    }
+
+    #[test]
+    fn a_wait_is_a_positive_finite_number_of_seconds() {
+        assert_eq!(positive_seconds("2.5"), Ok(2.5));
+        for bad in ["0", "-1", "inf", "NaN", "soon"] {
+            assert!(positive_seconds(bad).is_err(), "{bad}");
         }
     }
 }

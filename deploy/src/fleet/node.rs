@@ -47,7 +47,7 @@ pub struct NodeArgs {
     #[arg(long, value_name = "FILE")]
     pub tls_config: Option<PathBuf>,
     /// How long to wait for the world to answer (s): a node may start before its world.
-    #[arg(long, default_value_t = 120.0, value_name = "S")]
+    #[arg(long, default_value_t = 120.0, value_name = "S", value_parser = super::positive_seconds)]
     pub join_timeout_s: f64,
 }
 
@@ -71,9 +71,6 @@ extern "C" fn on_interrupt(signal: libc::c_int) {
 pub fn run(args: &NodeArgs) -> anyhow::Result<()> {
     let plan = plan_run(&args.scenario, args.seed)?;
     ids::check_in_run(&args.robots, plan.agents.len()).map_err(anyhow::Error::msg)?;
-    if !(args.join_timeout_s.is_finite() && args.join_timeout_s > 0.0) {
-        bail!("--join-timeout-s must be a positive number of seconds");
-    }
     let tls = args.tls_config.as_deref().map(tls::load).transpose()?;
     check_endpoint(&args.connect, &tls)?;
     let listen = match &args.listen {
