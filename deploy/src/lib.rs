@@ -2,6 +2,7 @@
 //! only parses arguments and calls into these modules.
 
 pub mod bench;
+pub mod catalog;
 pub mod check;
 pub mod experiment;
 pub mod figures;

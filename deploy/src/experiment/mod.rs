@@ -22,10 +22,11 @@ pub use edit::set as set_field;
 pub use results::{CURVE_HEADER, TrialResult, trial_columns};
 pub use spec::{Experiment, resolve};
 
+use crate::catalog::{self, BuiltIn};
 use crate::input_error::InputError;
 
 /// The experiments that ship with corral: (name, one-line description, TOML).
-pub const BUILT_IN: &[(&str, &str, &str)] = &[
+pub const BUILT_IN: &[BuiltIn] = &[
     (
         "delay",
         "Fig. 8: the formation error over time for delays of 0, 1, 2 and 3 s",
@@ -141,12 +142,12 @@ pub struct SweepOutcome {
 
 /// Reads an experiment: a built-in's name or a file.
 pub fn load(spec: &str, trials: Option<u32>, seed: u64) -> Result<Experiment, InputError> {
-    if let Some((name, _, text)) = BUILT_IN.iter().find(|(n, _, _)| *n == spec) {
-        let file = format!("built-in experiment '{name}'");
-        return resolve(name, text, (&file, Path::new(".")), trials, seed);
+    if let Some(text) = catalog::find(BUILT_IN, spec) {
+        let file = format!("built-in experiment '{spec}'");
+        return resolve(spec, text, (&file, Path::new(".")), trials, seed);
     }
-    let names: Vec<&str> = BUILT_IN.iter().map(|(n, _, _)| *n).collect();
-    let file = crate::input_error::read_named_file(spec, &names.join(", "), "experiment")?;
+    let names = catalog::names(BUILT_IN);
+    let file = crate::input_error::read_named_file(spec, &names, "experiment")?;
     resolve(&file.name, &file.text, (spec, &file.dir), trials, seed)
 }
 

@@ -1,9 +1,10 @@
 //! The scenarios that ship with corral, by name.
 
+use crate::catalog::{self, BuiltIn};
 use crate::input_error::InputError;
 
 /// The built-in scenarios: (name, one-line description, TOML).
-pub const BUILT_IN: &[(&str, &str, &str)] = &[
+pub const BUILT_IN: &[BuiltIn] = &[
     (
         "rescue",
         "Fig. 13: 2 explorers, 7 rescuers in two clusters, 3 lost robots, merge and return to base",
@@ -58,24 +59,16 @@ pub const BUILT_IN: &[(&str, &str, &str)] = &[
 
 /// The built-in scenarios' names, comma-separated (for messages).
 pub(super) fn names() -> String {
-    BUILT_IN
-        .iter()
-        .map(|(name, _, _)| *name)
-        .collect::<Vec<_>>()
-        .join(", ")
+    catalog::names(BUILT_IN)
 }
 
 /// The TOML of built-in scenario `name` (`corral scenarios --show NAME`), to start one's own
 /// from.
 pub fn text(name: &str) -> Result<&'static str, InputError> {
-    BUILT_IN
-        .iter()
-        .find(|(n, _, _)| *n == name)
-        .map(|(_, _, text)| *text)
-        .ok_or_else(|| InputError::UnknownBuiltIn {
-            name: name.to_string(),
-            built_in: names(),
-        })
+    catalog::find(BUILT_IN, name).ok_or_else(|| InputError::UnknownBuiltIn {
+        name: name.to_string(),
+        built_in: names(),
+    })
 }
 
 #[cfg(test)]

@@ -24,11 +24,12 @@ pub use sections::{
     Scenario, SpawnEntry, TargetEntry,
 };
 
+use crate::catalog;
 use crate::input_error::InputError;
 
 /// How errors name the scenario `spec` (a path or a built-in name).
 fn scenario_label(spec: &str) -> String {
-    if BUILT_IN.iter().any(|(n, _, _)| *n == spec) {
+    if catalog::find(BUILT_IN, spec).is_some() {
         format!("built-in scenario '{spec}'")
     } else {
         spec.to_string()
@@ -38,8 +39,8 @@ fn scenario_label(spec: &str) -> String {
 /// Reads a scenario from a path or a built-in name. Returns (name, scenario).
 pub fn load(spec: &str) -> Result<(String, Scenario), InputError> {
     let file = scenario_label(spec);
-    if let Some((name, _, text)) = BUILT_IN.iter().find(|(n, _, _)| *n == spec) {
-        return parse(text, &file).map(|s| (name.to_string(), s));
+    if let Some(text) = catalog::find(BUILT_IN, spec) {
+        return parse(text, &file).map(|s| (spec.to_string(), s));
     }
     let named = crate::input_error::read_named_file(spec, &built_in::names(), "scenario")?;
     parse(&named.text, &file).map(|s| (named.name, s))
@@ -58,8 +59,8 @@ pub fn plan_run(spec: &str, seed: Option<u64>) -> Result<RunPlan, InputError> {
 /// The base scenario's text and how errors name it: a built-in's, or a file's relative to the
 /// directory `dir` of the file that names it (`file`, an experiment or a stress profile).
 pub fn base_text(base: &str, dir: &Path, file: &str) -> Result<(String, String), InputError> {
-    if let Some((name, _, text)) = BUILT_IN.iter().find(|(n, _, _)| *n == base) {
-        return Ok((text.to_string(), format!("built-in scenario '{name}'")));
+    if let Some(text) = catalog::find(BUILT_IN, base) {
+        return Ok((text.to_string(), format!("built-in scenario '{base}'")));
     }
     let path = dir.join(base);
     let text = std::fs::read_to_string(&path).map_err(|e| InputError::Invalid {

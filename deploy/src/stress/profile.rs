@@ -29,10 +29,11 @@ use std::path::Path;
 
 use serde::Deserialize;
 
+use crate::catalog::{self, BuiltIn};
 use crate::input_error::InputError;
 
 /// The profiles that ship with corral: (name, one-line description, TOML).
-pub const BUILT_IN: &[(&str, &str, &str)] = &[
+pub const BUILT_IN: &[BuiltIn] = &[
     (
         "partition",
         "the two halves of the arena lose each other for 10 s, then heal",
@@ -158,9 +159,9 @@ fn invalid(file: &str, field: &str, message: impl Into<String>) -> InputError {
 
 /// Reads a profile: a built-in's name, a profile file (one with a `base`) or a scenario file.
 pub fn load(spec: &str) -> Result<Profile, InputError> {
-    if let Some((name, _, text)) = BUILT_IN.iter().find(|(n, _, _)| *n == spec) {
-        let file = format!("built-in stress profile '{name}'");
-        return parse(name, text, (&file, Path::new(".")));
+    if let Some(text) = catalog::find(BUILT_IN, spec) {
+        let file = format!("built-in stress profile '{spec}'");
+        return parse(spec, text, (&file, Path::new(".")));
     }
     let file = crate::input_error::read_named_file(spec, &names(), "stress")?;
     parse(&file.name, &file.text, (spec, &file.dir))
@@ -168,11 +169,7 @@ pub fn load(spec: &str) -> Result<Profile, InputError> {
 
 /// The built-in profiles' names, comma-separated.
 pub fn names() -> String {
-    BUILT_IN
-        .iter()
-        .map(|(n, _, _)| *n)
-        .collect::<Vec<_>>()
-        .join(", ")
+    catalog::names(BUILT_IN)
 }
 
 /// Reads a profile or a plain scenario from `text`; `file` names it in errors, a base path is
