@@ -376,9 +376,9 @@ pub struct ZenohAgent {
 
 impl ZenohAgent {
     /// Robot `me`'s end of run `keys` with `robots` robots, on `session`, whose packets arrive in
-    /// `inbox` (declare the robot's [`super::peer::ZenohPeer`] first: its subscriber is part of
-    /// what the handshake makes known). Returns once the handshake is done and the robot is
-    /// ready, or fails after `patience`.
+    /// `inbox` (declare the robot's [`super::peer::ZenohPeer`] and its first subscriptions
+    /// first: a peer that answers this robot's `hello` has taken them in). Returns once the
+    /// handshake is done and the robot is ready, or fails after `patience`.
     pub fn new(
         session: &Session,
         keys: &RunKeys,

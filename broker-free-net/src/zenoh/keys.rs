@@ -5,7 +5,7 @@
 //! | --- | --- | --- |
 //! | `tick` | the tick's localization ([`super::wire::TickMsg`]) | world → every robot |
 //! | `control/<id>` | robot id's answer ([`crate::message::ControlMsg`]) | robot → world |
-//! | `peer/<id>` | robot id's packet ([`crate::message::Packet`]) | robot → every robot |
+//! | `peer/<id>` | robot id's packet ([`crate::message::Packet`]) | robot → the robots that hear it |
 //! | `hello/<id>`, `hello/world` | queryables of the start-up handshake | |
 //! | `alive/<id>` | liveliness: robot id's process has a session | |
 //! | `ready/<id>` | liveliness: robot id has finished its handshake | |

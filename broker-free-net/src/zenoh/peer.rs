@@ -1,11 +1,18 @@
 //! Robot-to-robot packets over Zenoh: [`ZenohPeer`] implements [`Transport`].
 //!
-//! Every robot puts its packet on `peer/<id>` and hears `peer/*` with one subscriber declared
-//! before its first tick: subscribing to a peer is then a change of the robot's own filter, not a
-//! declaration that would take a round trip to reach the publisher (and miss what it published
-//! meanwhile). Whom a robot hears is its [`PeerInbox`]'s business: packets of peers it does not
-//! hear are dropped as they arrive, those of a peer it hears are kept from the tick it
-//! subscribed at on, as a new iceoryx2 subscriber hears what is published from then on.
+//! Every robot puts its packet on `peer/<id>` and declares one subscriber per peer it hears,
+//! `peer/<p>`, so a packet travels only to the robots that hear its sender: a team of n robots
+//! sends about n·k packets a tick (k peers heard each), not n·(n − 1).
+//!
+//! A subscriber's declaration travels to the publisher on the link between the two robots, and
+//! the publisher routes its packets to the robot only once it has taken the declaration in.
+//! So a subscription confirms its route before the robot goes on ([`ZenohPeer::subscribe`]): it
+//! asks the peer's `hello/<p>` queryable, on the same link and after the declaration, and the
+//! peer's reply says it took the declaration in. Made at tick t, before the robot answers the
+//! tick, a subscription then holds every packet the peer publishes at t + 1 and after (the
+//! world starts t + 1 only once the robot answered t); packets of t itself are not kept, as
+//! the peer may have published them before. Whom a robot hears and from which tick is its
+//! [`PeerInbox`]'s business.
 //!
 //! The inbox is also where a lockstep tick waits ([`PeerInbox::wait_for_round`]): the world's
 //! tick says which robots answered the tick before, and each of them had published its packet
@@ -13,7 +20,7 @@
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
@@ -28,6 +35,11 @@ use crate::transport::Transport;
 /// Packets an inbox keeps per peer before it drops the oldest: in lockstep one or two are
 /// waiting (this tick's and perhaps the next one's), so more means a peer that floods.
 const QUEUE_LIMIT: usize = 16;
+
+/// How long a new subscription waits for its peer to confirm the route. A peer that is not in
+/// the run (not started yet, or gone) has no queryable, and the question ends at once; one that
+/// does not answer for this long is in no state to publish either.
+const ROUTE_PATIENCE: Duration = Duration::from_secs(2);
 
 /// What arrived from the network for one robot, shared with Zenoh's receiving threads.
 pub struct PeerInbox {
@@ -162,13 +174,18 @@ impl PeerInbox {
         self.lock().counts
     }
 
+    /// Starts hearing `peer`: before the robot's first tick, from that tick on; at tick t, from
+    /// t + 1 on (see the module's documentation: what the peer published at t may not come).
     fn hear(&self, peer: RobotId) {
         let mut s = self.lock();
-        let tick = s.tick;
+        let from = match s.first_tick {
+            None => s.tick,
+            Some(_) => s.tick + 1,
+        };
         if let Some(h) = s.hearing.get_mut(peer as usize)
             && h.is_none()
         {
-            *h = Some(tick);
+            *h = Some(from);
         }
     }
 
@@ -196,23 +213,25 @@ impl PeerInbox {
 
 /// One robot's packets over Zenoh.
 pub struct ZenohPeer {
+    session: Session,
+    keys: RunKeys,
+    me: RobotId,
     inbox: Arc<PeerInbox>,
     key: String,
     publisher: Publisher<'static>,
-    /// Kept for as long as the robot hears its peers.
-    _subscriber: Subscriber<()>,
+    /// Per peer: the subscriber to its packets, while the robot hears it.
+    subscribers: Vec<Option<Subscriber<()>>>,
 }
 
 impl ZenohPeer {
     /// Robot `me`'s packets in run `keys` of `robots` robots, on `session`: a publisher on
-    /// `peer/<me>` and a subscriber to `peer/*` filing into a fresh inbox.
+    /// `peer/<me>`, hearing nobody yet, and a fresh inbox.
     pub fn new(
         session: &Session,
         keys: &RunKeys,
         me: RobotId,
         robots: usize,
     ) -> Result<ZenohPeer, ZenohError> {
-        let inbox = PeerInbox::new(robots);
         let key = keys.of("peer", me);
         let publisher = session
             .declare_publisher(key.clone())
@@ -221,31 +240,36 @@ impl ZenohPeer {
             .express(true)
             .wait()
             .map_err(|e| ZenohError::declare("a publisher", &key, e))?;
-        let all = keys.all("peer");
-        let filing = Arc::clone(&inbox);
-        let run_keys = keys.clone();
-        let subscriber = session
-            .declare_subscriber(all.clone())
-            .callback(move |sample| {
-                let peer = run_keys.id_in("peer", sample.key_expr().as_str(), robots);
-                // The robot's own packets come back through the wildcard: not heard.
-                if peer != Some(me) {
-                    filing.arrive(peer, &sample.payload().to_bytes());
-                }
-            })
-            .wait()
-            .map_err(|e| ZenohError::declare("a subscriber", &all, e))?;
         Ok(ZenohPeer {
-            inbox,
+            session: session.clone(),
+            keys: keys.clone(),
+            me,
+            inbox: PeerInbox::new(robots),
             key,
             publisher,
-            _subscriber: subscriber,
+            subscribers: (0..robots).map(|_| None).collect(),
         })
     }
 
     /// The inbox the robot's tick waits on.
     pub fn inbox(&self) -> Arc<PeerInbox> {
         Arc::clone(&self.inbox)
+    }
+
+    /// Returns once `peer` has taken in every declaration this robot sent it so far (its
+    /// `hello/<peer>` queryable answered, on the same link), or has no queryable (it is not in
+    /// the run: when it comes, it learns the declarations as its links open, before its
+    /// handshake ends), or [`ROUTE_PATIENCE`] passed.
+    fn confirm_route(&self, peer: RobotId) -> Result<(), ZenohError> {
+        let hello = self.keys.of("hello", peer);
+        let replies = self
+            .session
+            .get(hello.clone())
+            .timeout(ROUTE_PATIENCE)
+            .wait()
+            .map_err(|e| ZenohError::send(&hello, e))?;
+        while replies.recv().is_ok() {}
+        Ok(())
     }
 }
 
@@ -264,12 +288,34 @@ impl Transport for ZenohPeer {
         Ok(())
     }
 
+    /// Declares a subscriber to `peer/<peer>` and waits until the peer confirmed the route (see
+    /// the module's documentation). Robots outside the run, the robot itself and peers heard
+    /// already are left as they are.
     fn subscribe(&mut self, peer: RobotId) -> Result<(), ZenohError> {
+        let Some(slot) = self.subscribers.get_mut(peer as usize) else {
+            return Ok(());
+        };
+        if peer == self.me || slot.is_some() {
+            return Ok(());
+        }
         self.inbox.hear(peer);
-        Ok(())
+        let key = self.keys.of("peer", peer);
+        let filing = Arc::clone(&self.inbox);
+        let subscriber = self
+            .session
+            .declare_subscriber(key.clone())
+            .callback(move |sample| filing.arrive(Some(peer), &sample.payload().to_bytes()))
+            .wait()
+            .map_err(|e| ZenohError::declare("a subscriber", &key, e))?;
+        *slot = Some(subscriber);
+        self.confirm_route(peer)
     }
 
     fn unsubscribe(&mut self, peer: RobotId) -> Result<(), ZenohError> {
+        if let Some(slot) = self.subscribers.get_mut(peer as usize) {
+            // Dropping the subscriber undeclares it.
+            *slot = None;
+        }
         self.inbox.stop_hearing(peer);
         Ok(())
     }
@@ -278,6 +324,8 @@ impl Transport for ZenohPeer {
 #[cfg(test)]
 mod tests {
     use std::time::Duration;
+
+    use zenoh::query::Queryable;
 
     use super::*;
     use crate::message::{Role, StateMsg};
@@ -299,27 +347,103 @@ mod tests {
     }
 
     #[test]
-    fn an_inbox_keeps_only_the_peers_it_hears_from_the_tick_it_began_hearing_them() {
+    fn an_inbox_keeps_only_the_peers_it_hears_from_the_tick_after_it_began_hearing_them() {
         let inbox = PeerInbox::new(3);
         inbox.begin_tick(5);
         inbox.hear(1);
         inbox.arrive(Some(1), &packet(1, 4)); // published before the subscription
-        inbox.arrive(Some(1), &packet(1, 5));
-        inbox.arrive(Some(2), &packet(2, 5)); // not heard
-        inbox.arrive(None, &packet(0, 5)); // a key naming no robot
+        inbox.arrive(Some(1), &packet(1, 5)); // may or may not have come: not kept
+        inbox.arrive(Some(1), &packet(1, 6));
+        inbox.arrive(Some(2), &packet(2, 6)); // not heard
+        inbox.arrive(None, &packet(0, 6)); // a key naming no robot
         inbox.arrive(Some(0), b"garbage");
-        assert_eq!(drained(&inbox), [(1, 5)]);
+        assert_eq!(drained(&inbox), [(1, 6)]);
         assert_eq!(inbox.counts().undecodable, 2);
         inbox.stop_hearing(1);
-        inbox.arrive(Some(1), &packet(1, 6));
+        inbox.arrive(Some(1), &packet(1, 7));
         assert!(drained(&inbox).is_empty());
         // A flooding peer costs its own queue, not the robot's memory.
         inbox.hear(2);
         for t in 0..40 {
-            inbox.arrive(Some(2), &packet(2, 5 + t));
+            inbox.arrive(Some(2), &packet(2, 6 + t));
         }
         assert_eq!(drained(&inbox).len(), QUEUE_LIMIT);
         assert_eq!(inbox.counts().overflowed, 40 - QUEUE_LIMIT as u64);
+    }
+
+    /// Robot `id`'s session on loopback, listening on a free port and connecting to `world`,
+    /// with the `hello/<id>` queryable a robot's clock declares; and the endpoint it listens on.
+    fn robot_session(
+        keys: &RunKeys,
+        id: RobotId,
+        world: &[String],
+    ) -> (Session, Queryable<()>, String) {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .unwrap()
+            .port();
+        let listen = format!("tcp/127.0.0.1:{port}");
+        let options = super::super::session::SessionOptions {
+            listen: vec![listen.clone()],
+            connect: world.to_vec(),
+            tls: None,
+        };
+        let session = super::super::session::open(&options).unwrap();
+        let hello = keys.of("hello", id);
+        let queryable = session
+            .declare_queryable(hello.clone())
+            .callback(move |query| {
+                let _ = query.reply(hello.clone(), Vec::<u8>::new()).wait();
+            })
+            .wait()
+            .unwrap();
+        (session, queryable, listen)
+    }
+
+    #[test]
+    fn a_subscription_holds_the_peers_next_packet_and_nothing_of_robots_not_heard() {
+        let keys = RunKeys::new(&format!("peer-test-{}", std::process::id())).unwrap();
+        let (a, _qa, world) = robot_session(&keys, 0, &[]);
+        let (b, _qb, _) = robot_session(&keys, 1, std::slice::from_ref(&world));
+        let (c, _qc, _) = robot_session(&keys, 2, &[world]);
+        let mut ends: Vec<ZenohPeer> = [&a, &b, &c]
+            .iter()
+            .enumerate()
+            .map(|(id, s)| ZenohPeer::new(s, &keys, id as RobotId, 3).unwrap())
+            .collect();
+        let state = |sender, tick| Packet {
+            state: StateMsg {
+                sender,
+                tick,
+                ..StateMsg::ZEROED
+            },
+            grape: None,
+        };
+        for tick in 0..3 {
+            let inbox = ends[0].inbox();
+            inbox.begin_tick(tick);
+            if tick == 1 {
+                // Heard from tick 2 on; the subscription returns once robot 1 routes to it.
+                ends[0].subscribe(1).unwrap();
+            }
+            for sender in [1, 2] {
+                ends[sender as usize].publish(&state(sender, tick)).unwrap();
+            }
+            let answered = [false, true, true];
+            let patient = Instant::now() + Duration::from_secs(10);
+            assert!(inbox.wait_for_round(tick, &answered, patient).is_empty());
+            let mut got = Vec::new();
+            ends[0]
+                .receive(&mut |p, packet| got.push((p, packet.state.tick)))
+                .unwrap();
+            // Packets of the tick the subscription was made at are not kept.
+            let expected: &[(RobotId, u64)] = if tick == 2 { &[(1, 2)] } else { &[] };
+            assert_eq!(got, expected, "tick {tick}");
+        }
+        assert_eq!(ends[0].inbox().counts(), InboxCounts::default());
+        for s in [a, b, c] {
+            super::super::session::close(&s);
+        }
     }
 
     #[test]
