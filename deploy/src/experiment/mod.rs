@@ -142,13 +142,9 @@ pub struct SweepOutcome {
 
 /// Reads an experiment: a built-in's name or a file.
 pub fn load(spec: &str, trials: Option<u32>, seed: u64) -> Result<Experiment, InputError> {
-    if let Some(text) = catalog::find(BUILT_IN, spec) {
-        let file = format!("built-in experiment '{spec}'");
-        return resolve(spec, text, (&file, Path::new(".")), trials, seed);
-    }
-    let names = catalog::names(BUILT_IN);
-    let file = crate::input_error::read_named_file(spec, &names, "experiment")?;
-    resolve(&file.name, &file.text, (spec, &file.dir), trials, seed)
+    let source = catalog::read(BUILT_IN, spec, "experiment")?;
+    let file = (source.label.as_str(), source.dir.as_path());
+    resolve(&source.name, &source.text, file, trials, seed)
 }
 
 /// Runs the experiment of `args` into `args.out` and writes its outputs.

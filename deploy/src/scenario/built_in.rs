@@ -57,17 +57,12 @@ pub const BUILT_IN: &[BuiltIn] = &[
     ),
 ];
 
-/// The built-in scenarios' names, comma-separated (for messages).
-pub(super) fn names() -> String {
-    catalog::names(BUILT_IN)
-}
-
 /// The TOML of built-in scenario `name` (`corral scenarios --show NAME`), to start one's own
 /// from.
 pub fn text(name: &str) -> Result<&'static str, InputError> {
     catalog::find(BUILT_IN, name).ok_or_else(|| InputError::UnknownBuiltIn {
         name: name.to_string(),
-        built_in: names(),
+        built_in: catalog::names(BUILT_IN),
     })
 }
 

@@ -27,23 +27,10 @@ pub use sections::{
 use crate::catalog;
 use crate::input_error::InputError;
 
-/// How errors name the scenario `spec` (a path or a built-in name).
-fn scenario_label(spec: &str) -> String {
-    if catalog::find(BUILT_IN, spec).is_some() {
-        format!("built-in scenario '{spec}'")
-    } else {
-        spec.to_string()
-    }
-}
-
 /// Reads a scenario from a path or a built-in name. Returns (name, scenario).
 pub fn load(spec: &str) -> Result<(String, Scenario), InputError> {
-    let file = scenario_label(spec);
-    if let Some(text) = catalog::find(BUILT_IN, spec) {
-        return parse(text, &file).map(|s| (spec.to_string(), s));
-    }
-    let named = crate::input_error::read_named_file(spec, &built_in::names(), "scenario")?;
-    parse(&named.text, &file).map(|s| (named.name, s))
+    let source = catalog::read(BUILT_IN, spec, "scenario")?;
+    parse(&source.text, &source.label).map(|s| (source.name, s))
 }
 
 /// Reads the scenario `spec` (a path or a built-in name) and lays it out for a run with `seed`,
@@ -52,7 +39,7 @@ pub fn load(spec: &str) -> Result<(String, Scenario), InputError> {
 pub fn plan_run(spec: &str, seed: Option<u64>) -> Result<RunPlan, InputError> {
     let (name, scenario) = load(spec)?;
     let seed = seed.unwrap_or(scenario.run.seed);
-    scenario.check_layout(&scenario_label(spec), seed)?;
+    scenario.check_layout(&catalog::label(BUILT_IN, spec, "scenario"), seed)?;
     Ok(RunPlan::new(name, scenario, seed))
 }
 

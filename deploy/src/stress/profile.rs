@@ -159,17 +159,9 @@ fn invalid(file: &str, field: &str, message: impl Into<String>) -> InputError {
 
 /// Reads a profile: a built-in's name, a profile file (one with a `base`) or a scenario file.
 pub fn load(spec: &str) -> Result<Profile, InputError> {
-    if let Some(text) = catalog::find(BUILT_IN, spec) {
-        let file = format!("built-in stress profile '{spec}'");
-        return parse(spec, text, (&file, Path::new(".")));
-    }
-    let file = crate::input_error::read_named_file(spec, &names(), "stress")?;
-    parse(&file.name, &file.text, (spec, &file.dir))
-}
-
-/// The built-in profiles' names, comma-separated.
-pub fn names() -> String {
-    catalog::names(BUILT_IN)
+    let source = catalog::read(BUILT_IN, spec, "stress profile")?;
+    let file = (source.label.as_str(), source.dir.as_path());
+    parse(&source.name, &source.text, file)
 }
 
 /// Reads a profile or a plain scenario from `text`; `file` names it in errors, a base path is
