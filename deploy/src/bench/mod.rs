@@ -28,7 +28,7 @@ use anyhow::Context;
 
 pub use barrier::{barrier_row, floor_row};
 pub use grape::{grape_row, grape_rows};
-pub use processes::{idle_row, process_rows, realtime_rows, zenoh_rows};
+pub use processes::{process_rows, realtime_rows, zenoh_rows};
 pub use reference::{reference_row, reference_rows, reference_scenario};
 pub use row::{BenchRow, table};
 

@@ -25,10 +25,32 @@ fn process_ticks(n: usize, quick: bool) -> u64 {
     (robot_ticks / n.max(1) as u64).max(floor)
 }
 
+/// What a row through processes runs: its kind (also the prefix of its run's directory), the
+/// wire and the clock (lockstep with a 5 s deadline, or realtime), and the programs that replace
+/// robots' agents.
+struct ProcessRun {
+    kind: &'static str,
+    wire: Wire,
+    clock: Clock,
+    intruders: Intruders,
+}
+
+impl ProcessRun {
+    /// The bench team's own agents, in lockstep over `wire`.
+    fn lockstep(kind: &'static str, wire: Wire) -> ProcessRun {
+        ProcessRun {
+            kind,
+            wire,
+            clock: Clock::Lockstep,
+            intruders: Intruders::default(),
+        }
+    }
+}
+
 /// Like the `processes` row, with every robot's process replaced by `corral-idle-agent`, which
 /// answers each tick with a zero control: the run's skeleton (world, localization, recording,
 /// replies) without what the robots hear and compute.
-pub fn idle_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
+fn idle_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
     let program = sibling("corral-idle-agent")?;
     let intruders = Intruders {
         overrides: (0..n as u32)
@@ -39,40 +61,36 @@ pub fn idle_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
             .collect(),
         extra: Vec::new(),
     };
-    process_run_row(
-        ("idle", Wire::Iceoryx2),
-        n,
-        ticks,
-        out,
-        &intruders,
-        Clock::Lockstep,
-    )
+    let idle = ProcessRun {
+        intruders,
+        ..ProcessRun::lockstep("idle", Wire::Iceoryx2)
+    };
+    process_run_row(idle, n, ticks, out)
 }
 
-/// A row of kind `kind` timing a run of [`reference_scenario`] of `n` robots for `ticks` ticks
-/// through processes over `wire` on `clock` (lockstep with a 5 s deadline), its outputs in `out`,
-/// of which only summary.json is kept. The rows: `processes` (iceoryx2, lockstep), `zenoh`
-/// (Zenoh on loopback, lockstep), `realtime` (iceoryx2, the world ticking every dt of wall time
-/// whether or not the robots answered; the row's
-/// [`RealtimeTiming`](corral_world::pacing::RealtimeTiming) says how many answers kept up), and
-/// `idle`.
-fn process_run_row(
-    (kind, wire): (&str, Wire),
-    n: usize,
-    ticks: u64,
-    out: &Path,
-    intruders: &Intruders,
-    clock: Clock,
-) -> anyhow::Result<BenchRow> {
+/// A row of kind `run.kind` timing a run of [`reference_scenario`] of `n` robots for `ticks`
+/// ticks through processes as `run` says, its outputs in `out`/KIND-`n`, of which only
+/// summary.json is kept. The rows: `processes` (iceoryx2, lockstep), `zenoh` (Zenoh on loopback,
+/// lockstep), `realtime` (iceoryx2, the world ticking every dt of wall time whether or not the
+/// robots answered; the row's [`RealtimeTiming`](corral_world::pacing::RealtimeTiming) says how
+/// many answers kept up), and `idle`.
+fn process_run_row(run: ProcessRun, n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
+    let kind = run.kind;
+    let out = &out.join(format!("{kind}-{n}"));
+    process_run(run, n, ticks, out).with_context(|| format!("{kind} benchmark, {n} robots"))
+}
+
+/// [`process_run_row`] with its run's directory `out`.
+fn process_run(run: ProcessRun, n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
     let plan = RunPlan::new(format!("bench-{n}"), reference_scenario(n, ticks)?, 1);
     let options = ProcessOptions {
-        wire,
-        clock,
+        wire: run.wire,
+        clock: run.clock,
         deadline_ms: 5000,
         live: None,
         pace: None,
     };
-    let summary = run_through_processes(&plan, out, options, intruders)?;
+    let summary = run_through_processes(&plan, out, options, &run.intruders)?;
     for bulky in ["trace.csv", "run.mcap"] {
         match std::fs::remove_file(out.join(bulky)) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
@@ -84,7 +102,7 @@ fn process_run_row(
     let ticks_per_s = summary.ticks as f64 / summary.wall_time_s;
     let runtime = summary.runtime.as_ref();
     Ok(BenchRow {
-        kind: kind.into(),
+        kind: run.kind.into(),
         n,
         ticks_per_s: Some(ticks_per_s),
         robot_steps_per_s: Some(n as f64 * ticks_per_s),
@@ -115,15 +133,8 @@ fn reference_and_processes(
 ) -> anyhow::Result<(BenchRow, BenchRow)> {
     let reference =
         reference_row(n, ticks).with_context(|| format!("reference benchmark, {n} robots"))?;
-    let mut processes = process_run_row(
-        ("processes", Wire::Iceoryx2),
-        n,
-        ticks,
-        &out.join(format!("processes-{n}")),
-        &Intruders::default(),
-        Clock::Lockstep,
-    )
-    .with_context(|| format!("process benchmark, {n} robots"))?;
+    let iceoryx2 = ProcessRun::lockstep("processes", Wire::Iceoryx2);
+    let mut processes = process_run_row(iceoryx2, n, ticks, out)?;
     processes.vs_reference = per_tick_ratio(&processes, &reference);
     Ok((reference, processes))
 }
@@ -145,8 +156,7 @@ pub fn process_rows(
     for n in sizes {
         let ticks = ticks.unwrap_or_else(|| process_ticks(n, quick));
         let (reference, mut processes) = reference_and_processes(n, ticks, out)?;
-        let mut idle = idle_row(n, ticks, &out.join(format!("idle-{n}")))
-            .with_context(|| format!("idle-agent benchmark, {n} robots"))?;
+        let mut idle = idle_row(n, ticks, out)?;
         let mut barrier =
             barrier_row(n, ticks).with_context(|| format!("barrier benchmark, {n} robots"))?;
         let floor = floor_row(n, ticks).with_context(|| format!("floor benchmark, {n} robots"))?;
@@ -174,15 +184,8 @@ pub fn zenoh_rows(
     for n in sizes {
         let ticks = ticks.unwrap_or_else(|| process_ticks(n, quick));
         let (reference, processes) = reference_and_processes(n, ticks, out)?;
-        let mut zenoh = process_run_row(
-            ("zenoh", Wire::Zenoh(ZenohSetup::default())),
-            n,
-            ticks,
-            &out.join(format!("zenoh-{n}")),
-            &Intruders::default(),
-            Clock::Lockstep,
-        )
-        .with_context(|| format!("zenoh benchmark, {n} robots"))?;
+        let loopback = ProcessRun::lockstep("zenoh", Wire::Zenoh(ZenohSetup::default()));
+        let mut zenoh = process_run_row(loopback, n, ticks, out)?;
         zenoh.vs_reference = per_tick_ratio(&zenoh, &reference);
         zenoh.vs_iceoryx2 = per_tick_ratio(&zenoh, &processes);
         rows.extend([reference, processes, zenoh]);
@@ -218,15 +221,11 @@ pub fn realtime_rows(
     process_sizes(quick, sizes)
         .into_iter()
         .map(|n| {
-            process_run_row(
-                ("realtime", Wire::Iceoryx2),
-                n,
-                ticks,
-                &out.join(format!("realtime-{n}")),
-                &Intruders::default(),
-                Clock::Realtime,
-            )
-            .with_context(|| format!("realtime benchmark, {n} robots"))
+            let realtime = ProcessRun {
+                clock: Clock::Realtime,
+                ..ProcessRun::lockstep("realtime", Wire::Iceoryx2)
+            };
+            process_run_row(realtime, n, ticks, out)
         })
         .collect()
 }
