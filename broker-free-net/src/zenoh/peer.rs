@@ -50,7 +50,7 @@ pub struct PeerInbox {
 /// What a [`PeerInbox`] counts of what it did not hand on.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct InboxCounts {
-    /// Packets whose bytes do not decode, or put on a key that names no robot of the run.
+    /// Packets whose bytes do not decode.
     pub undecodable: u64,
     /// Packets dropped because their peer's queue was full.
     pub overflowed: u64,
@@ -94,15 +94,18 @@ impl PeerInbox {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Files the bytes `payload` put on `peer`'s key (`None`: a key that names no robot).
-    pub fn arrive(&self, peer: Option<RobotId>, payload: &[u8]) {
-        let packet = peer.and_then(|p| Some((p as usize, decode_packet(payload).ok()?)));
+    /// Files the bytes `payload` put on `peer`'s key.
+    pub fn arrive(&self, peer: RobotId, payload: &[u8]) {
+        let packet = decode_packet(payload);
         let mut s = self.lock();
-        let Some((p, packet)) = packet else {
+        let p = peer as usize;
+        let Ok(packet) = packet else {
             s.counts.undecodable += 1;
             return;
         };
-        let Some(from) = s.hearing[p] else { return };
+        let Some(Some(from)) = s.hearing.get(p).copied() else {
+            return;
+        };
         let tick = packet.state.tick;
         if tick < from {
             return;
@@ -304,7 +307,7 @@ impl Transport for ZenohPeer {
         let subscriber = self
             .session
             .declare_subscriber(key.clone())
-            .callback(move |sample| filing.arrive(Some(peer), &sample.payload().to_bytes()))
+            .callback(move |sample| filing.arrive(peer, &sample.payload().to_bytes()))
             .wait()
             .map_err(|e| ZenohError::declare("a subscriber", &key, e))?;
         *slot = Some(subscriber);
@@ -351,21 +354,21 @@ mod tests {
         let inbox = PeerInbox::new(3);
         inbox.begin_tick(5);
         inbox.hear(1);
-        inbox.arrive(Some(1), &packet(1, 4)); // published before the subscription
-        inbox.arrive(Some(1), &packet(1, 5)); // may or may not have come: not kept
-        inbox.arrive(Some(1), &packet(1, 6));
-        inbox.arrive(Some(2), &packet(2, 6)); // not heard
-        inbox.arrive(None, &packet(0, 6)); // a key naming no robot
-        inbox.arrive(Some(0), b"garbage");
+        inbox.arrive(1, &packet(1, 4)); // published before the subscription
+        inbox.arrive(1, &packet(1, 5)); // may or may not have come: not kept
+        inbox.arrive(1, &packet(1, 6));
+        inbox.arrive(2, &packet(2, 6)); // not heard
+        inbox.arrive(7, &packet(7, 6)); // no robot of the run
+        inbox.arrive(0, b"garbage");
         assert_eq!(drained(&inbox), [(1, 6)]);
-        assert_eq!(inbox.counts().undecodable, 2);
+        assert_eq!(inbox.counts().undecodable, 1);
         inbox.stop_hearing(1);
-        inbox.arrive(Some(1), &packet(1, 7));
+        inbox.arrive(1, &packet(1, 7));
         assert!(drained(&inbox).is_empty());
         // A flooding peer costs its own queue, not the robot's memory.
         inbox.hear(2);
         for t in 0..40 {
-            inbox.arrive(Some(2), &packet(2, 6 + t));
+            inbox.arrive(2, &packet(2, 6 + t));
         }
         assert_eq!(drained(&inbox).len(), QUEUE_LIMIT);
         assert_eq!(inbox.counts().overflowed, 40 - QUEUE_LIMIT as u64);
@@ -453,7 +456,7 @@ mod tests {
         inbox.hear(2);
         inbox.hear(3);
         inbox.begin_tick(0);
-        inbox.arrive(Some(1), &packet(1, 0));
+        inbox.arrive(1, &packet(1, 0));
         inbox.begin_tick(1);
         // Robot 3 did not answer tick 0 (it died): only 1 and 2 are waited for.
         let answered = [false, true, true, false];
@@ -465,7 +468,7 @@ mod tests {
         );
         assert_eq!(inbox.counts().rounds_incomplete, 1);
         let late = Arc::clone(&inbox);
-        let sender = std::thread::spawn(move || late.arrive(Some(2), &packet(2, 0)));
+        let sender = std::thread::spawn(move || late.arrive(2, &packet(2, 0)));
         let patient = Instant::now() + Duration::from_secs(10);
         assert!(inbox.wait_for_round(0, &answered, patient).is_empty());
         sender.join().unwrap();
