@@ -399,15 +399,7 @@ impl ZenohAgent {
             .express(true)
             .wait()
             .map_err(|e| ZenohError::declare("a publisher", &control_key, e))?;
-        let hello_key = keys.of("hello", me);
-        let reply_key = hello_key.clone();
-        let hello = session
-            .declare_queryable(hello_key.clone())
-            .callback(move |query| {
-                let _ = query.reply(reply_key.clone(), Vec::<u8>::new()).wait();
-            })
-            .wait()
-            .map_err(|e| ZenohError::declare("a queryable", &hello_key, e))?;
+        let hello = declare_hello(session, keys, me)?;
         let token = |kind: &str| {
             let key = keys.of(kind, me);
             session
@@ -518,6 +510,25 @@ pub fn find_run(session: &Session, patience: Duration) -> Result<(String, Vec<u8
         }
         std::thread::sleep(HELLO_RETRY);
     }
+}
+
+/// Robot `me`'s `hello/<me>` queryable, which answers every query with an empty reply: the
+/// handshake's, and a peer's confirming a new subscription's route
+/// ([`super::peer::ZenohPeer`]).
+pub(crate) fn declare_hello(
+    session: &Session,
+    keys: &RunKeys,
+    me: RobotId,
+) -> Result<Queryable<()>, ZenohError> {
+    let hello_key = keys.of("hello", me);
+    let reply_key = hello_key.clone();
+    session
+        .declare_queryable(hello_key.clone())
+        .callback(move |query| {
+            let _ = query.reply(reply_key.clone(), Vec::<u8>::new()).wait();
+        })
+        .wait()
+        .map_err(|e| ZenohError::declare("a queryable", &hello_key, e))
 }
 
 /// Queries `hello/*` until the world and every robot it sees replied (see the module's

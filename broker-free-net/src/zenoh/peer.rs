@@ -392,14 +392,7 @@ mod tests {
             tls: None,
         };
         let session = super::super::session::open(&options).unwrap();
-        let hello = keys.of("hello", id);
-        let queryable = session
-            .declare_queryable(hello.clone())
-            .callback(move |query| {
-                let _ = query.reply(hello.clone(), Vec::<u8>::new()).wait();
-            })
-            .wait()
-            .unwrap();
+        let queryable = super::super::clock::declare_hello(&session, keys, id).unwrap();
         (session, queryable, listen)
     }
 

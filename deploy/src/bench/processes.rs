@@ -75,13 +75,7 @@ fn idle_row(n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
 /// robots answered; the row's [`RealtimeTiming`](corral_world::pacing::RealtimeTiming) says how
 /// many answers kept up), and `idle`.
 fn process_run_row(run: ProcessRun, n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
-    let kind = run.kind;
-    let out = &out.join(format!("{kind}-{n}"));
-    process_run(run, n, ticks, out).with_context(|| format!("{kind} benchmark, {n} robots"))
-}
-
-/// [`process_run_row`] with its run's directory `out`.
-fn process_run(run: ProcessRun, n: usize, ticks: u64, out: &Path) -> anyhow::Result<BenchRow> {
+    let out = &out.join(format!("{}-{n}", run.kind));
     let plan = RunPlan::new(format!("bench-{n}"), reference_scenario(n, ticks)?, 1);
     let options = ProcessOptions {
         wire: run.wire,
@@ -90,7 +84,8 @@ fn process_run(run: ProcessRun, n: usize, ticks: u64, out: &Path) -> anyhow::Res
         live: None,
         pace: None,
     };
-    let summary = run_through_processes(&plan, out, options, &run.intruders)?;
+    let summary = run_through_processes(&plan, out, options, &run.intruders)
+        .with_context(|| format!("{} benchmark, {n} robots", run.kind))?;
     for bulky in ["trace.csv", "run.mcap"] {
         match std::fs::remove_file(out.join(bulky)) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
