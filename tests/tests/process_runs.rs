@@ -197,6 +197,58 @@ fn killing_corral_mid_run_leaves_no_process_and_no_shared_memory() {
 }
 
 #[test]
+fn an_interrupt_while_the_world_waits_for_the_launcher_ends_the_run_at_once_and_leaves_nothing() {
+    use std::os::unix::fs::PermissionsExt;
+    use std::os::unix::process::ExitStatusExt;
+    let _one = exclusive();
+    let dir = Scratch::new("interrupt-waiting");
+    // Robot 6 of `reinforced` joins at 58 s: the world asks the launcher to start it and waits
+    // for the answer, which the launcher gives once the robot says it is ready (up to the
+    // connect timeout, 30 s). This program never does: it marks that it was started and sleeps.
+    let mark = dir.join("joiner-started");
+    let joiner = dir.join("never-ready.sh");
+    std::fs::write(
+        &joiner,
+        "#!/bin/sh\ntouch \"$CORRAL_TEST_MARK\"\nexec sleep 600\n",
+    )
+    .unwrap();
+    std::fs::set_permissions(&joiner, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let mut child = Command::new(binary("corral"))
+        .args(["run", "reinforced", "--out", dir.path().to_str().unwrap()])
+        .arg(format!("--agent-program=6={}", joiner.display()))
+        .env("CORRAL_TEST_MARK", &mark)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let waiting = eventually(Duration::from_secs(120), || mark.exists());
+    let children = children_of(child.id());
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let status = child.wait().unwrap();
+    assert!(waiting, "the joining robot was never started");
+    let run = run_name(dir.path());
+    // The launcher exits on its own once its children are gone (128 + SIGTERM), not by the
+    // alarm of its grace (SIGALRM): the world, its answer never coming, read the end of its
+    // pipe and cleaned up at once.
+    assert_eq!(
+        (status.code(), status.signal()),
+        (Some(128 + libc::SIGTERM), None),
+        "the interrupted launcher did not end by itself"
+    );
+    // It waited for its children, so nothing is left the moment it has ended.
+    let alive: Vec<_> = children
+        .iter()
+        .filter(|p| Path::new(&format!("/proc/{p}")).exists())
+        .collect();
+    assert!(
+        alive.is_empty(),
+        "processes {alive:?} outlived the launcher"
+    );
+    assert!(leftovers(&run).is_empty(), "{:?}", leftovers(&run));
+    assert!(clock_holders(&run).is_empty(), "{:?}", clock_holders(&run));
+}
+
+#[test]
 fn two_runs_at_once_keep_their_clocks_apart_and_give_the_same_results_as_alone() {
     let _one = exclusive();
     let (a, b) = (Scratch::new("pair-a"), Scratch::new("pair-b"));

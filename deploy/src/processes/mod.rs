@@ -9,13 +9,13 @@
 //! every child (their peak RSS comes from `wait4`), and removes the run's shared memory.
 
 mod child;
+mod interrupt;
 mod pids;
 mod supervise;
 
 use std::collections::BTreeSet;
 use std::os::fd::AsFd;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicI32, AtomicPtr, Ordering};
 
 use anyhow::{Context, bail};
 use broker_free_net::broadcast::create_segment;
@@ -33,47 +33,6 @@ use crate::fleet::manifest::Manifest;
 use crate::fleet::{self, ZenohSetup};
 use crate::progress;
 use crate::scenario::RunPlan;
-
-/// Process group of the agents, pid of the world and path of `pids.json` (a C string, or
-/// null), for the signal handler.
-static AGENTS_GROUP: AtomicI32 = AtomicI32::new(0);
-static WORLD_PID: AtomicI32 = AtomicI32::new(0);
-static PIDS_PATH: AtomicPtr<libc::c_char> = AtomicPtr::new(std::ptr::null_mut());
-
-/// How long an interrupted launcher waits for its children to be gone (s) before it dies of
-/// SIGALRM: a world blocked on a reply from the launcher ends only when the launcher does.
-const INTERRUPT_GRACE_S: u32 = 5;
-
-/// SIGINT or SIGTERM: kill the agents, ask the world to clean up, and exit once every child
-/// is reaped, so that whoever waits for the launcher finds nothing of the run left.
-extern "C" fn on_interrupt(signal: libc::c_int) {
-    let (group, world, pids) = (
-        AGENTS_GROUP.load(Ordering::SeqCst),
-        WORLD_PID.load(Ordering::SeqCst),
-        PIDS_PATH.load(Ordering::SeqCst),
-    );
-    // SAFETY: kill, unlink, alarm, waitpid and _exit are async-signal-safe; `pids` is null or a
-    // C string that is never freed.
-    unsafe {
-        if group > 0 {
-            libc::kill(-group, libc::SIGKILL);
-        }
-        if world > 0 {
-            libc::kill(world, libc::SIGTERM);
-        }
-        if !pids.is_null() {
-            libc::unlink(pids);
-        }
-        libc::signal(libc::SIGALRM, libc::SIG_DFL);
-        libc::alarm(INTERRUPT_GRACE_S);
-        // Until no child is left (ECHILD); a reap by the supervisor's own thread meanwhile
-        // only shortens the loop.
-        while libc::waitpid(-1, std::ptr::null_mut(), 0) > 0
-            || std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR)
-        {}
-        libc::_exit(128 + signal);
-    }
-}
 
 /// How the processes of a run ended.
 #[derive(Clone, Debug, Default, Serialize)]

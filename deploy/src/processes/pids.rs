@@ -27,7 +27,7 @@ use std::sync::atomic::Ordering;
 use anyhow::Context;
 use serde::Serialize;
 
-use super::PIDS_PATH;
+use super::interrupt::PIDS_PATH;
 
 /// Where a run stands, as `pids.json` tells it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]

@@ -17,8 +17,9 @@ use corral_world::plan::WorldPlan;
 use corral_world::process::ProcessReport;
 
 use super::child::{Child, Ending, shut_down, spawn};
+use super::interrupt::{AGENTS_GROUP, PipeEnd, WORLD_PID, allow_for_clean_up, on_interrupt};
 use super::pids::{PidFile, RunState};
-use super::{AGENTS_GROUP, Intruders, ProcessCounts, ProcessStats, WORLD_PID, on_interrupt};
+use super::{Intruders, ProcessCounts, ProcessStats};
 use corral_agent::process::{ZENOH_VAR, robot_arg};
 
 use crate::progress;
@@ -107,8 +108,8 @@ pub(super) struct Supervisor<'a> {
 
 /// The world's standard input and output: the launcher's answers and the world's requests.
 pub(super) struct WorldPipes {
-    to_world: ChildStdin,
-    from_world: BufReader<ChildStdout>,
+    to_world: PipeEnd<ChildStdin>,
+    from_world: BufReader<PipeEnd<ChildStdout>>,
 }
 
 impl<'a> Supervisor<'a> {
@@ -123,10 +124,13 @@ impl<'a> Supervisor<'a> {
             .stdout(Stdio::piped());
         let (mut world_child, world_pid) = spawn(world_cmd, 0, libc::SIGTERM, launch.clock)?;
         WORLD_PID.store(world_pid, Ordering::SeqCst);
+        allow_for_clean_up(launch.plan.bodies.len());
         super::child::on_interrupt_signals(on_interrupt);
         let pipes = WorldPipes {
-            to_world: world_child.stdin.take().context("world stdin")?,
-            from_world: BufReader::new(world_child.stdout.take().context("world stdout")?),
+            to_world: PipeEnd::to_world(world_child.stdin.take().context("world stdin")?),
+            from_world: BufReader::new(PipeEnd::from_world(
+                world_child.stdout.take().context("world stdout")?,
+            )),
         };
         let mut run = Supervisor {
             launch,
