@@ -12,7 +12,7 @@ use broker_free_net::graph::{CompiledSchedule, GraphError};
 use broker_free_net::link::Delivered;
 use broker_free_net::localization::{Localization, SpatialGrid};
 use broker_free_net::message::{
-    AGE_UNKNOWN, ControlMsg, GrapeHeader, GrapeMsg, NO_CLUSTER, Packet, RobotId, Role, StateMsg,
+    ControlMsg, GrapeHeader, GrapeMsg, NO_CLUSTER, Packet, RobotId, Role, StateMsg,
 };
 use broker_free_net::seeded::{Purpose, unit};
 use nalgebra::Vector2;
@@ -422,10 +422,8 @@ impl LeaderState {
         if let Some(slot) = config.team.leader_slot(sender) {
             self.liveness.seen(slot, sent);
         }
-        for (slot, &age) in g.liveness.iter().flat_map(|a| a.iter()).enumerate() {
-            if age != AGE_UNKNOWN {
-                self.liveness.seen(slot, sent.saturating_sub(age as u64));
-            }
+        if let Some(ages) = &g.liveness {
+            self.liveness.gossiped(sent, ages);
         }
     }
 

@@ -58,12 +58,27 @@ impl Liveness {
         let Some(latest) = self.alive_at.get_mut(slot) else {
             return;
         };
-        let at = latest.map_or(at, |t| t.max(at));
+        if latest.is_some_and(|t| t >= at) {
+            // No news: what this sign of life could change (a gone leader back, an earlier
+            // silence) was taken in when `latest` was, and most gossip brings none.
+            return;
+        }
         *latest = Some(at);
         if self.gone[slot] {
             self.revived = true;
         } else {
             self.next_silence = self.next_silence.min(self.silent_from(at));
+        }
+    }
+
+    /// Notes the ages a neighbour gossiped in a message it sent at tick `sent`, one per leader
+    /// slot ([`AGE_UNKNOWN`] for a leader it never heard of): each known age is a sign of life
+    /// at `sent - age`.
+    pub fn gossiped(&mut self, sent: u64, ages: &[u16]) {
+        for (slot, &age) in ages.iter().enumerate() {
+            if age != AGE_UNKNOWN {
+                self.seen(slot, sent.saturating_sub(u64::from(age)));
+            }
         }
     }
 
@@ -200,6 +215,24 @@ mod tests {
         assert!(!liveness.update(17));
         liveness.seen(0, 17);
         assert!(liveness.update(17), "leader 0 is back");
+        assert_eq!(liveness.gone(), &[false; 4]);
+    }
+
+    #[test]
+    fn gossiped_ages_are_signs_of_life_that_long_before_the_message_and_unknown_ones_none() {
+        // Sent at tick 30: leader 0 alive 4 ticks before, leader 1 never heard of, leader 2
+        // alive 40 ticks before (as far back as tick 0), leader 3 older than what is known.
+        let mut liveness = Liveness::new(3, 4, 10);
+        liveness.seen(3, 28);
+        liveness.gossiped(30, &[4, AGE_UNKNOWN, 40, 5]);
+        assert_eq!(liveness.alive_at, [Some(26), None, Some(0), Some(28)]);
+        assert!(liveness.update(30), "leader 2 is silent since tick 10");
+        assert_eq!(liveness.gone(), &[false, false, true, false]);
+        // Old news of a gone leader does not bring it back; news does.
+        liveness.gossiped(31, &[0, AGE_UNKNOWN, 31, 0]);
+        assert!(!liveness.update(31));
+        liveness.gossiped(32, &[0, AGE_UNKNOWN, 1, 0]);
+        assert!(liveness.update(32), "leader 2 was alive at tick 31");
         assert_eq!(liveness.gone(), &[false; 4]);
     }
 
