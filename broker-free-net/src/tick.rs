@@ -84,7 +84,8 @@ pub trait WorldEnd {
     fn publish_tick(&mut self, loc: &Localization, flags: u32) -> Result<(), Self::Error>;
 
     /// Lockstep: gathers the answers to `tick` into `answers` (cleared first; indexed by robot)
-    /// until every robot with `awaited[id]` answered or `deadline` passed.
+    /// until every robot with `awaited[id]` answered or `deadline` passed. A tick may be
+    /// collected in several calls, each awaiting robots still missing.
     fn collect(
         &mut self,
         tick: u64,

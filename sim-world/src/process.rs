@@ -76,6 +76,9 @@ enum Gathering {
         deadline: Duration,
         /// Whether each robot is awaited this tick (not stopped).
         awaited: Vec<bool>,
+        /// The robots whose next answer is their first since they (re)started; see
+        /// [`FirstAnswers`].
+        first: FirstAnswers,
         /// Robots that missed a deadline before (one `deadline_missed` event each).
         late_before: Vec<bool>,
         /// The `deadline_missed` events, added to the run's at its end.
@@ -138,6 +141,83 @@ impl Hearing {
     }
 }
 
+/// On the lockstep clock, a robot's first tick since it started costs more than the others:
+/// iceoryx2 connects a subscriber to a publisher (and a publisher to its subscribers) at the
+/// first receive and send, so that tick opens every connection to the peers the robot hears
+/// (in `crowd`, 450 leaders hearing 50 to 90 leaders each, tick 0 took 150 to 270 of them past a
+/// 200 ms deadline). A robot held still for it would make the run depend on the machine's speed,
+/// so a first answer is waited for up to the connect timeout, in slices of the deadline, and no
+/// longer for a robot whose process has ended.
+struct FirstAnswers {
+    /// Per robot, whether its next awaited answer is its first since it (re)started.
+    pending: Vec<bool>,
+    /// How long a first answer may take.
+    patience: Duration,
+    /// The answers of one slice (indexed by robot), and the robots it waits for.
+    slice: Vec<Option<ControlMsg>>,
+    waiting: Vec<bool>,
+}
+
+impl FirstAnswers {
+    fn new(robots: usize, patience: Duration) -> Self {
+        FirstAnswers {
+            pending: vec![true; robots],
+            patience,
+            slice: vec![None; robots],
+            waiting: vec![false; robots],
+        }
+    }
+
+    /// After the tick's first collection, whose `late` robots are given: keeps collecting the
+    /// answers of the late robots as long as one of them owes its first answer and its process
+    /// is alive, within the patience from `start`. Answers go into `answers`; `late` is left
+    /// with the robots still missing. Every robot awaited this tick has had its first answer
+    /// after it, and every stopped robot owes one again.
+    fn wait_for_first_answers<C: WorldEnd>(
+        &mut self,
+        ports: &mut C,
+        (tick, awaited, deadline, start): (u64, &[bool], Duration, Instant),
+        late: &mut Vec<RobotId>,
+        answers: &mut [Option<ControlMsg>],
+    ) -> Result<(), C::Error> {
+        let until = start + self.patience;
+        loop {
+            let owing = late.iter().any(|&id| self.pending[id as usize]);
+            let now = Instant::now();
+            if !owing || now >= until {
+                break;
+            }
+            let ended = ports.ended(late);
+            if late
+                .iter()
+                .all(|id| !self.pending[*id as usize] || ended.contains(id))
+            {
+                break;
+            }
+            self.waiting.fill(false);
+            for &id in late.iter() {
+                self.waiting[id as usize] = !ended.contains(&id);
+            }
+            ports.collect(
+                tick,
+                &self.waiting,
+                (now + deadline).min(until),
+                &mut self.slice,
+            )?;
+            for (id, answer) in self.slice.iter_mut().enumerate() {
+                if let Some(a) = answer.take() {
+                    answers[id] = Some(a);
+                }
+            }
+            late.retain(|id| answers[*id as usize].is_none());
+        }
+        for (pending, &a) in self.pending.iter_mut().zip(awaited) {
+            *pending = !a;
+        }
+        Ok(())
+    }
+}
+
 /// The robots as the world process sees them: the world's end of the tick.
 struct RemoteRobots<C> {
     ports: C,
@@ -192,15 +272,23 @@ where
             Gathering::Lockstep {
                 deadline,
                 awaited,
+                first,
                 late_before,
                 late_events,
             } => {
                 for (a, stopped) in awaited.iter_mut().zip(&loc.stopped) {
                     *a = !stopped;
                 }
-                let collected =
+                let start = Instant::now();
+                let mut collected =
                     self.ports
-                        .collect(loc.tick, awaited, Instant::now() + *deadline, answers)?;
+                        .collect(loc.tick, awaited, start + *deadline, answers)?;
+                first.wait_for_first_answers(
+                    &mut self.ports,
+                    (loc.tick, awaited, *deadline, start),
+                    &mut collected.late,
+                    answers,
+                )?;
                 for &id in &collected.late {
                     let id = id as usize;
                     if !late_before[id] {
@@ -391,6 +479,7 @@ where
         Clock::Lockstep => Gathering::Lockstep {
             deadline,
             awaited: vec![true; robots],
+            first: FirstAnswers::new(robots, Duration::from_secs_f64(plan.connect_timeout_s)),
             late_before: vec![false; robots],
             late_events: Vec::new(),
         },

@@ -255,6 +255,14 @@ fn a_hung_agent_is_held_still_and_the_run_completes() {
     let dir = Scratch::new("hang");
     let (s, _, trace) = run_with_hanging_follower(&dir, "rogue-hang");
     assert_follower_held_still(&s, &trace);
+    // It never sends its first answer, which the world waits for up to the connect timeout
+    // (30 s + 0.05 s a robot: 30.5 s) once; the 199 ticks after it are held to the 20 ms
+    // deadline (4 s at most). A world that waited that long at every tick would take 100 min.
+    let wall = s["wall_time_s"].as_f64().unwrap();
+    assert!(
+        (30.5..30.5 + 15.0).contains(&wall),
+        "the run loop took {wall} s"
+    );
     // SIGTERM ends the hung robot: nobody needs SIGKILL, and it alone did not exit cleanly.
     assert_eq!(s["processes"]["spawned"], 10);
     assert_eq!(s["processes"]["exited_clean"], 9);
@@ -301,9 +309,10 @@ fn an_agent_ignoring_sigterm_is_killed_at_shutdown() {
     let dir = Scratch::new("stubborn");
     let (s, wall, trace) = run_with_hanging_follower(&dir, "rogue-stubborn");
     assert_follower_held_still(&s, &trace);
-    // 200 ticks of at most 20 ms each plus the launcher's 3 s SIGTERM/SIGKILL escalation, with
-    // a wide margin for a loaded machine; a launcher that waited for the robot would never end.
-    assert!(wall < Duration::from_secs(60), "the run took {wall:?}");
+    // The 30.5 s waited for its first answer, 199 more ticks of at most 20 ms each and the
+    // launcher's 3 s SIGTERM/SIGKILL escalation, with a wide margin for a loaded machine; a
+    // launcher that waited for the robot would never end.
+    assert!(wall < Duration::from_secs(90), "the run took {wall:?}");
     assert_eq!(s["processes"]["spawned"], 10);
     assert_eq!(s["processes"]["exited_clean"], 9);
     assert_eq!(s["processes"]["killed"], 1);

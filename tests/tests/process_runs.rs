@@ -646,3 +646,55 @@ fn a_thousand_robots_start_and_finish() {
     assert!(leftovers(&run).is_empty(), "{:?}", leftovers(&run));
     assert!(clock_holders(&run).is_empty());
 }
+
+#[test]
+fn a_robots_first_tick_is_waited_for_even_past_the_deadline() {
+    let _one = exclusive();
+    // A robot's first tick opens its iceoryx2 connections to every peer it hears. With the
+    // crowd cut to 100 leaders (150 robots) and a 1 ms deadline, 14 robots missed tick 0 when
+    // the world held the first tick to the deadline too; held still there, a robot makes the
+    // run depend on the machine's speed. Later ticks may still miss the 1 ms: only the first
+    // tick is waited for.
+    let dir = Scratch::new("first-tick");
+    let text = include_str!("../../deploy/scenarios/crowd.toml")
+        .replace("count = 450", "count = 100")
+        .replace("duration_s = 60.0", "duration_s = 0.3");
+    let scenario = dir.join("crowd.toml");
+    std::fs::write(&scenario, text).unwrap();
+    let (out, reference) = (dir.join("out"), dir.join("reference"));
+    let s = run_scenario(
+        scenario.to_str().unwrap(),
+        "1",
+        "iceoryx2",
+        &["--deadline-ms", "1", "--no-figures"],
+        &out,
+    );
+    assert_eq!(s["ticks"].as_u64(), Some(30), "the run ended early");
+    let events = s["events"].as_array().expect("events");
+    let at_start: Vec<&Value> = events
+        .iter()
+        .filter(|e| e["kind"] == "deadline_missed" && e["t"] == 0.0)
+        .collect();
+    assert!(at_start.is_empty(), "held still at tick 0: {at_start:?}");
+    // Every robot's control at tick 0 is the reference's.
+    run_scenario(
+        scenario.to_str().unwrap(),
+        "1",
+        "memory",
+        &["--no-figures"],
+        &reference,
+    );
+    let first_rows = |dir: &std::path::Path| -> Vec<String> {
+        let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+        (trace.lines())
+            .filter(|l| l.starts_with("0.00,"))
+            .map(String::from)
+            .collect()
+    };
+    let rows = first_rows(&out);
+    assert_eq!(rows.len(), 160, "tick 0's rows (10 targets, 150 robots)");
+    assert_eq!(rows, first_rows(&reference));
+    assert_eq!(s["processes"]["exited_clean"].as_u64(), Some(161));
+    let run = run_name(&out);
+    assert!(leftovers(&run).is_empty(), "{:?}", leftovers(&run));
+}

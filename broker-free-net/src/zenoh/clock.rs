@@ -299,8 +299,10 @@ impl WorldEnd for ZenohWorld {
             .filter(|&id| awaited[id] && answers[id].is_none())
             .map(|id| id as RobotId)
             .collect();
+        // A tick may be collected in several calls (a robot's first answer, see the world's
+        // process): every answer of the tick counts until the next tick is sent.
         for (a, answer) in self.answered.iter_mut().zip(answers.iter()) {
-            *a = answer.is_some();
+            *a |= answer.is_some();
         }
         Ok(collected)
     }
