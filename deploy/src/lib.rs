@@ -13,6 +13,7 @@ pub mod live;
 pub mod processes;
 pub mod progress;
 pub mod reference;
+pub mod rogue;
 pub mod run;
 pub mod scenario;
 pub mod stress;

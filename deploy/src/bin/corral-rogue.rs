@@ -1,11 +1,7 @@
 //! `corral-rogue RUN ROBOTS LEADER_SLOTS TARGETS`: a stranger inside run RUN that publishes
 //! malformed packets on every robot's `peer/<id>` service until it is killed. `corral stress
 //! rogue` starts it beside the robots (as `corral run --extra-program` does for any program).
-//!
-//! Every packet breaks exactly one rule a receiver checks (an id out of range, a NaN, an unknown
-//! role, a wrong partition, a forged sender, …), and every packet is stamped with the last
-//! possible tick, so one that slipped through the structural checks would still be refused as
-//! coming from the future and could never reach a robot's controller.
+//! The packets are [`corral::rogue::garbage_for`]'s.
 
 use std::convert::Infallible;
 use std::process::ExitCode;
@@ -13,7 +9,8 @@ use std::time::{Duration, Instant};
 
 use broker_free_net::iceoryx::RunNamespace;
 use broker_free_net::iceoryx::peer::{PacketHeader, PeerSizing};
-use broker_free_net::message::{NO_CLUSTER, RobotId};
+use broker_free_net::message::RobotId;
+use corral::rogue::{Garbage, garbage_for};
 use corral_agent::config::{TargetInfo, Team};
 use corral_agent::process::peer_sizing;
 use iceoryx2::port::publisher::Publisher;
@@ -69,77 +66,6 @@ fn parse_args() -> Result<RunShape, String> {
             followers,
         },
     })
-}
-
-/// A packet as it goes on the wire: the header and the slice behind it.
-struct Garbage {
-    header: PacketHeader,
-    slice: Vec<u16>,
-}
-
-/// The malformed packets sent on robot `id`'s service.
-fn garbage_for(id: RobotId, team: &Team) -> Vec<Garbage> {
-    let robots = team.robots() as RobotId;
-    let leaders = team.leaders;
-    let targets = team.targets.len();
-    let role = |r: RobotId| team.role_of(r).map_or(u8::MAX, |r| r as u8);
-    // Well formed but for its tick: what robot `id` would send, stamped at the end of time.
-    let mut base = PacketHeader::default();
-    base.state.sender = id;
-    base.state.role = role(id);
-    base.state.cluster = NO_CLUSTER;
-    base.state.tick = u64::MAX;
-    base.state.position = [1.0, -1.0];
-    base.grape.sender = id;
-    base.grape.stamp = 0.5;
-    base.grape.tick = u64::MAX;
-    let state = |edit: &dyn Fn(&mut PacketHeader)| {
-        let mut header = base;
-        edit(&mut header);
-        Garbage {
-            header,
-            slice: Vec::new(),
-        }
-    };
-    let grape = |edit: &dyn Fn(&mut PacketHeader), slice: Vec<u16>| {
-        let mut header = base;
-        header.has_grape = 1;
-        edit(&mut header);
-        Garbage { header, slice }
-    };
-    let none = vec![u16::MAX; leaders];
-    // Someone else, claiming a role that robot does not have, on `id`'s service.
-    let other = if id == 0 { 1 } else { 0 };
-    let wrong_role = role(other).wrapping_add(1) % 3;
-    let mut all = vec![
-        state(&|h| h.state.sender = robots + 1000),
-        state(&|h| h.state.sender = RobotId::MAX),
-        state(&|h| h.state.position[1] = f64::NAN),
-        state(&|h| h.state.offset[0] = f64::INFINITY),
-        state(&|h| h.state.role = 7),
-        state(&|h| h.state.cluster = targets as i32),
-        state(&|h| h.state.cluster = i32::MIN),
-        state(&|h| {
-            h.state.sender = other;
-            h.state.role = wrong_role;
-        }),
-        grape(&|_| {}, vec![u16::MAX; leaders + 1]),
-        grape(&|h| h.grape.stamp = f64::NAN, none.clone()),
-        grape(&|h| h.grape.sender = other, none.clone()),
-        // Liveness ages one short of the partition (the partition itself is complete).
-        grape(&|h| h.has_liveness = 1, {
-            let mut s = none.clone();
-            s.extend(std::iter::repeat_n(0, leaders.saturating_sub(1)));
-            s
-        }),
-        // The only rule this one breaks is its tick.
-        state(&|_| {}),
-    ];
-    if leaders > 0 {
-        let beyond = targets.min(u16::MAX as usize - 1) as u16;
-        all.push(grape(&|_| {}, vec![beyond; leaders]));
-    }
-    all
 }
 
 /// Opens robot `id`'s service (retrying while it does not exist yet) and adds a publisher.

@@ -52,9 +52,10 @@ pub struct StressArgs {
     /// Keep the run directory of every seed (a failed seed's is always kept).
     #[arg(long)]
     pub keep_runs: bool,
-    /// A run still going after this long (s) is ended and its seed fails.
-    #[arg(long, default_value_t = 900, value_parser = clap::value_parser!(u64).range(1..))]
-    pub run_timeout_s: u64,
+    /// A run still going after this long (s) is ended and its seed fails (default: the
+    /// profile's `run_timeout_s`, else 900).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub run_timeout_s: Option<u64>,
     /// Lockstep deadline of a robot's answer (ms): long, so that a robot only slow on a loaded
     /// machine is not held still and the outcome stays the seed's.
     #[arg(long, default_value_t = 5000, value_parser = clap::value_parser!(u64).range(1..))]
@@ -149,7 +150,7 @@ pub fn run(args: &StressArgs) -> Result<StressOutcome> {
             || std::thread::available_parallelism().map_or(2, |n| n.get()),
             |j| j as usize,
         ),
-        timeout: Duration::from_secs(args.run_timeout_s),
+        timeout: Duration::from_secs(run_timeout_s(args, &profile)),
         deadline_ms: args.deadline_ms,
         // Every run's directory stays until its invariants are checked; no invariant reads the
         // trace, and a failing seed's rerun command writes it whole.
@@ -223,6 +224,11 @@ pub fn run(args: &StressArgs) -> Result<StressOutcome> {
     })
 }
 
+/// How long one run may take (s): `--run-timeout-s`, else the profile's, else 900.
+fn run_timeout_s(args: &StressArgs, profile: &profile::Profile) -> u64 {
+    args.run_timeout_s.or(profile.run_timeout_s).unwrap_or(900)
+}
+
 /// What failed on a seed, and the command that reruns it alone with its run directory kept.
 fn failure_note(o: &SeedOutcome, args: &StressArgs, profile: &str, out: &Path) -> String {
     let failed: Vec<String> = (o.invariants.iter())
@@ -248,6 +254,27 @@ fn failure_note(o: &SeedOutcome, args: &StressArgs, profile: &str, out: &Path) -
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Command {
+        #[command(flatten)]
+        stress: StressArgs,
+    }
+
+    #[test]
+    fn the_run_timeout_is_the_commands_else_the_profiles_else_900_s() {
+        let timeout = |line: &[&str]| {
+            let args = Command::try_parse_from(line).unwrap().stress;
+            run_timeout_s(
+                &args,
+                &profile::load(args.profile.as_deref().unwrap()).unwrap(),
+            )
+        };
+        assert_eq!(timeout(&["stress", "crowd"]), 3600);
+        assert_eq!(timeout(&["stress", "crowd", "--run-timeout-s", "5"]), 5);
+        assert_eq!(timeout(&["stress", "partition"]), 900);
+    }
 
     #[test]
     fn seeds_read_as_a_range_or_one_and_bad_ones_are_refused() {

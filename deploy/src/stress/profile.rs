@@ -6,6 +6,7 @@
 //! settle_s = 40.0        # the run goes on this long after the last disturbance
 //! robots = 20            # leaders and followers (spawned groups resized); --robots overrides
 //! rogue = false          # a stranger inside the run floods every robot with bad packets
+//! run_timeout_s = 900    # a run still going after this long fails; --run-timeout-s overrides
 //!
 //! [set]                  # fields of the base, by dotted path (as in experiment files)
 //! "net.link.loss" = { kind = "bernoulli", p = 0.2 }
@@ -89,6 +90,8 @@ struct ProfileFile {
     #[serde(default)]
     rogue: bool,
     #[serde(default)]
+    run_timeout_s: Option<u64>,
+    #[serde(default)]
     set: toml::Table,
     #[serde(default)]
     split: Option<Split>,
@@ -143,6 +146,8 @@ pub struct Profile {
     pub robots: Option<usize>,
     /// Whether a stranger floods the robots.
     pub rogue: bool,
+    /// How long one of its runs may take (s), if not the command's default.
+    pub run_timeout_s: Option<u64>,
     /// The split, if any.
     pub split: Option<Split>,
     /// The churn, if any.
@@ -184,6 +189,7 @@ fn parse(name: &str, text: &str, (file, dir): (&str, &Path)) -> Result<Profile, 
             settle_s: None,
             robots: None,
             rogue: false,
+            run_timeout_s: None,
             split: None,
             churn: None,
         });
@@ -197,6 +203,13 @@ fn parse(name: &str, text: &str, (file, dir): (&str, &Path)) -> Result<Profile, 
             file,
             "settle_s",
             format!("expected a time > 0 (s), got {}", spec.settle_s),
+        ));
+    }
+    if spec.run_timeout_s == Some(0) {
+        return Err(invalid(
+            file,
+            "run_timeout_s",
+            "expected a time >= 1 (s), got 0",
         ));
     }
     if let Some(split) = &spec.split {
@@ -225,6 +238,7 @@ fn parse(name: &str, text: &str, (file, dir): (&str, &Path)) -> Result<Profile, 
         settle_s: Some(spec.settle_s),
         robots: spec.robots,
         rogue: spec.rogue,
+        run_timeout_s: spec.run_timeout_s,
         split: spec.split,
         churn: spec.churn,
     })
@@ -319,6 +333,8 @@ mod tests {
                 ),
                 "churn.until_s",
             ),
+            (&format!("{good}run_timeout_s = 0\n"), "run_timeout_s"),
+            (&format!("{good}run_timeout_s = -5\n"), "run_timeout_s"),
             (&format!("{good}bogus = 1\n"), "bogus"),
             (&format!("{good}[set]\n\"run.nope\" = 1\n"), ""),
             ("base = \"nowhere.toml\"\nsettle_s = 10.0\n", "base"),
