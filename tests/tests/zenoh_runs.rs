@@ -1,4 +1,4 @@
-//! Whole runs over Zenoh on loopback: one `corral-world` and one `corral-agent` per robot, each a
+//! Whole runs over Zenoh on loopback: one `corral-world` and one `corral-zenoh-agent` per robot, each a
 //! Zenoh peer over TCP, checked against the in-process reference and for what they leave behind.
 
 use std::path::Path;
@@ -93,7 +93,7 @@ fn a_robot_that_dies_on_its_own_over_zenoh_is_found_crashed_and_the_run_goes_on(
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // Robot 5's process (`corral-agent r5 RUN`), once the run is ticking.
+    // Robot 5's process (`corral-zenoh-agent r5 RUN`), once the run is ticking.
     let pids = || out.join("pids.json");
     let victim = || -> Option<i32> {
         let text = std::fs::read_to_string(pids()).ok()?;
@@ -106,6 +106,14 @@ fn a_robot_that_dies_on_its_own_over_zenoh_is_found_crashed_and_the_run_goes_on(
         "the run never started ticking"
     );
     let pid = victim().unwrap();
+    // Over Zenoh a robot is `corral-zenoh-agent` (`corral-agent` links iceoryx2 alone).
+    let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+    let program = cmdline.split(|&b| b == 0).next().unwrap_or_default();
+    assert!(
+        program.ends_with(b"corral-zenoh-agent"),
+        "robot 5 runs {}",
+        String::from_utf8_lossy(program)
+    );
     // SAFETY: signalling a process of our own run.
     unsafe { libc::kill(pid, libc::SIGKILL) };
     let status = child.wait().unwrap();

@@ -478,7 +478,7 @@ impl ZenohAgent {
         let counts = self.inbox.counts();
         if counts != InboxCounts::default() {
             eprintln!(
-                "corral-agent {}: over Zenoh, {} packets did not decode, {} were dropped from a full queue, {} ticks went on without every packet",
+                "corral-zenoh-agent {}: over Zenoh, {} packets did not decode, {} were dropped from a full queue, {} ticks went on without every packet",
                 self.me, counts.undecodable, counts.overflowed, counts.rounds_incomplete
             );
         }
@@ -619,7 +619,7 @@ impl AgentEnd for ZenohAgent {
                 };
                 if !absent.is_empty() {
                     eprintln!(
-                        "corral-agent {}: the packets of tick {} from robots {absent:?} were not in after {:?}; tick {tick} goes on without them",
+                        "corral-zenoh-agent {}: the packets of tick {} from robots {absent:?} were not in after {:?}; tick {tick} goes on without them",
                         self.me,
                         tick - 1,
                         self.round_patience

@@ -17,7 +17,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use broker_free_net::zenoh::clock::find_run;
 use broker_free_net::zenoh::session::{self, Endpoint, SessionOptions};
-use corral_agent::process::{ZENOH_VAR, robot_arg};
+use corral_agent::process::robot_arg;
+use corral_agent::process::zenoh::ZENOH_VAR;
 
 use super::ids::{self, format_ids};
 use super::manifest::Manifest;
@@ -95,7 +96,7 @@ pub fn run(args: &NodeArgs) -> anyhow::Result<()> {
         );
     }
     on_interrupt_signals(on_interrupt);
-    let agent_bin = sibling("corral-agent")?;
+    let agent_bin = sibling("corral-zenoh-agent")?;
     let session = serde_json::to_string(&robots)?;
     let mut children = Vec::new();
     for &id in &args.robots {

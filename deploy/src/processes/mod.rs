@@ -183,7 +183,10 @@ pub fn run_processes(
         Wire::Iceoryx2 => &no_one,
     };
     let world_bin = sibling("corral-world")?;
-    let agent_bin = sibling("corral-agent")?;
+    let agent_bin = sibling(match options.wire {
+        Wire::Iceoryx2 => "corral-agent",
+        Wire::Zenoh(_) => "corral-zenoh-agent",
+    })?;
     for stale in RunNamespace::remove_stale_runs(launcher_alive) {
         eprintln!("corral: removed the files left by crashed run {stale}");
     }

@@ -20,7 +20,8 @@ use super::child::{Child, Ending, shut_down, spawn};
 use super::interrupt::{AGENTS_GROUP, PipeEnd, WORLD_PID, allow_for_clean_up, on_interrupt};
 use super::pids::{PidFile, RunState};
 use super::{Intruders, ProcessCounts, ProcessStats};
-use corral_agent::process::{ZENOH_VAR, robot_arg};
+use corral_agent::process::robot_arg;
+use corral_agent::process::zenoh::ZENOH_VAR;
 
 use crate::progress;
 use crate::scenario::RunPlan;
@@ -36,7 +37,7 @@ pub(super) struct Launch<'a> {
     pub(super) plan_path: &'a Path,
     /// The `corral-world` binary.
     pub(super) world_bin: &'a Path,
-    /// The `corral-agent` binary.
+    /// The robots' program: `corral-agent`, or `corral-zenoh-agent` over Zenoh.
     pub(super) agent_bin: &'a Path,
     /// Programs that take a robot's place or join beside the robots.
     pub(super) intruders: &'a Intruders,

@@ -7,13 +7,16 @@
 //! memory (peak resident set and proportional set) for the launcher; a robot the world shows as
 //! stopped does nothing.
 //!
-//! With [`ZENOH_VAR`] set, the same robot runs over Zenoh instead (a peer of the run's session,
-//! possibly on another host than the world): its packets, the tick and its answers go over the
-//! network, and no clock segment is inherited.
+//! Over Zenoh the same robot is another program, `corral-zenoh-agent` ([`zenoh`]): an agent
+//! over iceoryx2 links none of Zenoh, so its executable is a fifth the size and the pages it
+//! touches, shared by the run's hundreds of agents but counted in each one's resident set, are
+//! fewer (docs/clock.md, agent memory).
 //!
 //! [`run_idle`] is the same process without the robot: it opens only the tick channel and
 //! answers every tick with a zero control, so that a benchmark can time a run's skeleton (world,
 //! localization, recording and replies) apart from what the robots compute.
+
+pub mod zenoh;
 
 use std::time::Duration;
 
@@ -27,10 +30,6 @@ use broker_free_net::memory::MemoryReport;
 use broker_free_net::message::{ControlMsg, RobotId, Role};
 use broker_free_net::tick::{AgentEnd, TickWait};
 use broker_free_net::zenoh::ZenohError;
-use broker_free_net::zenoh::clock::ZenohAgent;
-use broker_free_net::zenoh::keys::RunKeys;
-use broker_free_net::zenoh::peer::{PeerInbox, ZenohPeer};
-use broker_free_net::zenoh::session::{self, Session, SessionOptions};
 
 use crate::config::{AgentConfig, Team};
 use crate::runner::{AgentRunner, RunnerError};
@@ -44,8 +43,8 @@ pub enum AgentProcessError {
     /// Zenoh failed.
     #[error(transparent)]
     Zenoh(#[from] ZenohError),
-    /// The Zenoh settings in the environment do not parse.
-    #[error("{ZENOH_VAR}: {0}")]
+    /// The Zenoh settings in the environment are missing or do not parse.
+    #[error("{var}: {0}", var = zenoh::ZENOH_VAR)]
     ZenohSettings(String),
     /// The run's clock segment is missing or not the run's.
     #[error(transparent)]
@@ -60,44 +59,6 @@ pub enum AgentProcessError {
 
 /// How long an agent waits for the next tick before it gives up on the world.
 const WORLD_SILENCE: Duration = Duration::from_secs(60);
-
-/// The environment variable that puts a robot on Zenoh: its session's
-/// [`SessionOptions`] as JSON (set by `corral run --transport zenoh` and `corral node`).
-pub const ZENOH_VAR: &str = "CORRAL_ZENOH";
-
-/// How long a robot on Zenoh waits for its handshake, and a tick for the packets of the tick
-/// before (see [`broker_free_net::zenoh::peer::PeerInbox::wait_for_round`]).
-const ZENOH_PATIENCE: Duration = Duration::from_secs(10);
-
-/// The Zenoh session options in [`ZENOH_VAR`], if it is set.
-fn zenoh_options() -> Result<Option<SessionOptions>, AgentProcessError> {
-    match std::env::var(ZENOH_VAR) {
-        Err(_) => Ok(None),
-        Ok(text) => serde_json::from_str(&text)
-            .map(Some)
-            .map_err(|e| AgentProcessError::ZenohSettings(e.to_string())),
-    }
-}
-
-/// A robot's Zenoh session in run `run`, and the run's keys.
-fn zenoh_session(
-    run: &str,
-    options: &SessionOptions,
-) -> Result<(Session, RunKeys), AgentProcessError> {
-    let keys = RunKeys::new(run)?;
-    Ok((session::open(options)?, keys))
-}
-
-/// [`serve`] over Zenoh, then closes the session (the last answer goes out first).
-fn serve_over_zenoh(
-    mut ports: ZenohAgent,
-    me: RobotId,
-    answer: impl FnMut(&Localization) -> Result<ControlMsg, AgentProcessError>,
-) -> Result<(), AgentProcessError> {
-    let outcome = serve(&mut ports, me, answer);
-    ports.close();
-    outcome
-}
 
 /// The sizing every robot of a run gives the peer services. Boards are read by followers (each
 /// reads the robots in its sensing range), and a target's board by every leader as well (see
@@ -137,9 +98,6 @@ fn tell_launcher(line: &str) {
 
 /// Runs robot `config.id` in run `run` until the world stops the run.
 pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
-    if let Some(options) = zenoh_options()? {
-        return run_over_zenoh(run, config, &options);
-    }
     let clock = ClockSegment::inherited(config.team.robots())?;
     let ns = RunNamespace::new(run)?;
     let node = ns.node(&agent_node_name(config.id))?;
@@ -160,35 +118,12 @@ pub fn run(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
     serve(&mut ports, me, |loc| Ok(runner.step(loc, &grid)?))
 }
 
-/// [`run`] over Zenoh: the runner's subscriptions are made before the handshake, so that every
-/// process of the run holds the robot's subscriber before its first tick.
-fn run_over_zenoh(
-    run: &str,
-    config: AgentConfig,
-    options: &SessionOptions,
-) -> Result<(), AgentProcessError> {
-    let (me, robots) = (config.id, config.team.robots());
-    let (session, keys) = zenoh_session(run, options)?;
-    let links = ZenohPeer::new(&session, &keys, me, robots)?;
-    let inbox = links.inbox();
-    let mut runner = AgentRunner::new(config, links)?;
-    let ports = ZenohAgent::new(&session, &keys, (me, robots), inbox, ZENOH_PATIENCE)?;
-    let grid = SpatialGrid::scanning();
-    serve_over_zenoh(ports, me, |loc| Ok(runner.step(loc, &grid)?))
-}
-
 /// Runs robot `config.id`'s place in run `run` without the robot: no peer links, no runner,
 /// a zero control ([`ControlMsg::idle`]) for every tick until the world stops the run.
 pub fn run_idle(run: &str, config: AgentConfig) -> Result<(), AgentProcessError> {
     let (me, robots) = (config.id, config.team.robots());
     let role = config.team.role_of(me).unwrap_or(Role::Follower);
     let answer = |loc: &Localization| Ok(ControlMsg::idle(me, role, loc.tick));
-    if let Some(options) = zenoh_options()? {
-        let (session, keys) = zenoh_session(run, &options)?;
-        let inbox = PeerInbox::new(robots);
-        let ports = ZenohAgent::new(&session, &keys, (me, robots), inbox, ZENOH_PATIENCE)?;
-        return serve_over_zenoh(ports, me, answer);
-    }
     let clock = ClockSegment::inherited(robots)?;
     let ns = RunNamespace::new(run)?;
     let node = ns.node(&agent_node_name(me))?;
@@ -264,7 +199,6 @@ pub fn agent_main<E: std::fmt::Display>(
     use std::io::Read;
     use std::process::ExitCode;
     broker_free_net::iceoryx::quiet_logs();
-    session::logs_from_env();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [robot, run] = args.as_slice() else {
         eprintln!("usage: {program} rID RUN < CONFIG.json");
