@@ -208,21 +208,29 @@ pub struct AgentRunner<T: Transport> {
     id: RobotId,
 }
 
+/// Robot `config.id`'s reception: its communication graph, partitions and link model, compiled
+/// from its configuration as its runner does.
+pub fn reception_of(config: &AgentConfig) -> Result<Reception, RunnerError> {
+    let n = config.team.robots();
+    let model = LinkModel::new(
+        config.net.link.clone(),
+        config.seed,
+        config.dt,
+        config.id,
+        n,
+    )?;
+    let schedule = config
+        .net
+        .topology()
+        .compile(config.team.leaders, config.dt)?;
+    let partitions = Partitions::compile(&config.net.partitions, n, config.dt)?;
+    Ok(Reception::new(config, (schedule, partitions), model))
+}
+
 impl<T: Transport> AgentRunner<T> {
     /// The runner of robot `config.id` over `transport`.
     pub fn new(config: AgentConfig, transport: T) -> Result<Self, RunnerError> {
-        let n = config.team.robots();
-        let model = LinkModel::new(
-            config.net.link.clone(),
-            config.seed,
-            config.dt,
-            config.id,
-            n,
-        )?;
-        let schedule = config
-            .net
-            .topology()
-            .compile(config.team.leaders, config.dt)?;
+        let reception = reception_of(&config)?;
         let mut hearing = Hearing::new(&config)?;
         let mut transport = transport;
         let start = Localization {
@@ -237,8 +245,6 @@ impl<T: Transport> AgentRunner<T> {
             .subscribe_fixed(&mut transport)
             .and_then(|()| hearing.update(config.id, &start, &grid, &mut transport))
             .map_err(|e| RunnerError::Transport(e.to_string()))?;
-        let partitions = Partitions::compile(&config.net.partitions, n, config.dt)?;
-        let reception = Reception::new(&config, (schedule, partitions), model);
         Ok(AgentRunner {
             hearing,
             id: config.id,

@@ -84,22 +84,8 @@ pub fn garbage_for(id: RobotId, team: &Team) -> Vec<Garbage> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use broker_free_net::link::LinkModel;
     use broker_free_net::message::Role;
-    use broker_free_net::partition::Partitions;
-    use corral_agent::reception::Reception;
-
-    /// Robot `id`'s reception in `plan`, as its agent builds it.
-    fn reception_of(plan: &crate::scenario::RunPlan, id: usize) -> Reception {
-        let config = &plan.agents[id];
-        let n = config.team.robots();
-        let model = LinkModel::new(config.net.link.clone(), 1, config.dt, config.id, n).unwrap();
-        let schedule = (config.net.topology())
-            .compile(config.team.leaders, config.dt)
-            .unwrap();
-        let partitions = Partitions::compile(&config.net.partitions, n, config.dt).unwrap();
-        Reception::new(config, (schedule, partitions), model)
-    }
+    use corral_agent::runner::reception_of;
 
     #[test]
     fn every_rogue_packet_is_rejected_and_counted_once_by_every_receiver() {
@@ -110,7 +96,7 @@ mod tests {
         let plan = crate::scenario::plan_run("clusters", None).unwrap();
         let team = plan.agents[0].team.clone();
         for receiver in 0..team.robots() {
-            let mut reception = reception_of(&plan, receiver);
+            let mut reception = reception_of(&plan.agents[receiver]).unwrap();
             let (mut sent, mut senders) = (0, 0);
             for from in (0..team.robots() as RobotId).filter(|&f| f as usize != receiver) {
                 for g in garbage_for(from, &team) {

@@ -188,15 +188,15 @@ impl FirstAnswers {
                 break;
             }
             let ended = ports.ended(late);
-            if late
-                .iter()
-                .all(|id| !self.pending[*id as usize] || ended.contains(id))
-            {
-                break;
-            }
             self.waiting.fill(false);
             for &id in late.iter() {
                 self.waiting[id as usize] = !ended.contains(&id);
+            }
+            if !late
+                .iter()
+                .any(|&id| self.pending[id as usize] && self.waiting[id as usize])
+            {
+                break;
             }
             ports.collect(
                 tick,
