@@ -210,7 +210,12 @@ pub fn run_name(out: &Path) -> String {
 /// Files of run `run` left in /dev/shm (iceoryx2's root is /dev/shm/iceoryx2 for corral) or, from an
 /// older layout, under /tmp/iceoryx2.
 pub fn leftovers(run: &str) -> Vec<String> {
-    let prefix = format!("corral_{run}.");
+    shared_memory_files_starting(&format!("corral_{run}."))
+}
+
+/// Files whose names start with `prefix` in /dev/shm (with iceoryx2's root inside it) or under
+/// /tmp/iceoryx2: `corral_r<pid in hex>-` names those of every run a launcher of that pid made.
+pub fn shared_memory_files_starting(prefix: &str) -> Vec<String> {
     let mut found = Vec::new();
     let mut dirs = vec![
         std::path::PathBuf::from("/dev/shm"),
@@ -221,7 +226,7 @@ pub fn leftovers(run: &str) -> Vec<String> {
             let path = e.path();
             if path.is_dir() {
                 dirs.push(path);
-            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
                 found.push(path.display().to_string());
             }
         }

@@ -573,6 +573,71 @@ fn the_realtime_benchmark_is_paced_by_the_wall_clock_and_counts_every_answer() {
     assert!(leftovers(&run_name(&dir.join("realtime-4"))).is_empty());
 }
 
+/// Whether process `pid`'s command line mentions `word`.
+fn command_line_mentions(pid: u32, word: &str) -> bool {
+    std::fs::read(format!("/proc/{pid}/cmdline"))
+        .is_ok_and(|c| String::from_utf8_lossy(&c).contains(word))
+}
+
+#[test]
+fn an_interrupted_bench_stops_the_barriers_peers_at_once_and_removes_its_shared_memory() {
+    use std::os::unix::process::ExitStatusExt;
+    let _one = exclusive();
+    let dir = Scratch::new("bench-interrupt");
+    // The bench itself is the world of its `barrier` row (after the reference, processes and
+    // idle rows of the size): no world process is there to clean up after an interrupt.
+    // 150,000 ticks at 4 robots keep the barrier row up for several seconds.
+    let mut child = Command::new(binary("corral"))
+        .args(["bench", "--out", dir.path().to_str().unwrap()])
+        .args(["--kinds", "processes", "--sizes", "4", "--ticks", "150000"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let files = format!("corral_r{pid:x}-");
+    let peers_up = eventually(Duration::from_secs(240), || {
+        let peers = children_of(pid);
+        peers.len() == 4
+            && peers
+                .iter()
+                .all(|&p| command_line_mentions(p, "barrier-peer"))
+            && !corral_tests::shared_memory_files_starting(&files).is_empty()
+    });
+    let peers = children_of(pid);
+    unsafe { libc::kill(pid as i32, libc::SIGINT) };
+    let interrupted = Instant::now();
+    let ended = eventually(Duration::from_secs(30), || {
+        child.try_wait().unwrap().is_some()
+    });
+    let took = interrupted.elapsed();
+    if !ended {
+        let _ = child.kill();
+    }
+    let status = child.wait().unwrap();
+    let stderr = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    assert!(peers_up, "the barrier row's 4 peers never ran");
+    // Before the row took the signals over, the bench sat out the grace of an interrupted run
+    // (10 s) waiting for peers that waited on it, died of SIGALRM and left the row's files.
+    assert_eq!(
+        (status.code(), status.signal()),
+        (Some(128 + libc::SIGINT), None),
+        "{stderr}"
+    );
+    assert!(
+        took < Duration::from_secs(5),
+        "the bench took {took:?} to end"
+    );
+    assert!(stderr.contains("shared memory removed"), "{stderr}");
+    let alive: Vec<_> = peers
+        .iter()
+        .filter(|p| Path::new(&format!("/proc/{p}")).exists())
+        .collect();
+    assert!(alive.is_empty(), "peers {alive:?} outlived the bench");
+    let left = corral_tests::shared_memory_files_starting(&files);
+    assert!(left.is_empty(), "{left:?}");
+}
+
 #[test]
 fn a_run_that_fails_leaves_no_process_no_clock_and_no_shared_memory() {
     let _one = exclusive();

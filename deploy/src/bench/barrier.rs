@@ -13,6 +13,7 @@ use broker_free_net::iceoryx::RunNamespace;
 use broker_free_net::iceoryx::barrier::barrier_world;
 
 use super::BenchRow;
+use super::interrupt::RowInterrupts;
 use crate::processes::{spawn, unique_run_name};
 
 /// The peer processes of a barrier or floor run, in one process group; killed if still running
@@ -25,12 +26,14 @@ struct BenchPeers {
 impl BenchPeers {
     /// Starts `n` peers, peer `id` with the arguments `args(id)` (`barrier-peer …` or
     /// `floor-peer …`) and the run's `clock` segment if it has one, before this process touches
-    /// the run's iceoryx2 files. The peers run this very binary (`/proc/self/exe`), even if its
-    /// file was replaced by a rebuild since it started.
+    /// the run's iceoryx2 files, and tells `interrupts` their process group. The peers run this
+    /// very binary (`/proc/self/exe`), even if its file was replaced by a rebuild since it
+    /// started.
     fn start(
         n: usize,
         args: impl Fn(usize) -> Vec<String>,
         clock: Option<BorrowedFd<'_>>,
+        interrupts: &RowInterrupts,
     ) -> anyhow::Result<Self> {
         let exe = Path::new("/proc/self/exe");
         let mut peers = BenchPeers {
@@ -45,6 +48,7 @@ impl BenchPeers {
             let (child, pid) = spawn(cmd, peers.group, libc::SIGKILL, clock)?;
             if peers.group == 0 {
                 peers.group = pid;
+                interrupts.peers_in(pid);
             }
             peers.children.push(child);
         }
@@ -89,18 +93,20 @@ impl Drop for BenchPeers {
 }
 
 /// Runs the bare iceoryx2 barrier with `n` peer processes for `ticks` ticks, then removes the
-/// run's shared memory.
+/// run's shared memory (also when interrupted, see [`RowInterrupts`]).
 pub fn barrier_row(n: usize, ticks: u64) -> anyhow::Result<BenchRow> {
     let run = unique_run_name();
+    let interrupts = RowInterrupts::take_over(Some(run.clone()))?;
     let args = |id: usize| {
         let args = ["barrier-peer", &run, &id.to_string(), &n.to_string()];
         args.map(String::from).to_vec()
     };
-    let peers = BenchPeers::start(n, args, None)?;
+    let peers = BenchPeers::start(n, args, None, &interrupts)?;
     let ns = RunNamespace::new(&run)?;
     let stats = peers.end(barrier_world(&ns, n, ticks).map_err(anyhow::Error::from));
     ns.remove_leftovers()
         .context("removing the barrier's shared memory")?;
+    drop(interrupts);
     let stats = stats?;
     Ok(bare_row(
         "barrier",
@@ -112,17 +118,20 @@ pub fn barrier_row(n: usize, ticks: u64) -> anyhow::Result<BenchRow> {
 }
 
 /// Runs the broadcast wake-up alone ([`floor_world`]) with `n` peer processes for `ticks`
-/// ticks: the floor of a lockstep tick through processes on this machine.
+/// ticks: the floor of a lockstep tick through processes on this machine. Interrupted, it stops
+/// its peers at once ([`RowInterrupts`]).
 pub fn floor_row(n: usize, ticks: u64) -> anyhow::Result<BenchRow> {
+    let interrupts = RowInterrupts::take_over(None)?;
     let clock = create_segment(&unique_run_name(), n).context("creating the floor's clock")?;
     let args = |_| {
         ["floor-peer", &n.to_string(), &ticks.to_string()]
             .map(String::from)
             .to_vec()
     };
-    let peers = BenchPeers::start(n, args, Some(clock.as_fd()))?;
+    let peers = BenchPeers::start(n, args, Some(clock.as_fd()), &interrupts)?;
     let world = ClockSegment::map(clock.as_fd(), n)?;
     let stats = peers.end(floor_world(&world, n, ticks).map_err(anyhow::Error::from))?;
+    drop(interrupts);
     Ok(bare_row(
         "floor",
         n,

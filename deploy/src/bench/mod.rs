@@ -18,6 +18,7 @@
 
 mod barrier;
 mod grape;
+mod interrupt;
 mod processes;
 mod reference;
 mod row;
