@@ -52,6 +52,85 @@ pub struct Drained {
     pub dropped: usize,
 }
 
+/// One lockstep tick's answers as both back ends' [`WorldEnd::collect`] file them: indexed by
+/// robot, the first answer to the tick of every awaited robot of the run.
+pub(crate) struct AnswerSheet<'a> {
+    tick: u64,
+    awaited: &'a [bool],
+    answers: &'a mut [Option<ControlMsg>],
+    /// The run's robots that both `awaited` and `answers` have room for.
+    robots: usize,
+    expected: usize,
+    filed: usize,
+}
+
+impl<'a> AnswerSheet<'a> {
+    /// A blank sheet (`answers` cleared) for `tick` of a run of `robots` robots.
+    pub(crate) fn new(
+        tick: u64,
+        robots: usize,
+        awaited: &'a [bool],
+        answers: &'a mut [Option<ControlMsg>],
+    ) -> Self {
+        answers.fill(None);
+        let robots = robots.min(awaited.len()).min(answers.len());
+        let expected = awaited[..robots].iter().filter(|&&a| a).count();
+        AnswerSheet {
+            tick,
+            awaited,
+            answers,
+            robots,
+            expected,
+            filed: 0,
+        }
+    }
+
+    /// Files `msg` if it answers the tick for an awaited robot of the run that has not
+    /// answered yet; returns whether it did (otherwise the caller counts it as dropped).
+    pub(crate) fn file(&mut self, msg: ControlMsg) -> bool {
+        let id = msg.sender as usize;
+        if msg.tick != self.tick
+            || id >= self.robots
+            || !self.awaited[id]
+            || self.answers[id].is_some()
+        {
+            return false;
+        }
+        self.answers[id] = Some(msg);
+        self.filed += 1;
+        true
+    }
+
+    /// Whether every awaited robot has answered.
+    pub(crate) fn complete(&self) -> bool {
+        self.filed >= self.expected
+    }
+
+    /// The awaited robots without an answer, ascending.
+    pub(crate) fn late(&self) -> Vec<RobotId> {
+        (0..self.robots)
+            .filter(|&id| self.awaited[id] && self.answers[id].is_none())
+            .map(|id| id as RobotId)
+            .collect()
+    }
+}
+
+/// Realtime, both back ends' [`WorldEnd::collect_available`]: stores `msg` in `answers`
+/// (indexed by robot, a run of `robots` robots) unless its sender is not of the run or the
+/// stored answer is to a newer tick; returns whether it stored it.
+pub(crate) fn keep_newest(
+    answers: &mut [Option<ControlMsg>],
+    robots: usize,
+    msg: ControlMsg,
+) -> bool {
+    let id = msg.sender as usize;
+    if id >= robots.min(answers.len()) || answers[id].is_some_and(|old| old.tick > msg.tick) {
+        return false;
+    }
+    answers[id] = Some(msg);
+    true
+}
+
 /// How [`AgentEnd::wait_tick`] ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TickWait {
@@ -124,4 +203,73 @@ pub trait AgentEnd {
 
     /// Answers the newest tick with `msg`.
     fn reply(&mut self, msg: &ControlMsg) -> Result<(), Self::Error>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::message::Role;
+
+    fn answer(sender: RobotId, tick: u64) -> ControlMsg {
+        ControlMsg::idle(sender, Role::Follower, tick)
+    }
+
+    #[test]
+    fn a_sheet_files_each_awaited_robots_first_answer_to_its_tick_and_nothing_else() {
+        // Robots 0, 1 and 3 awaited, 2 not (stopped); room for 4 answers in a run of 4.
+        let awaited = [true, true, false, true];
+        let mut answers = [Some(answer(1, 6)), None, None, None];
+        let mut sheet = AnswerSheet::new(7, 4, &awaited, &mut answers);
+        assert!(sheet.file(answer(1, 7)));
+        assert!(!sheet.file(answer(1, 7)), "a second answer of robot 1");
+        assert!(!sheet.file(answer(0, 6)), "an answer to another tick");
+        assert!(!sheet.file(answer(2, 7)), "a robot not awaited");
+        assert!(!sheet.file(answer(4, 7)), "an id beyond the run");
+        assert!(!sheet.file(answer(RobotId::MAX, 7)), "an id beyond the run");
+        assert!(!sheet.complete());
+        assert_eq!(sheet.late(), vec![0, 3]);
+        assert!(sheet.file(answer(3, 7)) && sheet.file(answer(0, 7)));
+        assert!(sheet.complete());
+        assert!(sheet.late().is_empty());
+        // The sheet began blank: robot 1's answer to tick 6 is gone, robot 2 has none.
+        assert_eq!(
+            answers.map(|a| a.map(|a| (a.sender, a.tick))),
+            [Some((0, 7)), Some((1, 7)), None, Some((3, 7))]
+        );
+    }
+
+    #[test]
+    fn a_sheet_only_files_robots_that_both_slices_and_the_run_have_room_for() {
+        let awaited = [true; 3];
+        let mut answers = [None; 5];
+        let mut sheet = AnswerSheet::new(1, 8, &awaited, &mut answers);
+        assert!(!sheet.file(answer(3, 1)), "robot 3 has no awaited flag");
+        assert!(sheet.file(answer(2, 1)));
+        assert_eq!(sheet.late(), vec![0, 1]);
+    }
+
+    #[test]
+    fn realtime_keeps_the_newest_answer_of_each_robot_of_the_run() {
+        let mut answers = [None; 3];
+        assert!(keep_newest(&mut answers, 3, answer(1, 5)));
+        assert!(
+            keep_newest(&mut answers, 3, answer(1, 5)),
+            "as new as the stored one"
+        );
+        assert!(keep_newest(&mut answers, 3, answer(1, 9)));
+        assert!(
+            !keep_newest(&mut answers, 3, answer(1, 8)),
+            "older than the stored one"
+        );
+        assert!(
+            !keep_newest(&mut answers, 3, answer(3, 9)),
+            "beyond the run"
+        );
+        assert!(
+            !keep_newest(&mut answers, 2, answer(2, 9)),
+            "beyond a run of 2"
+        );
+        assert_eq!(answers[1].map(|a| a.tick), Some(9));
+        assert!(answers[0].is_none() && answers[2].is_none());
+    }
 }

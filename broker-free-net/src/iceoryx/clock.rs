@@ -41,6 +41,7 @@ use crate::broadcast::{ClockSegment, Waited};
 use crate::localization::Localization;
 use crate::message::{ControlMsg, RobotId};
 pub use crate::tick::{AgentEnd, Collected, Drained, TickHeader, TickWait, WorldEnd};
+use crate::tick::{AnswerSheet, keep_newest};
 
 /// Ports and nodes allowed beyond the run's robots (tools, tests, a restarted world).
 const SPARE: usize = 4;
@@ -307,25 +308,16 @@ impl WorldPorts {
         deadline: Instant,
         answers: &mut [Option<ControlMsg>],
     ) -> Result<Collected, IceoryxError> {
-        answers.fill(None);
-        let robots = self.robots.min(awaited.len()).min(answers.len());
-        let expected = awaited[..robots].iter().filter(|&&a| a).count();
+        let mut sheet = AnswerSheet::new(tick, self.robots, awaited, answers);
         let mut collected = Collected::default();
         loop {
             let (counted, moving) = self.segment.answers();
             let now = Instant::now();
             if counted >= moving || now >= deadline {
-                let (stored, dropped) = self.drain(|msg| {
-                    let id = msg.sender as usize;
-                    if msg.tick != tick || id >= robots || !awaited[id] || answers[id].is_some() {
-                        return false;
-                    }
-                    answers[id] = Some(msg);
-                    true
-                })?;
+                let (stored, dropped) = self.drain(|msg| sheet.file(msg))?;
                 collected.answered += stored;
                 collected.dropped += dropped;
-                if collected.answered >= expected || now >= deadline {
+                if sheet.complete() || now >= deadline {
                     break;
                 }
             }
@@ -335,10 +327,7 @@ impl WorldPorts {
                 return Err(interrupted());
             }
         }
-        collected.late = (0..robots)
-            .filter(|&id| awaited[id] && answers[id].is_none())
-            .map(|id| id as RobotId)
-            .collect();
+        collected.late = sheet.late();
         Ok(collected)
     }
 
@@ -348,15 +337,7 @@ impl WorldPorts {
         &mut self,
         answers: &mut [Option<ControlMsg>],
     ) -> Result<Drained, IceoryxError> {
-        let robots = self.robots.min(answers.len());
-        let (stored, dropped) = self.drain(|msg| {
-            let id = msg.sender as usize;
-            if id >= robots || answers[id].is_some_and(|old| old.tick > msg.tick) {
-                return false;
-            }
-            answers[id] = Some(msg);
-            true
-        })?;
+        let (stored, dropped) = self.drain(|msg| keep_newest(answers, self.robots, msg))?;
         Ok(Drained { stored, dropped })
     }
 

@@ -32,7 +32,9 @@ use super::peer::{InboxCounts, PeerInbox};
 use super::wire::{TickMsg, decode_control, decode_tick, encode_control, encode_tick};
 use crate::localization::Localization;
 use crate::message::{ControlMsg, RobotId};
-use crate::tick::{AgentEnd, Collected, Drained, TickHeader, TickWait, WorldEnd};
+use crate::tick::{
+    AgentEnd, AnswerSheet, Collected, Drained, TickHeader, TickWait, WorldEnd, keep_newest,
+};
 
 /// How often a wait asks whether to give up.
 const GIVE_UP_CHECK: Duration = Duration::from_millis(50);
@@ -274,31 +276,18 @@ impl WorldEnd for ZenohWorld {
         deadline: Instant,
         answers: &mut [Option<ControlMsg>],
     ) -> Result<Collected, ZenohError> {
-        answers.fill(None);
-        let robots = self.robots.min(awaited.len()).min(answers.len());
-        let expected = awaited[..robots].iter().filter(|&&a| a).count();
+        let mut sheet = AnswerSheet::new(tick, self.robots, awaited, answers);
         let mut collected = Collected::default();
-        while collected.answered < expected {
+        while !sheet.complete() {
             let Some(sample) = self.receive(self.controls.recv_deadline(deadline))? else {
                 break;
             };
             match self.control_of(&sample) {
-                Some(msg)
-                    if msg.tick == tick
-                        && (msg.sender as usize) < robots
-                        && awaited[msg.sender as usize]
-                        && answers[msg.sender as usize].is_none() =>
-                {
-                    answers[msg.sender as usize] = Some(msg);
-                    collected.answered += 1;
-                }
+                Some(msg) if sheet.file(msg) => collected.answered += 1,
                 _ => collected.dropped += 1,
             }
         }
-        collected.late = (0..robots)
-            .filter(|&id| awaited[id] && answers[id].is_none())
-            .map(|id| id as RobotId)
-            .collect();
+        collected.late = sheet.late();
         // A tick may be collected in several calls (a robot's first answer, see the world's
         // process): every answer of the tick counts until the next tick is sent.
         for (a, answer) in self.answered.iter_mut().zip(answers.iter()) {
@@ -311,17 +300,10 @@ impl WorldEnd for ZenohWorld {
         &mut self,
         answers: &mut [Option<ControlMsg>],
     ) -> Result<Drained, ZenohError> {
-        let robots = self.robots.min(answers.len());
         let mut drained = Drained::default();
         while let Some(sample) = self.receive(self.controls.try_recv())? {
             match self.control_of(&sample) {
-                Some(msg)
-                    if (msg.sender as usize) < robots
-                        && answers[msg.sender as usize].is_none_or(|old| old.tick <= msg.tick) =>
-                {
-                    answers[msg.sender as usize] = Some(msg);
-                    drained.stored += 1;
-                }
+                Some(msg) if keep_newest(answers, self.robots, msg) => drained.stored += 1,
                 _ => drained.dropped += 1,
             }
         }
