@@ -579,14 +579,24 @@ fn command_line_mentions(pid: u32, word: &str) -> bool {
         .is_ok_and(|c| String::from_utf8_lossy(&c).contains(word))
 }
 
-#[test]
-fn an_interrupted_bench_stops_the_barriers_peers_at_once_and_removes_its_shared_memory() {
-    use std::os::unix::process::ExitStatusExt;
-    let _one = exclusive();
+/// What an interrupted `corral bench` left.
+struct Interrupted {
+    status: std::process::ExitStatus,
+    /// From the signal to the bench's exit.
+    took: Duration,
+    stderr: String,
+    /// The row's peers still alive afterwards.
+    peers_alive: Vec<u32>,
+    /// Files of the bench's runs left in shared memory.
+    files_left: Vec<String>,
+}
+
+/// Runs `corral bench` at 4 robots and sends it `signal` once its 4 children are the peers of
+/// the bare row they name as `peer_word` (`barrier-peer`, `floor-peer`) and, if `with_files`,
+/// the row's files are there. The bench itself is the world of those rows: no world process is
+/// there to clean up after an interrupt. 150,000 ticks keep each row up for seconds.
+fn interrupt_bench_in(peer_word: &str, with_files: bool, signal: libc::c_int) -> Interrupted {
     let dir = Scratch::new("bench-interrupt");
-    // The bench itself is the world of its `barrier` row (after the reference, processes and
-    // idle rows of the size): no world process is there to clean up after an interrupt.
-    // 150,000 ticks at 4 robots keep the barrier row up for several seconds.
     let mut child = Command::new(binary("corral"))
         .args(["bench", "--out", dir.path().to_str().unwrap()])
         .args(["--kinds", "processes", "--sizes", "4", "--ticks", "150000"])
@@ -596,16 +606,14 @@ fn an_interrupted_bench_stops_the_barriers_peers_at_once_and_removes_its_shared_
         .unwrap();
     let pid = child.id();
     let files = format!("corral_r{pid:x}-");
-    let peers_up = eventually(Duration::from_secs(240), || {
+    let row_up = eventually(Duration::from_secs(300), || {
         let peers = children_of(pid);
         peers.len() == 4
-            && peers
-                .iter()
-                .all(|&p| command_line_mentions(p, "barrier-peer"))
-            && !corral_tests::shared_memory_files_starting(&files).is_empty()
+            && peers.iter().all(|&p| command_line_mentions(p, peer_word))
+            && (!with_files || !corral_tests::shared_memory_files_starting(&files).is_empty())
     });
     let peers = children_of(pid);
-    unsafe { libc::kill(pid as i32, libc::SIGINT) };
+    unsafe { libc::kill(pid as i32, signal) };
     let interrupted = Instant::now();
     let ended = eventually(Duration::from_secs(30), || {
         child.try_wait().unwrap().is_some()
@@ -616,26 +624,62 @@ fn an_interrupted_bench_stops_the_barriers_peers_at_once_and_removes_its_shared_
     }
     let status = child.wait().unwrap();
     let stderr = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
-    assert!(peers_up, "the barrier row's 4 peers never ran");
-    // Before the row took the signals over, the bench sat out the grace of an interrupted run
-    // (10 s) waiting for peers that waited on it, died of SIGALRM and left the row's files.
+    assert!(row_up, "the {peer_word} row's 4 peers never ran: {stderr}");
+    Interrupted {
+        status,
+        took,
+        stderr,
+        peers_alive: peers
+            .into_iter()
+            .filter(|p| Path::new(&format!("/proc/{p}")).exists())
+            .collect(),
+        files_left: corral_tests::shared_memory_files_starting(&files),
+    }
+}
+
+/// Asserts that an interrupted bench ended by itself with 128 + `signal`, within 5 s, and left
+/// no peer and no file.
+fn assert_ended_at_once_leaving_nothing(i: &Interrupted, signal: libc::c_int) {
+    use std::os::unix::process::ExitStatusExt;
+    // Before the bare rows took the signals over, the bench sat out the grace of an
+    // interrupted run (10 s) waiting for peers that waited on it, died of SIGALRM and left the
+    // barrier row's files.
     assert_eq!(
-        (status.code(), status.signal()),
-        (Some(128 + libc::SIGINT), None),
-        "{stderr}"
+        (i.status.code(), i.status.signal()),
+        (Some(128 + signal), None),
+        "{}",
+        i.stderr
     );
     assert!(
-        took < Duration::from_secs(5),
-        "the bench took {took:?} to end"
+        i.took < Duration::from_secs(5),
+        "the bench took {:?} to end",
+        i.took
     );
-    assert!(stderr.contains("shared memory removed"), "{stderr}");
-    let alive: Vec<_> = peers
-        .iter()
-        .filter(|p| Path::new(&format!("/proc/{p}")).exists())
-        .collect();
-    assert!(alive.is_empty(), "peers {alive:?} outlived the bench");
-    let left = corral_tests::shared_memory_files_starting(&files);
-    assert!(left.is_empty(), "{left:?}");
+    assert!(
+        i.peers_alive.is_empty(),
+        "peers {:?} outlived the bench",
+        i.peers_alive
+    );
+    assert!(i.files_left.is_empty(), "{:?}", i.files_left);
+}
+
+#[test]
+fn an_interrupted_bench_stops_the_barriers_peers_at_once_and_removes_its_shared_memory() {
+    let _one = exclusive();
+    let interrupted = interrupt_bench_in("barrier-peer", true, libc::SIGINT);
+    assert_ended_at_once_leaving_nothing(&interrupted, libc::SIGINT);
+    assert!(
+        interrupted.stderr.contains("shared memory removed"),
+        "{}",
+        interrupted.stderr
+    );
+}
+
+#[test]
+fn a_bench_terminated_in_its_floor_row_stops_the_rows_peers_at_once() {
+    let _one = exclusive();
+    let interrupted = interrupt_bench_in("floor-peer", false, libc::SIGTERM);
+    assert_ended_at_once_leaving_nothing(&interrupted, libc::SIGTERM);
 }
 
 #[test]
