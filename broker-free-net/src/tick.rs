@@ -113,6 +113,15 @@ impl<'a> AnswerSheet<'a> {
             .map(|id| id as RobotId)
             .collect()
     }
+
+    /// What the sheet gathered, with the `dropped` replies its caller counted.
+    pub(crate) fn collected(&self, dropped: usize) -> Collected {
+        Collected {
+            answered: self.filed,
+            late: self.late(),
+            dropped,
+        }
+    }
 }
 
 /// Realtime, both back ends' [`WorldEnd::collect_available`]: stores `msg` in `answers`

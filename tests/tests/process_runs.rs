@@ -573,12 +573,6 @@ fn the_realtime_benchmark_is_paced_by_the_wall_clock_and_counts_every_answer() {
     assert!(leftovers(&run_name(&dir.join("realtime-4"))).is_empty());
 }
 
-/// Whether process `pid`'s command line mentions `word`.
-fn command_line_mentions(pid: u32, word: &str) -> bool {
-    std::fs::read(format!("/proc/{pid}/cmdline"))
-        .is_ok_and(|c| String::from_utf8_lossy(&c).contains(word))
-}
-
 /// What an interrupted `corral bench` left.
 struct Interrupted {
     status: std::process::ExitStatus,
@@ -607,9 +601,9 @@ fn interrupt_bench_in(peer_word: &str, with_files: bool, signal: libc::c_int) ->
     let pid = child.id();
     let files = format!("corral_r{pid:x}-");
     let row_up = eventually(Duration::from_secs(300), || {
-        let peers = children_of(pid);
+        let (peers, row_peers) = (children_of(pid), processes_mentioning(peer_word));
         peers.len() == 4
-            && peers.iter().all(|&p| command_line_mentions(p, peer_word))
+            && peers.iter().all(|p| row_peers.contains(p))
             && (!with_files || !corral_tests::shared_memory_files_starting(&files).is_empty())
     });
     let peers = children_of(pid);

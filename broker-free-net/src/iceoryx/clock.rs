@@ -309,14 +309,12 @@ impl WorldPorts {
         answers: &mut [Option<ControlMsg>],
     ) -> Result<Collected, IceoryxError> {
         let mut sheet = AnswerSheet::new(tick, self.robots, awaited, answers);
-        let mut collected = Collected::default();
+        let mut dropped = 0;
         loop {
             let (counted, moving) = self.segment.answers();
             let now = Instant::now();
             if counted >= moving || now >= deadline {
-                let (stored, dropped) = self.drain(|msg| sheet.file(msg))?;
-                collected.answered += stored;
-                collected.dropped += dropped;
+                dropped += self.drain(|msg| sheet.file(msg))?.1;
                 if sheet.complete() || now >= deadline {
                     break;
                 }
@@ -327,8 +325,7 @@ impl WorldPorts {
                 return Err(interrupted());
             }
         }
-        collected.late = sheet.late();
-        Ok(collected)
+        Ok(sheet.collected(dropped))
     }
 
     /// Realtime: drains what arrived without waiting and keeps, per robot, the newest answer in

@@ -277,17 +277,16 @@ impl WorldEnd for ZenohWorld {
         answers: &mut [Option<ControlMsg>],
     ) -> Result<Collected, ZenohError> {
         let mut sheet = AnswerSheet::new(tick, self.robots, awaited, answers);
-        let mut collected = Collected::default();
+        let mut dropped = 0;
         while !sheet.complete() {
             let Some(sample) = self.receive(self.controls.recv_deadline(deadline))? else {
                 break;
             };
-            match self.control_of(&sample) {
-                Some(msg) if sheet.file(msg) => collected.answered += 1,
-                _ => collected.dropped += 1,
+            if !self.control_of(&sample).is_some_and(|msg| sheet.file(msg)) {
+                dropped += 1;
             }
         }
-        collected.late = sheet.late();
+        let collected = sheet.collected(dropped);
         // A tick may be collected in several calls (a robot's first answer, see the world's
         // process): every answer of the tick counts until the next tick is sent.
         for (a, answer) in self.answered.iter_mut().zip(answers.iter()) {
