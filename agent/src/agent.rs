@@ -12,22 +12,24 @@ use broker_free_net::graph::{CompiledSchedule, GraphError};
 use broker_free_net::link::Delivered;
 use broker_free_net::localization::{Localization, SpatialGrid};
 use broker_free_net::message::{
-    ControlMsg, GrapeHeader, GrapeMsg, NO_CLUSTER, Packet, RobotId, Role, StateMsg,
+    ControlMsg, GrapeHeader, GrapeMsg, NO_CLUSTER, Packet, RelayedTarget, RobotId, Role, StateMsg,
 };
 use broker_free_net::seeded::{Purpose, unit};
 use nalgebra::Vector2;
 
 use crate::avoidance::{obstacle_repulsion, robot_repulsion};
 use crate::config::{AgentConfig, Team};
+use crate::delay_weight::neighbour_weight;
 use crate::formation::slot_index;
 use crate::grape::{ClusteringProblem, GrapeState, LeaderWeights, Partition, UtilityModel};
 use crate::heard::{Heard, HeardStates};
 use crate::laws::{
-    AdaptiveCoupling, ErrorRow, Feedback, containment_control, containment_error, formation_error,
-    formation_tracking_control, saturate,
+    AdaptiveCoupling, ErrorRow, Feedback, containment_control, containment_error,
+    formation_tracking_control, saturate, weighted_formation_error,
 };
 use crate::liveness::Liveness;
 use crate::mission::TargetGroups;
+use crate::target_estimate::{TargetEstimate, TargetEstimates};
 use crate::target_motion::TargetMotion;
 
 /// What a robot gets each tick.
@@ -97,6 +99,9 @@ struct LeaderState {
     /// The partition last found to need no edit for `gone` and `groups` as they were then
     /// (empty: none yet). While all three stay the same, the O(leaders) check is not repeated.
     settled: Vec<u16>,
+    /// The freshest estimate of each target, heard or relayed (`agent.target_relay`; unused
+    /// without it).
+    estimates: TargetEstimates,
 }
 
 /// Follower state: the containment protocol (eq. 24), and for a lost robot (Section IV) the
@@ -161,22 +166,6 @@ impl ClusterMembers {
     }
 }
 
-/// Fills `out` with every target's position as last heard within the heartbeat timeout, by
-/// target index.
-fn heard_targets(
-    config: &AgentConfig,
-    heard: &HeardStates,
-    tick: u64,
-    out: &mut Vec<Option<[f64; 2]>>,
-) {
-    let timeout = timeout_ticks(config);
-    out.clear();
-    out.extend(
-        (0..config.team.targets.len())
-            .map(|k| fresh(heard, k as RobotId, tick, timeout).map(|s| s.position)),
-    );
-}
-
 /// The heartbeat timeout in ticks.
 fn timeout_ticks(config: &AgentConfig) -> u64 {
     (config.section.heartbeat_timeout_s / config.dt).ceil() as u64
@@ -185,7 +174,7 @@ fn timeout_ticks(config: &AgentConfig) -> u64 {
 /// Puts a law's error row and applied gain into the robot's diagnostics.
 fn note_row(control: &mut ControlMsg, row: ErrorRow, gain: f64) {
     control.error = [row.error.x, row.error.y];
-    control.weight = row.weight.min(u32::MAX as usize) as u32;
+    control.weight = row.weight;
     control.gain = gain;
 }
 
@@ -240,6 +229,7 @@ impl Agent {
                     wire,
                     groups: TargetGroups::new(team.targets.len()),
                     settled: Vec::new(),
+                    estimates: TargetEstimates::new(team.targets.len()),
                 }))
             }
             Role::Follower => RoleState::Follower(FollowerState {
@@ -267,6 +257,7 @@ impl Agent {
         let t = input.tick as f64 * self.config.dt;
         let mut control = ControlMsg::idle(self.config.id, self.role, input.tick);
         let mut grape = None;
+        let mut relay = RelayedTarget::NONE;
         let mut offset = Vector2::zeros();
         let protocol = match &mut self.state {
             RoleState::Target(_) if t < self.config.depart_s => Vector2::zeros(),
@@ -274,7 +265,7 @@ impl Agent {
             RoleState::Leader(leader) => {
                 let config = &self.config;
                 let scratch = &mut self.scratch;
-                heard_targets(config, &self.heard, input.tick, &mut scratch.targets);
+                leader.known_targets(config, (&self.heard, input), &mut scratch.targets);
                 let targets = &scratch.targets;
                 leader.cluster(config, input.tick, x, targets);
                 let (law, xi, h, cluster) = leader.track(
@@ -286,6 +277,7 @@ impl Agent {
                     &mut scratch.members,
                 );
                 offset = h;
+                relay = leader.relay(config, input.tick);
                 note_row(&mut control, xi, law.gain);
                 control.coupling = leader.coupling.value();
                 control.cluster = cluster.map_or(NO_CLUSTER, |k| k as i32);
@@ -333,6 +325,8 @@ impl Agent {
             tick: input.tick,
             position: [x.x, x.y],
             offset: control.offset,
+            velocity: control.control,
+            relay,
         };
         TickOutput {
             control,
@@ -406,6 +400,61 @@ impl Agent {
 }
 
 impl LeaderState {
+    /// Fills `out` with every target's position by target index, as far as this leader knows it:
+    /// as last heard within the heartbeat timeout of its arrival; with `agent.target_relay`, by
+    /// the freshest estimate heard or relayed within the timeout of the target's send tick,
+    /// taking in first what the packets delivered now (`input.heard`) tell.
+    fn known_targets(
+        &mut self,
+        config: &AgentConfig,
+        (heard, input): (&HeardStates, &TickInput<'_>),
+        out: &mut Vec<Option<[f64; 2]>>,
+    ) {
+        let (tick, timeout) = (input.tick, timeout_ticks(config));
+        let targets = 0..config.team.targets.len();
+        out.clear();
+        if !config.section.target_relay {
+            let heard_position = |k| fresh(heard, k as RobotId, tick, timeout).map(|s| s.position);
+            out.extend(targets.map(heard_position));
+            return;
+        }
+        for d in input.heard {
+            let state = &d.payload.state;
+            match state.role() {
+                Some(Role::Target) => self
+                    .estimates
+                    .offer(state.sender as usize, TargetEstimate::heard(state)),
+                _ => state.relay.target().is_some_and(|k| {
+                    (self.estimates).offer(k, TargetEstimate::relayed(&state.relay))
+                }),
+            };
+        }
+        if tick.is_multiple_of(timeout.max(1)) {
+            self.estimates.forget_older_than(tick, timeout);
+        }
+        let extrapolate = config.section.extrapolate_target;
+        out.extend(targets.map(|k| {
+            let estimate = self.estimates.fresh(k, tick, timeout);
+            estimate.map(|e| e.position_at(tick, config.dt, extrapolate))
+        }));
+    }
+
+    /// What this leader's state relays (`agent.target_relay`): the freshest estimate it has of
+    /// one target, the targets taken in turn (target `tick mod p` first, then the next it knows
+    /// within the heartbeat timeout), so that every target it knows reaches its neighbours,
+    /// whichever cluster it is in, at most p ticks apart.
+    fn relay(&self, config: &AgentConfig, tick: u64) -> RelayedTarget {
+        let p = config.team.targets.len() as u64;
+        if !config.section.target_relay || p == 0 {
+            return RelayedTarget::NONE;
+        }
+        let timeout = timeout_ticks(config);
+        (0..p)
+            .map(|i| ((tick + i) % p) as usize)
+            .find_map(|k| Some(self.estimates.fresh(k, tick, timeout)?.to_relay(k)))
+            .unwrap_or(RelayedTarget::NONE)
+    }
+
     fn draw(&mut self, config: &AgentConfig) -> f64 {
         self.draws += 1;
         unit(&[
@@ -538,17 +587,24 @@ impl LeaderState {
                 (self.schedule).linked_throughout((self.slot, b), ticks, (me_at, s.position))
             })
         };
-        let neighbours = members
-            .iter()
-            .filter(|&&j| j != me)
-            .filter_map(|&j| fresh(heard, j, tick, timeout).filter(|s| linked(j, s)))
-            .map(|s| vec2(s.position) - vec2(s.offset));
+        let neighbours = || {
+            (members.iter().filter(|&&j| j != me))
+                .filter_map(|&j| fresh(heard, j, tick, timeout).filter(|s| linked(j, s)))
+        };
         let target = self.groups.centroid(k, targets).map(vec2);
-        let xi = formation_error(x - slot.h, neighbours, target);
+        let gains = &section.gains;
+        let alpha = match target {
+            Some(_) if gains.delay_aware => {
+                let age = |s: StateMsg| tick.saturating_sub(s.tick) as f64 * config.dt;
+                neighbour_weight(1.0, neighbours().map(age), gains.delay_rate)
+            }
+            _ => 1.0,
+        };
+        let z = neighbours().map(|s| vec2(s.position) - vec2(s.offset));
+        let xi = weighted_formation_error(x - slot.h, z, alpha, target);
         if section.clustering_only {
             return (Feedback::NONE, xi, slot.h, Some(k));
         }
-        let gains = &section.gains;
         let law = formation_tracking_control(xi, self.coupling.value(), gains, slot.dh, config.dt);
         self.coupling.advance(xi, gains, config.dt);
         (law, xi, slot.h, Some(k))
@@ -636,6 +692,9 @@ impl FollowerState {
             .map(|(k, _)| k)
     }
 }
+
+#[cfg(test)]
+mod relay_tests;
 
 #[cfg(test)]
 mod tests {

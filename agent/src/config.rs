@@ -71,6 +71,17 @@ pub struct AgentSection {
     /// Leaders cluster but do not move (as in Fig. 3). Default false.
     #[serde(default)]
     pub clustering_only: bool,
+    /// Every leader's state carries the freshest estimate it has of its cluster's target, so a
+    /// leader that does not hear the target is pinned to what its neighbours relay; estimates
+    /// age from the target's own send tick and count until the heartbeat timeout
+    /// (`crate::target_estimate`). Default true; false: a leader is pinned only to a target it
+    /// hears (a_ik of eq. 15 as `net.target_links` says), the paper's structure.
+    #[serde(default = "yes")]
+    pub target_relay: bool,
+    /// With `target_relay`, a leader puts its target where the estimate's velocity has taken
+    /// it since the target sent it, rather than where it was then.
+    #[serde(default)]
+    pub extrapolate_target: bool,
 }
 
 fn default_formation() -> FormationShape {
@@ -87,6 +98,9 @@ fn default_sensing_range() -> f64 {
 fn default_heartbeat_timeout() -> f64 {
     1.0
 }
+fn yes() -> bool {
+    true
+}
 
 impl Default for AgentSection {
     fn default() -> Self {
@@ -98,6 +112,8 @@ impl Default for AgentSection {
             sensing_range: default_sensing_range(),
             heartbeat_timeout_s: default_heartbeat_timeout(),
             clustering_only: false,
+            target_relay: true,
+            extrapolate_target: false,
         }
     }
 }

@@ -47,11 +47,11 @@ pub struct StepBound {
 }
 
 impl StepBound {
-    /// The budget of a robot whose error sums `weight` terms (w_i; 0 counts as 1), stepped every
-    /// `dt` s.
-    pub fn new(dt: f64, weight: usize) -> StepBound {
+    /// The budget of a robot whose error's weights sum to `weight` (w_i; below 1, as for a
+    /// robot that hears nobody, counts as 1), stepped every `dt` s.
+    pub fn new(dt: f64, weight: f64) -> StepBound {
         StepBound {
-            budget: STEP_SHARE / (dt * weight.max(1) as f64),
+            budget: STEP_SHARE / (dt * weight.max(1.0)),
         }
     }
 
@@ -69,11 +69,11 @@ mod tests {
     #[test]
     fn the_budget_keeps_half_the_step() {
         // Ten leaders of a complete cluster that hear their target: w = 10; dt = 10 ms.
-        let b = StepBound::new(0.01, 10);
+        let b = StepBound::new(0.01, 10.0);
         assert!((b.budget - 5.0).abs() < 1e-12);
         assert!((b.coupling_cap(0.5) - 10.0).abs() < 1e-12);
         // A robot that hears nobody has no row to keep: it is given the budget of one term.
-        assert_eq!(StepBound::new(0.01, 0), StepBound::new(0.01, 1));
+        assert_eq!(StepBound::new(0.01, 0.0), StepBound::new(0.01, 1.0));
     }
 
     #[test]

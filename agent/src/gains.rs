@@ -19,10 +19,15 @@
 //! - `initial_coupling = 1`: c_i(0) = ĉ_i(0) ≥ 0 (Theorems 2, 3). A positive start gives the linear
 //!   part a gain of |k| ≈ 0.3 /s from the first tick instead of waiting for ċ to build it up.
 //! - `discretization = "bounded"`; `"literal"` steps the laws as written.
+//! - `delay_aware = true`, `delay_rate = 0.35` /s: a pinned leader's neighbour terms are weighted
+//!   down once their states are old enough that unit weights would let its error decay slower
+//!   than λ = 0.35 /s (`crate::delay_weight`; for ten leaders from about 0.3 s of delay on);
+//!   below that the weights are the paper's.
 
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
+use crate::delay_weight::DEFAULT_DELAY_RATE;
 use crate::discrete::Discretization;
 
 /// Gains of the leaders' CFT protocol (eq. 18) and the followers' containment protocol (eq. 24).
@@ -45,6 +50,12 @@ pub struct Gains {
     pub allow_unproven_gains: bool,
     /// How the laws are stepped at the world's dt: `"bounded"` (default) or `"literal"`.
     pub discretization: Discretization,
+    /// Weight a pinned leader's neighbour terms by the age of their states, so that its error
+    /// keeps decaying at `delay_rate` however long the delay (`crate::delay_weight`). Default
+    /// true; false: unit weights, the paper's law.
+    pub delay_aware: bool,
+    /// λ (1/s): the decay rate the delay-aware weight keeps, finite and > 0.
+    pub delay_rate: f64,
 }
 
 impl Default for Gains {
@@ -58,6 +69,8 @@ impl Default for Gains {
             initial_coupling: 1.0,
             allow_unproven_gains: false,
             discretization: Discretization::Bounded,
+            delay_aware: true,
+            delay_rate: DEFAULT_DELAY_RATE,
         }
     }
 }
@@ -125,11 +138,17 @@ impl Gains {
             ("eta", self.eta),
             ("target_speed_bound", self.target_speed_bound),
             ("initial_coupling", self.initial_coupling),
+            ("delay_rate", self.delay_rate),
         ];
         if let Some(&(field, value)) = fields.iter().find(|(_, v)| !v.is_finite()) {
             return Err(GainError::NotFinite { field, value });
         }
-        for (field, value) in [("q", self.q), ("r", self.r), ("mu", self.mu)] {
+        for (field, value) in [
+            ("q", self.q),
+            ("r", self.r),
+            ("mu", self.mu),
+            ("delay_rate", self.delay_rate),
+        ] {
             if value <= 0.0 {
                 return Err(GainError::NotPositive { field, value });
             }
@@ -255,6 +274,14 @@ mod tests {
         };
         let msg = g.validate().unwrap_err().to_string();
         assert!(msg.starts_with("agent.gains.initial_coupling"), "{msg}");
+        for bad in [0.0, -0.35, f64::NAN] {
+            let g = Gains {
+                delay_rate: bad,
+                ..Gains::default()
+            };
+            let msg = g.validate().unwrap_err().to_string();
+            assert!(msg.starts_with("agent.gains.delay_rate"), "{msg}");
+        }
     }
 
     #[test]

@@ -21,21 +21,22 @@ pub fn unit_or_zero(v: Vector2<f64>) -> Vector2<f64> {
     }
 }
 
-/// One robot's row of the closed loop: its error (ξ_i of eq. 15 or ς_i of eq. 23) and the
-/// number of terms it sums, w_i = Σ_j a_ij + a_ik with unit weights (the row sum of L + B).
+/// One robot's row of the closed loop: its error (ξ_i of eq. 15 or ς_i of eq. 23) and the sum
+/// of its weights, w_i = Σ_j a_ij + a_ik (the row sum of L + B): the number of terms with unit
+/// weights.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ErrorRow {
     /// ξ_i or ς_i.
     pub error: Vector2<f64>,
-    /// w_i: neighbours heard, plus the target for a leader that hears it.
-    pub weight: usize,
+    /// w_i: the weights of the neighbours heard, plus the target's for a leader pinned to it.
+    pub weight: f64,
 }
 
 impl ErrorRow {
     /// No row: a robot outside every cluster, or with no slot in it.
     pub const NONE: ErrorRow = ErrorRow {
         error: Vector2::new(0.0, 0.0),
-        weight: 0,
+        weight: 0.0,
     };
 }
 
@@ -48,11 +49,28 @@ pub fn formation_error(
     neighbour_z: impl IntoIterator<Item = Vector2<f64>>,
     target: Option<Vector2<f64>>,
 ) -> ErrorRow {
+    weighted_formation_error(own_z, neighbour_z, 1.0, target)
+}
+
+/// ξ_i of eq. (15) with every neighbour weighted a_ij = `neighbour_weight` and the target
+/// a_ik = 1: α_i Σ_j ((x_i − h_i) − (x_j − h_j)) + a_ik ((x_i − h_i) − x_k). With a weight of 1
+/// it is [`formation_error`], bit for bit; the delay-aware weight is
+/// [`crate::delay_weight::neighbour_weight`].
+pub fn weighted_formation_error(
+    own_z: Vector2<f64>,
+    neighbour_z: impl IntoIterator<Item = Vector2<f64>>,
+    neighbour_weight: f64,
+    target: Option<Vector2<f64>>,
+) -> ErrorRow {
     let row = disagreement(own_z, neighbour_z);
+    let row = ErrorRow {
+        error: row.error * neighbour_weight,
+        weight: row.weight * neighbour_weight,
+    };
     match target {
         Some(x_k) => ErrorRow {
             error: row.error + (own_z - x_k),
-            weight: row.weight + 1,
+            weight: row.weight + 1.0,
         },
         None => row,
     }
@@ -69,16 +87,12 @@ pub fn containment_error(
 
 /// Σ_j (own − other_j), the Laplacian row shared by eqs. (15) and (23).
 fn disagreement(own: Vector2<f64>, others: impl IntoIterator<Item = Vector2<f64>>) -> ErrorRow {
-    others.into_iter().fold(
-        ErrorRow {
-            error: Vector2::zeros(),
-            weight: 0,
-        },
-        |acc, other| ErrorRow {
+    others
+        .into_iter()
+        .fold(ErrorRow::NONE, |acc, other| ErrorRow {
             error: acc.error + (own - other),
-            weight: acc.weight + 1,
-        },
-    )
+            weight: acc.weight + 1.0,
+        })
 }
 
 /// The adaptive coupling gain c_i of eq. (18), or ĉ_i of eq. (24).
@@ -210,7 +224,10 @@ mod tests {
     }
 
     fn row(error: Vector2<f64>, weight: usize) -> ErrorRow {
-        ErrorRow { error, weight }
+        ErrorRow {
+            error,
+            weight: weight as f64,
+        }
     }
 
     fn literal() -> Gains {
@@ -236,6 +253,27 @@ mod tests {
         let xi = formation_error(v(1.0, 0.0), [v(0.0, 0.0), v(1.0, 2.0)], None);
         assert_eq!(xi, row(v(1.0, -2.0), 2));
         assert_eq!(containment_error(v(1.0, 1.0), []), row(v(0.0, 0.0), 0));
+    }
+
+    #[test]
+    fn a_neighbour_weight_scales_the_neighbour_terms_alone() {
+        let (own, others, target) = (v(1.0, 0.0), [v(0.0, 0.0), v(1.0, 2.0)], Some(v(0.0, 1.0)));
+        // 0.25 (1, −2) + (1, −1), weight 0.25 · 2 + 1.
+        let xi = weighted_formation_error(own, others, 0.25, target);
+        assert_eq!(
+            xi,
+            ErrorRow {
+                error: v(1.25, -1.5),
+                weight: 1.5
+            }
+        );
+        // Weight 1 is the paper's row, bit for bit.
+        let third = 1.0 / 3.0;
+        let odd = [v(third, 0.1), v(-0.7, third)];
+        assert_eq!(
+            weighted_formation_error(own, odd, 1.0, target),
+            formation_error(own, odd, target)
+        );
     }
 
     #[test]
@@ -267,7 +305,7 @@ mod tests {
     fn bounded_coupling_stops_at_its_cap_and_never_decreases() {
         let g = Gains::default();
         let k = -g.k_gain();
-        let cap = StepBound::new(0.01, 4).coupling_cap(k);
+        let cap = StepBound::new(0.01, 4.0).coupling_cap(k);
         let mut c = AdaptiveCoupling::new(1.0);
         let far = row(v(100.0, 0.0), 4);
         c.advance(far, &g, 0.01);

@@ -8,6 +8,7 @@
 pub mod agent;
 pub mod avoidance;
 pub mod config;
+pub mod delay_weight;
 pub mod discrete;
 pub mod formation;
 pub mod gains;
@@ -19,4 +20,5 @@ pub mod mission;
 pub mod process;
 pub mod reception;
 pub mod runner;
+pub mod target_estimate;
 pub mod target_motion;

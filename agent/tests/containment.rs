@@ -164,7 +164,7 @@ fn settling_bound(graph: &FollowerGraph, leaders: usize, gains: &Gains, speed: f
         Discretization::Bounded => {
             let smallest = (0..graph.leaders.len())
                 .map(|i| graph.leaders[i].len() + graph.followers[i].len())
-                .map(|w| StepBound::new(DT, w).budget)
+                .map(|w| StepBound::new(DT, w as f64).budget)
                 .fold(f64::INFINITY, f64::min);
             speed / smallest + inf_norm(&l_ff) * speed * DT + 1e-6
         }

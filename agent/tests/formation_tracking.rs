@@ -207,9 +207,8 @@ fn run_cft(
         let laws: Vec<_> = (0..n)
             .map(|i| formation_tracking_control(xi[i], c[i].value(), gains, slot[i].dh, DT))
             .collect();
-        run.step_share.push(worst(
-            &mut (0..n).map(|i| DT * laws[i].gain * xi[i].weight as f64),
-        ));
+        run.step_share
+            .push(worst(&mut (0..n).map(|i| DT * laws[i].gain * xi[i].weight)));
         let u: Vec<_> = laws.iter().map(|l| l.u).collect();
         for (c, xi) in c.iter_mut().zip(&xi) {
             c.advance(*xi, gains, DT);
@@ -249,7 +248,7 @@ fn literal_xi_bound(graph: &LeaderGraph, gains: &Gains) -> f64 {
 fn bounded_xi_bound(graph: &LeaderGraph, speed: f64) -> f64 {
     let smallest = (0..graph.hears.len())
         .map(|i| graph.hears[i].len() + usize::from(graph.hears_target[i]))
-        .map(|w| StepBound::new(DT, w).budget)
+        .map(|w| StepBound::new(DT, w as f64).budget)
         .fold(f64::INFINITY, f64::min);
     speed / smallest + norms(graph).0 * speed * DT
 }
@@ -445,7 +444,7 @@ fn coupling_gain_never_decreases_and_bounded_stays_below_its_cap() {
         );
         if gains.discretization == Discretization::Bounded {
             // The cap is largest for the fewest terms (w = 1): c_i ≤ max(c_i(0), 1/(2 dt |k|)).
-            let cap = StepBound::new(DT, 1).coupling_cap(-gains.k_gain());
+            let cap = StepBound::new(DT, 1.0).coupling_cap(-gains.k_gain());
             let top = run
                 .coupling
                 .iter()

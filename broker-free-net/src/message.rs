@@ -72,6 +72,49 @@ pub struct StateMsg {
     pub position: [f64; 2],
     /// A leader's formation offset h_i (m); zero for other roles. Receivers use x_j − h_j (eq. 15).
     pub offset: [f64; 2],
+    /// The sender's control u_i for the tick it sent (m/s): for a target, the velocity a
+    /// leader extrapolates its position with.
+    pub velocity: [f64; 2],
+    /// The freshest estimate of a target the sender relays (`agent.target_relay`), or
+    /// [`RelayedTarget::NONE`].
+    pub relay: RelayedTarget,
+}
+
+/// "No target": the value of [`RelayedTarget::target`] in a state that relays none.
+pub const NO_TARGET: i32 = -1;
+
+/// A target's state as a leader last knew it, passed on to its neighbours so that leaders that
+/// do not hear the target are pinned to it after a few hops (`agent.target_relay`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+pub struct RelayedTarget {
+    /// The target's index, or [`NO_TARGET`].
+    pub target: i32,
+    /// Padding, always zero.
+    pub reserved: u32,
+    /// The tick at which the target sent the state this estimate comes from: its age counts
+    /// from here, however many hops it took.
+    pub tick: u64,
+    /// The target's position at that tick (m).
+    pub position: [f64; 2],
+    /// The target's velocity at that tick (m/s).
+    pub velocity: [f64; 2],
+}
+
+impl RelayedTarget {
+    /// No estimate relayed.
+    pub const NONE: RelayedTarget = RelayedTarget {
+        target: NO_TARGET,
+        reserved: 0,
+        tick: 0,
+        position: [0.0; 2],
+        velocity: [0.0; 2],
+    };
+
+    /// The target index relayed, if any.
+    pub fn target(&self) -> Option<usize> {
+        usize::try_from(self.target).ok()
+    }
 }
 
 impl StateMsg {
@@ -88,6 +131,8 @@ impl StateMsg {
         tick: 0,
         position: [0.0; 2],
         offset: [0.0; 2],
+        velocity: [0.0; 2],
+        relay: RelayedTarget::NONE,
     };
 
     /// The sender's role, if its code is valid.
@@ -106,13 +151,28 @@ impl StateMsg {
         if self.cluster != NO_CLUSTER && !(0..targets as i64).contains(&(self.cluster as i64)) {
             return Err(Malformed::ClusterOutOfRange(self.cluster));
         }
-        if !self
+        let relay = &self.relay;
+        let mut numbers = (self
             .position
             .iter()
             .chain(&self.offset)
-            .all(|v| v.is_finite())
-        {
+            .chain(&self.velocity))
+        .chain(&relay.position)
+        .chain(&relay.velocity);
+        if !numbers.all(|v| v.is_finite()) {
             return Err(Malformed::NonFinite);
+        }
+        if relay.target != NO_TARGET {
+            if !(0..targets as i64).contains(&(relay.target as i64)) {
+                return Err(Malformed::ClusterOutOfRange(relay.target));
+            }
+            // An estimate is of a state the target sent before this one was.
+            if relay.tick > self.tick {
+                return Err(Malformed::RelayFromTheFuture {
+                    relayed: relay.tick,
+                    sent: self.tick,
+                });
+            }
         }
         Ok(())
     }
@@ -234,11 +294,10 @@ pub struct ControlMsg {
     /// The effective gain g_i (1/s) of the feedback −g_i e_i its law applied this tick (eq. 18
     /// or 24 as stepped; see `corral_agent::discrete`), zero for a target.
     pub gain: f64,
-    /// w_i: how many terms its error ξ_i or ς_i summed this tick (neighbours heard, plus the
-    /// target for a leader).
-    pub weight: u32,
-    /// Padding, always zero.
-    pub reserved_tail: u32,
+    /// w_i: the sum of the weights of the terms its error ξ_i or ς_i summed this tick (the
+    /// neighbours heard, plus the target for a leader pinned to it): their number with unit
+    /// weights, less under `agent.gains.delay_aware`.
+    pub weight: f64,
 }
 
 // Every field is laid out without implicit padding (the explicit `reserved` fields fill the
@@ -252,7 +311,7 @@ const _: () = assert!(
             + 4 + 4 + 8 // cluster, evolution, stamp
             + 16 // offset
             + 6 * 8 + 4 * 8 // link_counts, reject_counts
-            + 8 + 4 + 4 // gain, weight, reserved_tail
+            + 8 + 8 // gain, weight
 );
 
 impl ControlMsg {
@@ -262,7 +321,7 @@ impl ControlMsg {
     /// Whether every number of the reply is finite (a process's reply is its word: a NaN or an
     /// infinity in it is refused by the world).
     pub fn is_finite(&self) -> bool {
-        let values = [self.coupling, self.stamp, self.gain];
+        let values = [self.coupling, self.stamp, self.gain, self.weight];
         (self.control.iter().chain(&self.error).chain(&self.offset))
             .chain(&values)
             .all(|v| v.is_finite())
@@ -287,8 +346,7 @@ impl ControlMsg {
             link_counts: [0; 6],
             reject_counts: [0; 4],
             gain: 0.0,
-            weight: 0,
-            reserved_tail: 0,
+            weight: 0.0,
         }
     }
 }
@@ -308,6 +366,14 @@ pub enum Malformed {
     /// A position, offset or stamp is NaN, infinite or out of its range.
     #[error("a number is NaN, infinite or out of range")]
     NonFinite,
+    /// A relayed target estimate claims a target state sent after the state carrying it.
+    #[error("a relayed target state of tick {relayed} in a state sent at tick {sent}")]
+    RelayFromTheFuture {
+        /// The tick the estimate claims the target sent it at.
+        relayed: u64,
+        /// The tick of the state that carries it.
+        sent: u64,
+    },
     /// The partition or the liveness ages do not have one entry per leader slot.
     #[error("partition has {got} entries, expected {expected}")]
     PartitionLength {
@@ -332,6 +398,13 @@ mod tests {
             tick: 7,
             position: [1.0, 2.0],
             offset: [0.0, 0.5],
+            velocity: [0.1, 0.0],
+            relay: RelayedTarget {
+                target: 1,
+                tick: 5,
+                position: [3.0, 4.0],
+                ..RelayedTarget::NONE
+            },
         }
     }
 
@@ -355,6 +428,38 @@ mod tests {
         assert_eq!(s.check(5, 2), Err(Malformed::ClusterOutOfRange(2)));
         let s = StateMsg { role: 9, ..state() };
         assert_eq!(s.check(5, 2), Err(Malformed::UnknownRole(9)));
+    }
+
+    #[test]
+    fn malformed_relayed_targets_are_named() {
+        let relaying = |relay: RelayedTarget| StateMsg { relay, ..state() };
+        let relay = state().relay;
+        assert_eq!(relaying(RelayedTarget::NONE).check(5, 2), Ok(()));
+        let s = relaying(RelayedTarget { target: 2, ..relay });
+        assert_eq!(s.check(5, 2), Err(Malformed::ClusterOutOfRange(2)));
+        let s = relaying(RelayedTarget {
+            target: -7,
+            ..relay
+        });
+        assert_eq!(s.check(5, 2), Err(Malformed::ClusterOutOfRange(-7)));
+        let s = relaying(RelayedTarget { tick: 8, ..relay });
+        assert_eq!(
+            s.check(5, 2),
+            Err(Malformed::RelayFromTheFuture {
+                relayed: 8,
+                sent: 7
+            })
+        );
+        let s = relaying(RelayedTarget {
+            velocity: [0.0, f64::INFINITY],
+            ..relay
+        });
+        assert_eq!(s.check(5, 2), Err(Malformed::NonFinite));
+        let s = StateMsg {
+            velocity: [f64::NAN, 0.0],
+            ..state()
+        };
+        assert_eq!(s.check(5, 2), Err(Malformed::NonFinite));
     }
 
     #[test]

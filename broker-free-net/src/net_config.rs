@@ -45,9 +45,11 @@ pub enum TargetLinks {
     All,
     /// Target k is heard by one leader, the one in slot k mod the number of leader slots, as in
     /// the paper's case study ("the virtual target transmits its own relative location to one
-    /// of the rescuers"); the others follow it through the leaders' graph (Assumption 3: the
-    /// target is the root of its cluster's graph). A cluster that does not hold that leader
-    /// has no root. Merged targets (Remark 5) are followed through the ones a leader hears.
+    /// of the rescuers"); the others are pinned to the estimates their neighbours relay
+    /// (`agent.target_relay`) or, without relays, follow it through the leaders' graph
+    /// (Assumption 3: the target is the root of its cluster's graph), where a cluster that does
+    /// not hold that leader has no root. Merged targets (Remark 5) are followed through the ones
+    /// a leader knows.
     One,
 }
 

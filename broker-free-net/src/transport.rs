@@ -251,6 +251,7 @@ mod tests {
             tick: 0,
             position: [0.0; 2],
             offset: [0.0; 2],
+            ..StateMsg::ZEROED
         };
         Packet { state, grape: None }
     }

@@ -24,6 +24,7 @@ fn state(sender: RobotId, tick: u64) -> StateMsg {
         tick,
         position: [tick as f64, -(tick as f64)],
         offset: [0.0; 2],
+        ..StateMsg::ZEROED
     }
 }
 

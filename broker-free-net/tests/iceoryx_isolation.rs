@@ -29,6 +29,7 @@ fn packet(tick: u64) -> Packet {
         tick,
         position: [0.0; 2],
         offset: [0.0; 2],
+        ..StateMsg::ZEROED
     };
     Packet { state, grape: None }
 }

@@ -30,6 +30,7 @@ fn state(sender: RobotId, tick: u64) -> StateMsg {
         tick,
         position: [sender as f64, tick as f64],
         offset: [0.5, -0.5],
+        ..StateMsg::ZEROED
     }
 }
 

@@ -100,7 +100,7 @@ impl EffortMeter {
                 _ => continue,
             };
             sample.add(c.control, before, self.actuator_limit);
-            let share = self.dt * c.gain * c.weight as f64;
+            let share = self.dt * c.gain * c.weight;
             if share.is_finite() {
                 self.max_step_share = self.max_step_share.max(share);
             }
@@ -125,7 +125,7 @@ mod tests {
         let mut c = ControlMsg::idle(id, Role::Leader, 0);
         c.control = u;
         c.gain = 10.0;
-        c.weight = 3;
+        c.weight = 3.0;
         Some(c)
     }
 

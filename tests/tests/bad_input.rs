@@ -536,6 +536,35 @@ fn link_model_refusals_name_the_field() {
 }
 
 #[test]
+fn a_heartbeat_timeout_a_relayed_target_cannot_beat_is_refused() {
+    // Three leaders on the complete graph, one of which hears the target, 2 s of delay on every
+    // link: the relayed estimate reaches the other two 2 + 2 s after the target sent it.
+    let relayed = |timeout: f64, relay: bool| {
+        format!(
+            "{}\n[[leaders]]\nposition = [-1.0, 1.0]\n[[leaders]]\nposition = [1.0, -1.0]\n\
+             [agent]\nheartbeat_timeout_s = {timeout}\ntarget_relay = {relay}\n\
+             [net]\ntarget_links = \"one\"\n[net.link]\ndelay_s = 2.0\n",
+            GOOD.replace("duration_s = 1.0", "duration_s = 30.0")
+        )
+    };
+    rejected(
+        &relayed(3.0, true),
+        &[
+            "agent.heartbeat_timeout_s",
+            "d_t + D·d = 4.00 s",
+            "at least 4.00 s",
+            "agent.target_relay = false",
+        ],
+    );
+    assert!(check(&relayed(4.5, true)).0);
+    // Without relays a leader is pinned only to what it hears, whose age counts from arrival.
+    assert!(check(&relayed(3.0, false)).0);
+    // Every leader hearing the target: the estimate is one link old.
+    let all = relayed(3.0, true).replace("target_links = \"one\"", "target_links = \"all\"");
+    assert!(check(&all).0);
+}
+
+#[test]
 fn a_slow_override_between_leaders_counts_in_the_heartbeat_check() {
     // Leaders 1 and 2 (a follower is robot 3); the timeout must beat the slowest leader link.
     let slow = |from: u32, to: u32| {

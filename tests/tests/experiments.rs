@@ -8,7 +8,9 @@ use std::time::{Duration, Instant};
 
 use corral_tests::{Scratch, binary, corral, exclusive, processes_mentioning};
 
-/// Two values of Q/R, three trials each, on ten rescuers for `seconds` s.
+/// Two values of Q/R, three trials each, on ten rescuers for `seconds` s, under the paper's law
+/// (one rescuer hears the explorer and pins the team, unit weights), whose trends Figs. 10a and
+/// 10b show.
 fn small_sweep(seconds: f64) -> String {
     format!(
         r#"description = "Q/R, small"
@@ -17,6 +19,8 @@ trials = 3
 metric = "settling_time_s"
 [set]
 "run.duration_s" = {seconds}
+"agent.target_relay" = false
+"agent.gains.delay_aware" = false
 [[axis]]
 name = "Q/R"
 variants = [

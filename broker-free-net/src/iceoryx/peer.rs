@@ -145,6 +145,10 @@ type PeerSubscriber = Subscriber<ipc::Service, [u16], PacketHeader>;
 /// (every link of a follower): a reader sits inline, so visiting it touches the link's own
 /// place in the vector and then the peer's shared memory; a subscriber, hundreds of bytes that
 /// a tick reaches through iceoryx2's own pointers anyway, is boxed.
+#[expect(
+    clippy::large_enum_variant,
+    reason = "the board reader is inline on purpose: it is the common link, visited every tick"
+)]
 enum Link {
     /// Whole packets over the peer's publish-subscribe service.
     Whole(Box<(ServiceName, PeerSubscriber)>),

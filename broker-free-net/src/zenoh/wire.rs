@@ -9,7 +9,7 @@
 use std::sync::Arc;
 
 use crate::localization::Localization;
-use crate::message::{ControlMsg, GrapeHeader, GrapeMsg, Packet, StateMsg};
+use crate::message::{ControlMsg, GrapeHeader, GrapeMsg, Packet, RelayedTarget, StateMsg};
 
 /// A buffer that is not a message of the kind expected.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -141,6 +141,13 @@ fn put_state(w: &mut Writer, s: &StateMsg) {
     w.u64(s.tick);
     w.pair(s.position);
     w.pair(s.offset);
+    w.pair(s.velocity);
+    let relay = &s.relay;
+    w.i32(relay.target);
+    w.u32(relay.reserved);
+    w.u64(relay.tick);
+    w.pair(relay.position);
+    w.pair(relay.velocity);
 }
 
 fn get_state(r: &mut Reader<'_>) -> Result<StateMsg, WireError> {
@@ -153,6 +160,14 @@ fn get_state(r: &mut Reader<'_>) -> Result<StateMsg, WireError> {
         tick: r.u64()?,
         position: r.pair()?,
         offset: r.pair()?,
+        velocity: r.pair()?,
+        relay: RelayedTarget {
+            target: r.i32()?,
+            reserved: r.u32()?,
+            tick: r.u64()?,
+            position: r.pair()?,
+            velocity: r.pair()?,
+        },
     })
 }
 
@@ -242,8 +257,7 @@ pub fn encode_control(c: &ControlMsg) -> Vec<u8> {
     c.link_counts.iter().for_each(|&n| w.u64(n));
     c.reject_counts.iter().for_each(|&n| w.u64(n));
     w.f64(c.gain);
-    w.u32(c.weight);
-    w.u32(c.reserved_tail);
+    w.f64(c.weight);
     w.0
 }
 
@@ -275,8 +289,7 @@ pub fn decode_control(bytes: &[u8]) -> Result<ControlMsg, WireError> {
     counts(&mut r, &mut c.link_counts)?;
     counts(&mut r, &mut c.reject_counts)?;
     c.gain = r.f64()?;
-    c.weight = r.u32()?;
-    c.reserved_tail = r.u32()?;
+    c.weight = r.f64()?;
     r.finish()?;
     Ok(c)
 }
@@ -356,6 +369,14 @@ mod tests {
             tick: 77,
             position: [1.5, -2.25],
             offset: [0.125, 3.0],
+            velocity: [0.25, -0.5],
+            relay: RelayedTarget {
+                target: 0,
+                reserved: 0,
+                tick: 70,
+                position: [4.0, 0.0],
+                velocity: [0.0, 0.125],
+            },
         }
     }
 
@@ -404,7 +425,7 @@ mod tests {
         assert_eq!(decode_packet(&unknown), Err(WireError::Layout(7)));
         // A partition length far beyond the bytes is refused before anything is allocated.
         let mut huge = encode_packet(&grape(None));
-        let len_at = 1 + 52 + 24;
+        let len_at = 1 + 116 + 24; // the layout tag, the state, the GRAPE header
         huge[len_at..len_at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
         assert!(matches!(decode_packet(&huge), Err(WireError::Short { .. })));
     }
@@ -416,7 +437,7 @@ mod tests {
         c.link_counts = [1, 2, 3, 4, 5, 6];
         c.reject_counts = [7, 8, 9, 10];
         c.gain = 2.5;
-        c.weight = 11;
+        c.weight = 10.5;
         let back = decode_control(&encode_control(&c)).unwrap();
         // NaN is carried as it came (the world's checks refuse it), so compare the bits.
         assert_eq!(back.control[1].to_bits(), c.control[1].to_bits());

@@ -34,11 +34,16 @@ fn metric_label(metric: &str) -> String {
         "settling_time_s" | "wall_s" => "s",
         "grape_rounds" => "ticks",
         "followers_inside_hull" | "collisions" => "count",
+        "leader_saturated_share" => "share",
+        "leader_reversals_per_s" => "1/s",
         _ => "m",
     };
     format!(
         "{} ({unit})",
-        metric.trim_end_matches("_s").replace('_', " ")
+        metric
+            .trim_end_matches("_per_s")
+            .trim_end_matches("_s")
+            .replace('_', " ")
     )
 }
 
@@ -215,6 +220,10 @@ mod tests {
         assert_eq!(metric_label("settling_time_s"), "settling time (s)");
         assert_eq!(metric_label("formation_error"), "formation error (m)");
         assert_eq!(metric_label("grape_rounds"), "grape rounds (ticks)");
+        assert_eq!(
+            metric_label("leader_reversals_per_s"),
+            "leader reversals (1/s)"
+        );
         assert_eq!(grid(4), (2, 2));
         assert_eq!(grid(5), (2, 3));
     }

@@ -29,17 +29,17 @@ use crate::input_error::InputError;
 pub const BUILT_IN: &[BuiltIn] = &[
     (
         "delay",
-        "Fig. 8: the formation error over time for delays of 0, 1, 2 and 3 s",
+        "Fig. 8: the formation error over time for delays of 0 to 5 s, three laws",
         include_str!("../../experiments/delay.toml"),
     ),
     (
         "connectivity",
-        "Figs. 9, 10a: settling time on Harary graphs of edge connectivity 1, 3, 5, 7, 9",
+        "Figs. 9, 10a: settling time on Harary graphs of edge connectivity 1 to 9, paper and robust law",
         include_str!("../../experiments/connectivity.toml"),
     ),
     (
         "qr",
-        "Fig. 10b: settling time for Q/R = 0.01, 0.05, 0.1, 0.15, 0.2",
+        "Fig. 10b: settling time for Q/R = 0.01 to 0.2, paper and robust law",
         include_str!("../../experiments/qr.toml"),
     ),
     (

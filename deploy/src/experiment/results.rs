@@ -112,6 +112,8 @@ impl TrialResult {
                     "collisions" => number(&["safety", "collisions"]),
                     "min_robot_distance" => number(&["safety", "min_robot_distance"]),
                     "grape_rounds" => number(&["grape", "rounds"]),
+                    "leader_saturated_share" => number(&["control", "leaders", "saturated_share"]),
+                    "leader_reversals_per_s" => number(&["control", "leaders", "reversals_per_s"]),
                     other => unreachable!("a scalar metric without a source: {other}"),
                 };
                 (m.to_string(), value)

@@ -33,7 +33,7 @@ use crate::scenario::{self, Scenario};
 pub const CURVE_METRICS: [&str; 3] = ["formation_error", "slot_error", "containment_error"];
 
 /// Metrics drawn as box plots over the values (Fig. 10): the numeric columns of `trials.csv`.
-pub const SCALAR_METRICS: [&str; 9] = [
+pub const SCALAR_METRICS: [&str; 11] = [
     "settling_time_s",
     "formation_error_final",
     "formation_error_max",
@@ -43,6 +43,8 @@ pub const SCALAR_METRICS: [&str; 9] = [
     "collisions",
     "min_robot_distance",
     "grape_rounds",
+    "leader_saturated_share",
+    "leader_reversals_per_s",
 ];
 
 /// An experiment file as written.

@@ -5,7 +5,7 @@ use std::collections::VecDeque;
 
 use broker_free_net::graph::{CompiledSchedule, Graph};
 use broker_free_net::link::{Jitter, LinkParams};
-use broker_free_net::net_config::NetConfig;
+use broker_free_net::net_config::{NetConfig, TargetLinks};
 
 use super::Scenario;
 use super::placement::Layout;
@@ -240,6 +240,66 @@ impl Scenario {
                         delay * dt,
                         gossip * dt,
                         self.agent.heartbeat_timeout_s
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// With `agent.target_relay`, a leader that does not hear its target is pinned to the
+    /// estimate its neighbours relay, which ages from the target's own send tick: it reaches a
+    /// leader D hops from one that hears the target d_t + D·d after the target sent it (d_t the
+    /// slowest target link's delay, d the slowest leader link's, jitter included; a delivered
+    /// state is relayed at the tick it arrives). If that is more than the heartbeat timeout, the
+    /// estimate ages out before it arrives and the leader is never pinned: refused, for every
+    /// graph of the schedule whose diameter D (an upper bound of the hops from the leader that
+    /// hears the target) is known, unless the run is no longer than the timeout. With
+    /// `net.target_links = "all"`, D = 0. Loss is not counted: it ages estimates further, by
+    /// chance.
+    pub(super) fn check_target_relay(&self, file: &str) -> Result<(), InputError> {
+        let dt = self.world.dt;
+        let timeout = (self.agent.heartbeat_timeout_s / dt).ceil();
+        if !self.agent.target_relay || self.duration_ticks() <= timeout {
+            return Ok(());
+        }
+        let Some(schedule) = self.leader_schedule() else {
+            return Ok(());
+        };
+        let p = self.targets.len() as u32;
+        let leaders: Vec<u32> = (p..p + self.leaders_over_the_run() as u32).collect();
+        let slowest = |from: &[u32], to: &[u32]| {
+            let link = &self.net.link;
+            (from.iter().flat_map(|&a| to.iter().map(move |&b| (a, b))))
+                .filter(|(a, b)| a != b)
+                .map(|(a, b)| longest_delay_ticks(&link.resolve(a, b), dt))
+                .fold(1.0, f64::max)
+        };
+        let targets: Vec<u32> = (0..p).collect();
+        let (from_target, between_leaders) =
+            (slowest(&targets, &leaders), slowest(&leaders, &leaders));
+        for (i, graph) in schedule.graphs().enumerate() {
+            let hops = match self.net.target_links {
+                TargetLinks::All => Some(0),
+                TargetLinks::One => hops_across(graph),
+            };
+            let Some(hops) = hops else { continue };
+            let age = from_target + hops as f64 * between_leaders;
+            if age > timeout {
+                let place = match i {
+                    0 => "net.graph".to_string(),
+                    i => format!("net.schedule[{}].graph", i - 1),
+                };
+                return Err(invalid(
+                    file,
+                    "agent.heartbeat_timeout_s",
+                    format!(
+                        "a relayed target estimate reaches a leader up to d_t + D·d = {:.2} s                          after the target sent it (target link delay d_t = {:.2} s, D = {hops}                          hops of {place}, leader link delay d = {:.2} s), more than the timeout                          of {} s it counts for, so leaders far from the target would never be                          pinned to it: expected a timeout of at least {:.2} s, or                          agent.target_relay = false",
+                        age * dt,
+                        from_target * dt,
+                        between_leaders * dt,
+                        self.agent.heartbeat_timeout_s,
+                        age * dt
                     ),
                 ));
             }

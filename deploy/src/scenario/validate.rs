@@ -90,6 +90,7 @@ impl Scenario {
         self.check_leader_graph(file)?;
         self.check_partitions(file)?;
         self.check_heartbeat(file)?;
+        self.check_target_relay(file)?;
         self.check_followers_and_joins(file, &obstacles)?;
         self.check_restarts_and_faults(file)
     }

@@ -49,7 +49,7 @@ pub(super) struct ControlRow {
     h: [f64; 2],
     flags: u8,
     gain: f64,
-    weight: u32,
+    weight: f64,
 }
 
 impl ControlRow {

@@ -75,7 +75,7 @@ pub(super) fn controls() -> Value {
             "h": pair(),
             "flags": typed("integer"),
             "gain": typed("number"),
-            "weight": typed("integer"),
+            "weight": typed("number"),
         }),
     );
     per_robot("corral.Controls", row)
