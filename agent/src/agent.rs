@@ -40,6 +40,9 @@ pub struct TickInput<'a> {
     pub grid: &'a SpatialGrid,
     /// Packets the link model delivers at this tick, sorted by (sender, sent tick).
     pub heard: &'a [Delivered<Packet>],
+    /// The GRAPE messages delivered at this tick by their own link model (`[net.link.grape]`),
+    /// sorted by (sender, sent tick); empty when GRAPE rides with the states (in `heard`).
+    pub grape: &'a [Delivered<Arc<GrapeMsg>>],
 }
 
 /// What a robot produces each tick.
@@ -362,6 +365,20 @@ impl Agent {
             let keep_old = |h: &Heard| !stale(h) && h.state.tick >= d.payload.state.tick;
             states.offer(d.sender, heard, keep_old);
             if let (RoleState::Leader(leader), Some(g)) = (&mut self.state, &d.payload.grape) {
+                leader.note_alive(&self.config, d.sender, g);
+                if leader
+                    .grape
+                    .consider(g.header.evolution, g.header.stamp, &g.partition)
+                {
+                    leader.refresh_wire();
+                }
+            }
+        }
+        // GRAPE's messages on links of their own, in the same order: a leader reads them as it
+        // reads those that come with the states.
+        if let RoleState::Leader(leader) = &mut self.state {
+            for d in input.grape {
+                let g = &d.payload;
                 leader.note_alive(&self.config, d.sender, g);
                 if leader
                     .grape
@@ -710,12 +727,13 @@ mod tests {
             };
             reception.admit(1, &packet, tick);
             let loc = localization(tick);
-            let sent: Vec<u64> = reception.release(tick, START[3], |heard| {
+            let sent: Vec<u64> = reception.release(tick, START[3], |heard, grape| {
                 agent.tick(&TickInput {
                     tick,
                     localization: &loc,
                     grid: &grid,
                     heard,
+                    grape,
                 });
                 heard.iter().map(|d| d.sent_tick).collect()
             });
@@ -784,6 +802,7 @@ mod tests {
                     localization: &loc,
                     grid: &grid,
                     heard,
+                    grape: &[],
                 })
             };
             let last = sent.last().map_or(&[][..], Vec::as_slice);

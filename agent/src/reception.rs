@@ -7,6 +7,11 @@
 //! sensing disk, Assumption 4), the partition in force then (`[[net.partitions]]`: no link
 //! between robots of two groups) and the receiver's link model, which keeps it until it is due.
 //!
+//! With `[net.link.grape]`, GRAPE's messages have links of their own: a packet that passes the
+//! checks, the hold, the graph and the partition offers its state (with `grape: None`) to the
+//! states' link model and its GRAPE message to a second one, GRAPE's, so the two meet
+//! independent fates. Without it a packet is one message with one fate, as it always was.
+//!
 //! Where a link depends on distance (a disk graph, the sensing range, the range-dependent
 //! radio of `[net.link]`), it is the sender's position at its send tick (in its state) against
 //! this robot's position at the tick before the one the packet is routed at. A packet stamped
@@ -18,7 +23,7 @@ use std::sync::Arc;
 
 use broker_free_net::graph::CompiledSchedule;
 use broker_free_net::link::{Delivered, Inbox, LinkModel};
-use broker_free_net::message::{Packet, RobotId, Role};
+use broker_free_net::message::{GrapeMsg, Packet, RobotId, Role};
 use broker_free_net::net_config::TargetLinks;
 use broker_free_net::partition::Partitions;
 
@@ -54,6 +59,9 @@ pub struct Reception {
     /// How far an explorer's broadcast reaches a lost follower, if followers are lost.
     detection_radius: Option<f64>,
     inbox: Inbox<Packet>,
+    /// GRAPE's messages on links of their own (`[net.link.grape]`); `None`: they travel with
+    /// the states, in `inbox`.
+    grape_inbox: Option<Inbox<Arc<GrapeMsg>>>,
     /// Checked packets stamped with the current tick, routed at the next one.
     held: Vec<Packet>,
     /// The packets held at the tick before, being routed now (kept so no tick allocates).
@@ -66,7 +74,8 @@ pub struct Reception {
 
 impl Reception {
     /// The reception of robot `config.id` at its start position, whose packets go through
-    /// `partitions` and `schedule` (the leaders' graphs), then `model`.
+    /// `partitions` and `schedule` (the leaders' graphs), then `model`, GRAPE's messages with
+    /// their states (see [`Reception::with_grape_link`]).
     pub fn new(
         config: &AgentConfig,
         (schedule, partitions): (CompiledSchedule, Partitions),
@@ -84,10 +93,21 @@ impl Reception {
             sensing_range: config.section.sensing_range,
             detection_radius: config.mission.detection_radius,
             inbox: Inbox::new(model),
+            grape_inbox: None,
             held: Vec::new(),
             holding_over: Vec::new(),
             previous_position: position.copied().unwrap_or([f64::NAN; 2]),
             rejects: RejectCounters::default(),
+        }
+    }
+
+    /// This reception with GRAPE's messages on links of their own, through `model` (a
+    /// [`broker_free_net::link::LinkKind::Grape`] model): the states go through the first model
+    /// alone.
+    pub fn with_grape_link(self, model: LinkModel) -> Self {
+        Reception {
+            grape_inbox: Some(Inbox::new(model)),
+            ..self
         }
     }
 
@@ -141,15 +161,21 @@ impl Reception {
     }
 
     /// Ends tick `tick`: notes where this robot is, for the links of the packets it will receive
-    /// next, and lends `read` the packets due now (see [`Inbox::release`]).
+    /// next, and lends `read` the packets due now and the GRAPE messages due now on their own
+    /// links (empty when they travel with the states), each sorted by (sender, sent tick) (see
+    /// [`Inbox::release`]).
     pub fn release<R>(
         &mut self,
         tick: u64,
         position: [f64; 2],
-        read: impl FnOnce(&[Delivered<Packet>]) -> R,
+        read: impl FnOnce(&[Delivered<Packet>], &[Delivered<Arc<GrapeMsg>>]) -> R,
     ) -> R {
         self.previous_position = position;
-        self.inbox.release(tick, read)
+        let grape = &mut self.grape_inbox;
+        self.inbox.release(tick, |packets| match grape {
+            Some(inbox) => inbox.release(tick, |messages| read(packets, messages)),
+            None => read(packets, &[]),
+        })
     }
 
     /// The link model's counts (`LinkCounters::as_array`: offered, delivered, dropped,
@@ -163,9 +189,16 @@ impl Reception {
         )
     }
 
+    /// The link-model counts of GRAPE's messages on their own links, in the order of
+    /// [`Reception::counts`]' first part; all zero when they travel with the states.
+    pub fn grape_link_counts(&self) -> [u64; 6] {
+        (self.grape_inbox.as_ref()).map_or([0; 6], |inbox| inbox.counters().as_array())
+    }
+
     /// Holds a checked packet stamped with `tick` (or later) to the next tick, and sends an
-    /// earlier one through the graph and the link model.
-    fn route(&mut self, packet: Packet, tick: u64) {
+    /// earlier one through the graph and the link model (its GRAPE message through GRAPE's,
+    /// if it has links of its own).
+    fn route(&mut self, mut packet: Packet, tick: u64) {
         let s = &packet.state;
         if s.tick >= tick {
             self.held.push(packet);
@@ -181,7 +214,14 @@ impl Reception {
         }
         let (sender, sent) = (s.sender, s.tick);
         let distance = distance(s.position, self.previous_position);
-        if self.inbox.offer(sender, sent, distance, packet).is_err() {
+        let mut refused = false;
+        if let Some(inbox) = &mut self.grape_inbox
+            && let Some(grape) = packet.grape.take()
+        {
+            refused |= inbox.offer(sender, sent, distance, grape).is_err();
+        }
+        refused |= self.inbox.offer(sender, sent, distance, packet).is_err();
+        if refused {
             self.rejects.malformed += 1;
         }
     }
@@ -227,6 +267,7 @@ pub(crate) fn within(p: [f64; 2], q: [f64; 2], range: f64) -> bool {
 mod tests {
     use super::*;
     use crate::config::small_team_config;
+    use broker_free_net::link::{GrapeLinkConfig, LinkConfig, LinkCounters};
     use broker_free_net::message::StateMsg;
 
     /// Robot `sender`'s packet stamped `tick`, at `position`, with its true role.
@@ -259,7 +300,7 @@ mod tests {
 
     /// The (sender, sent tick) of what `reception` releases at `tick`.
     fn released(reception: &mut Reception, tick: u64) -> Vec<(RobotId, u64)> {
-        reception.release(tick, [0.0; 2], |due| {
+        reception.release(tick, [0.0; 2], |due, _| {
             due.iter().map(|d| (d.sender, d.sent_tick)).collect()
         })
     }
@@ -375,30 +416,189 @@ mod tests {
         assert_eq!(partitioned(&cut_off), 2 * 4);
     }
 
+    /// Leaders 1 and 2 a metre apart, the target and the followers far from them.
+    const LEADERS_NEAR: [[f64; 2]; 6] = [
+        [9.0, 9.0],
+        [0.0, 0.0],
+        [1.0, 0.0],
+        [0.0, 5.0],
+        [5.0, 0.0],
+        [5.0, 5.0],
+    ];
+
+    /// Leader `sender`'s packet stamped `tick` with its GRAPE message (stamped the same tick).
+    fn leader_packet(sender: RobotId, tick: u64) -> Packet {
+        let mut p = packet(sender, tick, [1.0, 0.0]);
+        p.grape = Some(Arc::new(GrapeMsg {
+            header: broker_free_net::message::GrapeHeader {
+                sender,
+                evolution: 1,
+                stamp: 0.5,
+                tick,
+            },
+            partition: Arc::from([0u16, 0u16].as_slice()),
+            liveness: None,
+        }));
+        p
+    }
+
+    /// Leader 1's reception, next to leader 2, over links with `link` (GRAPE's of their own if
+    /// it has `[net.link.grape]`), built as its runner builds it.
+    fn leader_over(link: LinkConfig) -> Reception {
+        let mut config = small_team_config(1, &LEADERS_NEAR);
+        let mut net = (*config.net).clone();
+        net.link = link;
+        config.net = Arc::new(net);
+        crate::runner::reception_of(&config).expect("a valid configuration")
+    }
+
+    /// The (sender, sent tick, carries a GRAPE message) of released packets.
+    type PacketsDue = Vec<(RobotId, u64, bool)>;
+
+    /// The (sender, sent tick) of released GRAPE messages on their own links.
+    type GrapeDue = Vec<(RobotId, u64)>;
+
+    /// What `reception` releases at `tick`: the packets and the GRAPE messages on their own
+    /// links.
+    fn released_apart(reception: &mut Reception, tick: u64) -> (PacketsDue, GrapeDue) {
+        reception.release(tick, [0.0; 2], |packets, grape| {
+            let packets = packets.iter();
+            let packets = packets.map(|d| (d.sender, d.sent_tick, d.payload.grape.is_some()));
+            let grape = grape.iter().map(|d| (d.sender, d.sent_tick));
+            (packets.collect(), grape.collect())
+        })
+    }
+
+    /// Sends leader 2's packets stamped `sent` to `reception`, one a tick, and returns what it
+    /// releases at each tick from the first packet's arrival to `until`.
+    fn hear_leader_two(
+        reception: &mut Reception,
+        sent: &[u64],
+        until: u64,
+    ) -> Vec<(u64, PacketsDue, GrapeDue)> {
+        let first = sent.first().map_or(0, |&k| k + 1);
+        (first..=until)
+            .map(|tick| {
+                reception.begin(tick);
+                for &k in sent.iter().filter(|&&k| k + 1 == tick) {
+                    reception.admit(2, &leader_packet(2, k), tick);
+                }
+                let (packets, grape) = released_apart(reception, tick);
+                (tick, packets, grape)
+            })
+            .filter(|(_, packets, grape)| !packets.is_empty() || !grape.is_empty())
+            .collect()
+    }
+
+    #[test]
+    fn with_grape_links_of_their_own_a_state_and_its_grape_message_meet_their_own_fates() {
+        // States delayed 100 ticks (1 s), GRAPE's messages not at all (one tick).
+        let split = LinkConfig {
+            delay_s: 1.0,
+            grape: Some(GrapeLinkConfig {
+                delay_s: Some(0.0),
+                ..GrapeLinkConfig::default()
+            }),
+            ..LinkConfig::default()
+        };
+        let mut reception = leader_over(split);
+        // Sent at k = 4, routed at 5 (its arrival): GRAPE's due at 5, the state at 104.
+        let heard = hear_leader_two(&mut reception, &[4], 104);
+        assert_eq!(
+            heard,
+            [
+                (5, vec![], vec![(2, 4)]),
+                (104, vec![(2, 4, false)], vec![])
+            ]
+        );
+        assert_eq!(reception.counts().0, [1, 1, 0, 0, 0, 0], "the state's link");
+        assert_eq!(reception.grape_link_counts(), [1, 1, 0, 0, 0, 0], "GRAPE's");
+        // The other way round: GRAPE's delayed, the states not.
+        let mut reception = leader_over(LinkConfig {
+            grape: Some(GrapeLinkConfig {
+                delay_s: Some(1.0),
+                ..GrapeLinkConfig::default()
+            }),
+            ..LinkConfig::default()
+        });
+        let heard = hear_leader_two(&mut reception, &[4], 60);
+        assert_eq!(heard, [(5, vec![(2, 4, false)], vec![])]);
+        assert_eq!(
+            reception.grape_link_counts(),
+            [1, 0, 0, 0, 0, 1],
+            "in flight"
+        );
+        // Without the table: one packet, GRAPE inside, one fate; GRAPE's counts stay zero.
+        let mut together = leader_over(LinkConfig {
+            delay_s: 1.0,
+            ..LinkConfig::default()
+        });
+        let heard = hear_leader_two(&mut together, &[4], 104);
+        assert_eq!(heard, [(104, vec![(2, 4, true)], vec![])]);
+        assert_eq!(together.grape_link_counts(), [0; 6]);
+    }
+
+    #[test]
+    fn each_kind_loses_on_its_own_draws_and_books_its_own_capacity() {
+        // Both kinds lose half their messages, on draws of their own, and each link delivers
+        // at most one message of each kind per tick, with 3 ± 2 ticks of delay.
+        let lossy = LinkConfig {
+            delay_s: 0.03,
+            jitter: broker_free_net::link::Jitter::Uniform { half_width_s: 0.02 },
+            loss: broker_free_net::link::Loss::Bernoulli { p: 0.5 },
+            capacity_per_tick: Some(1),
+            grape: Some(GrapeLinkConfig {
+                duplicate_p: Some(0.0),
+                ..GrapeLinkConfig::default()
+            }),
+            ..LinkConfig::default()
+        };
+        let mut reception = leader_over(lossy);
+        let sent: Vec<u64> = (0..2_000).collect();
+        let heard = hear_leader_two(&mut reception, &sent, 2_010);
+        let states: Vec<u64> = heard
+            .iter()
+            .flat_map(|(_, p, _)| p.iter().map(|d| d.1))
+            .collect();
+        let grape: Vec<u64> = heard
+            .iter()
+            .flat_map(|(_, _, g)| g.iter().map(|d| d.1))
+            .collect();
+        // At most one of each kind at a tick, and sometimes one of each: bookings apart.
+        assert!(heard.iter().all(|(_, p, g)| p.len() <= 1 && g.len() <= 1));
+        let both = heard
+            .iter()
+            .filter(|(_, p, g)| p.len() == 1 && g.len() == 1)
+            .count();
+        assert!(both > 100, "a state and a GRAPE message at {both} ticks");
+        // Which packets came through differs between the kinds.
+        let only_state = states.iter().filter(|k| !grape.contains(k)).count();
+        let only_grape = grape.iter().filter(|k| !states.contains(k)).count();
+        assert!(
+            only_state > 200 && only_grape > 200,
+            "{only_state}, {only_grape}"
+        );
+        // Each kind's counts balance on their own: offered = dropped + congested + delivered.
+        for counts in [reception.counts().0, reception.grape_link_counts()] {
+            let c = LinkCounters::from_array(counts);
+            assert_eq!(c.offered, 2_000, "{c:?}");
+            let through = c.dropped + c.congested + c.delivered + c.in_flight;
+            assert_eq!(c.offered + c.duplicated, through, "{c:?}");
+            assert!(c.dropped > 800 && c.congested > 0, "{c:?}");
+        }
+        assert_eq!(reception.counts().0[1] as usize, states.len());
+        assert_eq!(reception.grape_link_counts()[1] as usize, grape.len());
+    }
+
     #[test]
     fn a_leader_refuses_a_grape_message_stamped_with_another_tick_than_its_state() {
         // Leader 1 hears leader 2; a GRAPE tick beyond the state's would keep 2 "alive" forever.
-        let start = [
-            [9.0, 9.0],
-            [0.0, 0.0],
-            [1.0, 0.0],
-            [0.0, 5.0],
-            [5.0, 0.0],
-            [5.0, 5.0],
-        ];
-        let mut reception = reception_of(1, &start);
+        let mut reception = reception_of(1, &LEADERS_NEAR);
         let with_grape = |grape_tick: u64| {
-            let mut p = packet(2, 4, [1.0, 0.0]);
-            p.grape = Some(std::sync::Arc::new(broker_free_net::message::GrapeMsg {
-                header: broker_free_net::message::GrapeHeader {
-                    sender: 2,
-                    evolution: 1,
-                    stamp: 0.5,
-                    tick: grape_tick,
-                },
-                partition: std::sync::Arc::from([0u16, 0u16].as_slice()),
-                liveness: None,
-            }));
+            let mut p = leader_packet(2, 4);
+            if let Some(grape) = p.grape.as_mut() {
+                Arc::make_mut(grape).header.tick = grape_tick;
+            }
             p
         };
         reception.begin(5);

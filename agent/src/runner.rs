@@ -7,7 +7,7 @@
 use std::collections::BTreeSet;
 
 use broker_free_net::graph::{GraphError, GraphSpec};
-use broker_free_net::link::{LinkConfigError, LinkModel};
+use broker_free_net::link::{LinkConfigError, LinkKind, LinkModel};
 use broker_free_net::localization::{Localization, SpatialGrid};
 use broker_free_net::message::{ControlMsg, RobotId, Role};
 use broker_free_net::partition::Partitions;
@@ -208,23 +208,23 @@ pub struct AgentRunner<T: Transport> {
     id: RobotId,
 }
 
-/// Robot `config.id`'s reception: its communication graph, partitions and link model, compiled
-/// from its configuration as its runner does.
+/// Robot `config.id`'s reception: its communication graph, partitions and link models (GRAPE's
+/// of its own with `[net.link.grape]`), compiled from its configuration as its runner does.
 pub fn reception_of(config: &AgentConfig) -> Result<Reception, RunnerError> {
     let n = config.team.robots();
-    let model = LinkModel::new(
-        config.net.link.clone(),
-        config.seed,
-        config.dt,
-        config.id,
-        n,
-    )?;
+    let link = &config.net.link;
+    let model =
+        |kind| LinkModel::for_kind(kind, link.clone(), config.seed, config.dt, config.id, n);
     let schedule = config
         .net
         .topology()
         .compile(config.team.leaders, config.dt)?;
     let partitions = Partitions::compile(&config.net.partitions, n, config.dt)?;
-    Ok(Reception::new(config, (schedule, partitions), model))
+    let reception = Reception::new(config, (schedule, partitions), model(LinkKind::Packet)?);
+    Ok(match link.grape {
+        Some(_) => reception.with_grape_link(model(LinkKind::Grape)?),
+        None => reception,
+    })
 }
 
 impl<T: Transport> AgentRunner<T> {
@@ -264,17 +264,19 @@ impl<T: Transport> AgentRunner<T> {
         self.transport
             .receive(&mut |from, packet| reception.admit(from, packet, tick))?;
         let agent = &mut self.agent;
-        let out = reception.release(tick, loc.positions[self.id as usize], |heard| {
+        let out = reception.release(tick, loc.positions[self.id as usize], |heard, grape| {
             agent.tick(&TickInput {
                 tick,
                 localization: loc,
                 grid,
                 heard,
+                grape,
             })
         });
         self.transport.publish(&out.packet)?;
         let mut control = out.control;
         (control.link_counts, control.reject_counts) = self.reception.counts();
+        control.grape_link_counts = self.reception.grape_link_counts();
         Ok(control)
     }
 }
@@ -282,11 +284,13 @@ impl<T: Transport> AgentRunner<T> {
 #[cfg(test)]
 mod tests {
     use std::collections::BTreeSet;
+    use std::sync::Arc;
 
     use super::*;
     use crate::config::small_team_config as config;
     use crate::reception::within;
-    use broker_free_net::message::Packet;
+    use broker_free_net::link::Delivered;
+    use broker_free_net::message::{GrapeMsg, Packet};
 
     /// A transport that only remembers whom it is subscribed to.
     #[derive(Default)]
@@ -308,6 +312,83 @@ mod tests {
             self.0.remove(&peer);
             Ok(())
         }
+    }
+
+    #[test]
+    fn a_leader_reads_grape_messages_on_their_own_links_as_it_reads_those_with_the_states() {
+        // Target 0 and leaders 1 and 2 run GRAPE over links of one tick. Leader 1 has a twin
+        // that hears the same packets with their GRAPE messages taken out and handed apart, as
+        // a reception with `[net.link.grape]` releases them: both keep and send the same.
+        let start = [
+            [2.0, 1.0],
+            [0.0, 0.0],
+            [4.0, 0.5],
+            [2.0, -2.0],
+            [1.0, 3.0],
+            [3.0, 3.0],
+        ];
+        let agent = |id| Agent::new(config(id, &start)).expect("a robot of the team");
+        let (mut target, mut other, mut together, mut apart) =
+            (agent(0), agent(2), agent(1), agent(1));
+        let grid = SpatialGrid::scanning();
+        let due = |p: &Packet| Delivered {
+            sender: p.state.sender,
+            sent_tick: p.state.tick,
+            payload: p.clone(),
+        };
+        let mut last: Vec<Packet> = Vec::new();
+        let mut evolutions = 0;
+        for tick in 0..300u64 {
+            let loc = Localization {
+                tick,
+                positions: start.to_vec(),
+                stopped: vec![false; start.len()],
+            };
+            let to = |me: RobotId| -> Vec<Delivered<Packet>> {
+                last.iter()
+                    .filter(|p| p.state.sender != me)
+                    .map(due)
+                    .collect()
+            };
+            let heard = to(1);
+            let states: Vec<Delivered<Packet>> = (heard.iter())
+                .map(|d| Delivered {
+                    payload: Packet {
+                        grape: None,
+                        ..d.payload.clone()
+                    },
+                    ..d.clone()
+                })
+                .collect();
+            let grape: Vec<Delivered<Arc<GrapeMsg>>> = (heard.iter())
+                .filter_map(|d| {
+                    let g = d.payload.grape.clone()?;
+                    Some(Delivered {
+                        sender: d.sender,
+                        sent_tick: d.sent_tick,
+                        payload: g,
+                    })
+                })
+                .collect();
+            let input = |heard, grape| TickInput {
+                tick,
+                localization: &loc,
+                grid: &grid,
+                heard,
+                grape,
+            };
+            let to_other = to(2);
+            let from_target = target.tick(&input(&[], &[]));
+            let from_other = other.tick(&input(&to_other, &[]));
+            let from_together = together.tick(&input(&heard, &[]));
+            let from_apart = apart.tick(&input(&states, &grape));
+            assert_eq!(from_apart.control, from_together.control, "tick {tick}");
+            assert_eq!(from_apart.packet, from_together.packet, "tick {tick}");
+            evolutions = from_apart.control.evolution;
+            last = vec![from_target.packet, from_other.packet, from_together.packet];
+        }
+        // GRAPE ran: the leaders' partition evolved.
+        assert!(evolutions >= 1, "evolution {evolutions}");
     }
 
     #[test]

@@ -231,6 +231,10 @@ pub struct ControlMsg {
     /// Packets this robot refused so far: malformed, from the future, no link at send time,
     /// cut by a partition (`[[net.partitions]]`) at send time.
     pub reject_counts: [u64; 4],
+    /// Link-model counts of the GRAPE messages to this robot so far, on their own links
+    /// (`[net.link.grape]`), in the order of `link_counts`; all zero when GRAPE's messages
+    /// travel with the states (then `link_counts` counts them).
+    pub grape_link_counts: [u64; 6],
     /// The effective gain g_i (1/s) of the feedback −g_i e_i its law applied this tick (eq. 18
     /// or 24 as stepped; see `corral_agent::discrete`), zero for a target.
     pub gain: f64,
@@ -251,7 +255,7 @@ const _: () = assert!(
             + 16 + 16 + 8 // control, error, coupling
             + 4 + 4 + 8 // cluster, evolution, stamp
             + 16 // offset
-            + 6 * 8 + 4 * 8 // link_counts, reject_counts
+            + 6 * 8 + 4 * 8 + 6 * 8 // link_counts, reject_counts, grape_link_counts
             + 8 + 4 + 4 // gain, weight, reserved_tail
 );
 
@@ -286,6 +290,7 @@ impl ControlMsg {
             offset: [0.0; 2],
             link_counts: [0; 6],
             reject_counts: [0; 4],
+            grape_link_counts: [0; 6],
             gain: 0.0,
             weight: 0,
             reserved_tail: 0,

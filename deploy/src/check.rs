@@ -13,6 +13,7 @@
 //! Graphs, jitter and loss are written as the scenario's own TOML would write them.
 
 use broker_free_net::graph::GraphSpec;
+use broker_free_net::link::GrapeLinkConfig;
 use serde::Serialize;
 
 use crate::scenario::RunPlan;
@@ -125,6 +126,22 @@ pub fn describe(plan: &RunPlan) -> String {
             count(link.overrides.len(), "override", "overrides")
         );
     }
+    if let Some(grape) = &link.grape {
+        link_line += "; GRAPE's messages on links of their own";
+        let fields = GrapeLinkConfig {
+            overrides: Vec::new(),
+            ..grape.clone()
+        };
+        if fields != GrapeLinkConfig::default() {
+            link_line += &format!(" with {}", inline(&fields));
+        }
+        if !grape.overrides.is_empty() {
+            link_line += &format!(
+                ", {} for some of them",
+                count(grape.overrides.len(), "override", "overrides")
+            );
+        }
+    }
     // The first placed leader is the first id after the targets.
     let first_joiner = (team.targets.len() + starting_leaders) as u32;
     let events = [
@@ -156,6 +173,7 @@ pub fn describe(plan: &RunPlan) -> String {
 mod tests {
     use super::*;
     use crate::scenario::plan_run;
+    use broker_free_net::link::{LinkOverride, Loss};
 
     fn described(name: &str) -> String {
         describe(&plan_run(name, None).expect("a valid built-in"))
@@ -197,6 +215,29 @@ mod tests {
             "graph     { kind = \"harary\", k = 3 } among the 6 leaders, then { kind = \"ring\" } from 10 s\n"
         ), "{impaired}");
         assert!(impaired.contains("delay 0.5 s, jitter { kind = \"uniform\", half_width_s = 0.05 }, loss { kind = \"bernoulli\", p = 0.2 }"), "{impaired}");
+
+        // GRAPE's links of their own: the fields the table gives, and its overrides.
+        let mut split = plan_run("formation", None).expect("a valid built-in");
+        split.scenario.net.link.grape = Some(GrapeLinkConfig {
+            delay_s: Some(0.0),
+            loss: Some(Loss::Bernoulli { p: 0.1 }),
+            overrides: vec![LinkOverride {
+                robots: Some(vec![2]),
+                delay_s: Some(0.5),
+                ..LinkOverride::default()
+            }],
+            ..GrapeLinkConfig::default()
+        });
+        let text = describe(&split);
+        assert!(
+            text.contains(
+                "loss { kind = \"none\" }; GRAPE's messages on links of their own with \
+                 { delay_s = 0.0, loss = { kind = \"bernoulli\", p = 0.1 } }, 1 override for \
+                 some of them\n"
+            ),
+            "{text}"
+        );
+        assert!(!formation.contains("GRAPE"), "{formation}");
 
         let edges = |n: usize| GraphSpec::Edges {
             edges: (0..n).map(|i| [i, i + 1]).collect(),

@@ -133,11 +133,26 @@ pub struct MissionSummary {
     pub home_s: Option<f64>,
 }
 
-/// Packets on the network, over all receivers, as each robot last reported them. Over every
-/// receiver, and so in the sums, `sent + duplicated = dropped + congested + delivered +
-/// in_flight`.
+/// Packets on the network, over all receivers, as each robot last reported them: the link
+/// model's counts, the packets refused before it and, with `[net.link.grape]`, the counts of
+/// GRAPE's own links apart.
 #[derive(Serialize)]
 pub struct NetSummary {
+    /// The robots' packets on the link model (with `[net.link.grape]`, the states alone).
+    #[serde(flatten)]
+    pub link: LinkTotals,
+    /// Refused before the link model.
+    pub rejected: Rejected,
+    /// GRAPE's messages on links of their own (`[net.link.grape]`); omitted when they travel
+    /// with the states.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grape: Option<LinkTotals>,
+}
+
+/// One kind of message on the link model, over all receivers. Over every receiver, and so in
+/// the sums, `sent + duplicated = dropped + congested + delivered + in_flight`.
+#[derive(Serialize)]
+pub struct LinkTotals {
     /// Packets that reached a receiver's link model.
     pub sent: u64,
     /// Copies delivered to the agent (duplicates included).
@@ -151,8 +166,6 @@ pub struct NetSummary {
     pub congested: u64,
     /// Copies still travelling when the receiver last reported (due after its last tick).
     pub in_flight: u64,
-    /// Refused before the link model.
-    pub rejected: Rejected,
 }
 
 /// Packets refused before the link model, over all receivers.
@@ -328,7 +341,7 @@ pub fn summarize(plan: &RunPlan, report: &WorldReport, info: RunInfo) -> Summary
                 .collect(),
         },
         safety: report.safety,
-        net: net_summary(&report.last_seen),
+        net: net_summary(&report.last_seen, plan.scenario.net.link.grape.is_some()),
         mission: (plan.scenario.mission != MissionSection::default())
             .then(|| mission_summary(plan, report, &outcomes, merges)),
         events: report.events.clone(),
@@ -454,29 +467,44 @@ fn mission_summary(
     }
 }
 
-/// Sums the counters every robot last reported.
-fn net_summary(last_seen: &[Option<ControlMsg>]) -> NetSummary {
-    let (mut link, mut rejected) = ([0u64; 6], [0u64; 4]);
-    for c in last_seen.iter().flatten() {
-        for (sum, count) in link.iter_mut().zip(c.link_counts) {
-            *sum = sum.saturating_add(count);
-        }
-        for (sum, count) in rejected.iter_mut().zip(c.reject_counts) {
-            *sum = sum.saturating_add(count);
-        }
-    }
+/// Sums the counters every robot last reported; GRAPE's links' apart if `grape_apart`
+/// (`[net.link.grape]`).
+fn net_summary(last_seen: &[Option<ControlMsg>], grape_apart: bool) -> NetSummary {
+    let answers = || last_seen.iter().flatten();
+    let rejected = sums(answers().map(|c| c.reject_counts));
     NetSummary {
-        sent: link[0],
-        delivered: link[1],
-        dropped: link[2],
-        duplicated: link[3],
-        congested: link[4],
-        in_flight: link[5],
+        link: link_totals(answers().map(|c| c.link_counts)),
         rejected: Rejected {
             malformed: rejected[0],
             from_the_future: rejected[1],
             no_link: rejected[2],
             partitioned: rejected[3],
         },
+        grape: grape_apart.then(|| link_totals(answers().map(|c| c.grape_link_counts))),
     }
+}
+
+/// The link model's counts summed over the robots' reports, each in the order of
+/// `LinkCounters::as_array`.
+fn link_totals(reports: impl Iterator<Item = [u64; 6]>) -> LinkTotals {
+    let [sent, delivered, dropped, duplicated, congested, in_flight] = sums(reports);
+    LinkTotals {
+        sent,
+        delivered,
+        dropped,
+        duplicated,
+        congested,
+        in_flight,
+    }
+}
+
+/// The sums, field by field, of counters as robots reported them (saturating: a reply is a
+/// process's word).
+fn sums<const N: usize>(reports: impl Iterator<Item = [u64; N]>) -> [u64; N] {
+    reports.fold([0; N], |mut sum, counts| {
+        for (total, count) in sum.iter_mut().zip(counts) {
+            *total = total.saturating_add(count);
+        }
+        sum
+    })
 }

@@ -89,6 +89,17 @@ fn answers(loc: &Localization) -> Vec<Option<ControlMsg>> {
             c.coupling = 1.0 + loc.tick as f64;
             // offered + duplicated = dropped + congested + delivered + in flight.
             c.link_counts = [loc.tick + 1, loc.tick, 0, 1, 2, 0];
+            // Leader 1 alone hears GRAPE's messages on links of their own, from tick 1 on.
+            if id == 1 {
+                c.grape_link_counts = [
+                    loc.tick,
+                    loc.tick.saturating_sub(1),
+                    0,
+                    0,
+                    0,
+                    1.min(loc.tick),
+                ];
+            }
             (role != Role::Follower || loc.tick < SILENT_TICK).then_some(c)
         })
         .collect()
@@ -268,6 +279,12 @@ fn controls_and_links_carry_every_answering_robot() {
     assert_eq!(link["robots"][0]["duplicated"], 1);
     assert_eq!(link["robots"][0]["congested"], 2);
     assert_eq!(link["robots"][0]["in_flight"], 0);
+    // GRAPE's own counters only where its link model has been offered a message.
+    assert!(link["robots"][0].get("grape").is_none(), "{link}");
+    assert_eq!(link["robots"][1]["grape"]["offered"], 40);
+    assert_eq!(link["robots"][1]["grape"]["delivered"], 39);
+    assert_eq!(link["robots"][1]["grape"]["in_flight"], 1);
+    assert!(at("/link", 0)["robots"][1].get("grape").is_none());
     assert!(controls["robots"][1]["gain"].is_number());
     assert!(controls["robots"][1]["weight"].is_number());
 }

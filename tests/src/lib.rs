@@ -197,6 +197,20 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&text).expect("summary.json is JSON")
 }
 
+/// The link model's counts in a summary's `net` (or `net.grape`) object: (sent, delivered,
+/// dropped, duplicated, congested, in flight).
+pub fn link_counts(net: &serde_json::Value) -> [u64; 6] {
+    let keys = [
+        "sent",
+        "delivered",
+        "dropped",
+        "duplicated",
+        "congested",
+        "in_flight",
+    ];
+    keys.map(|key| (net[key].as_u64()).unwrap_or_else(|| panic!("{key} is not a count in {net}")))
+}
+
 /// The run name the launcher gave a run, from the world's plan in its output directory.
 pub fn run_name(out: &Path) -> String {
     let text = std::fs::read_to_string(out.join("world_plan.json")).expect("world_plan.json");

@@ -552,3 +552,54 @@ fn a_slow_override_between_leaders_counts_in_the_heartbeat_check() {
     // The same delay on a follower's link leaves the leaders' news alone.
     assert!(check(&slow(1, 3)).0);
 }
+
+#[test]
+fn grape_links_of_their_own_are_checked_by_field_and_carry_the_heartbeat_check() {
+    // Leaders 1 and 2 (a follower is robot 3), 30 s, a 1.5 s timeout: the timeout must beat the
+    // links GRAPE's messages travel on, which carry the heartbeats and the gossip.
+    let two = |link: &str| {
+        format!(
+            "{}\n[[leaders]]\nposition = [-1.0, 1.0]\n[agent]\nheartbeat_timeout_s = 1.5\n{link}\n",
+            GOOD.replace("duration_s = 1.0", "duration_s = 30.0")
+        )
+    };
+    let late = ["agent.heartbeat_timeout_s", "at least 2.00 s"];
+    // The states 2 s late and GRAPE's messages on time: the heartbeats are on time.
+    assert!(
+        check(&two(
+            "[net.link]\ndelay_s = 2.0\n[net.link.grape]\ndelay_s = 0.0"
+        ))
+        .0
+    );
+    // GRAPE's messages 2 s late, on every link or on one between the leaders.
+    rejected(&two("[net.link.grape]\ndelay_s = 2.0"), &late);
+    rejected(
+        &two(
+            "[net.link.grape]\ndelay_s = 0.0\n[[net.link.grape.overrides]]\nfrom = 2\nto = 1\ndelay_s = 2.0",
+        ),
+        &late,
+    );
+    // A slow state override reaches GRAPE's links unless the table sets their delay.
+    let slow_state = "[[net.link.overrides]]\nfrom = 2\nto = 1\ndelay_s = 2.0\n[net.link.grape]\n";
+    rejected(
+        &two(&format!(
+            "{slow_state}loss = {{ kind = \"bernoulli\", p = 0.1 }}"
+        )),
+        &late,
+    );
+    assert!(check(&two(&format!("{slow_state}delay_s = 0.5"))).0);
+    // Each field is named by its path.
+    rejected(
+        &two("[net.link.grape]\ndelay_s = -1.0"),
+        &["net.link.grape.delay_s: expected a finite number >= 0, got -1"],
+    );
+    rejected(
+        &two("[[net.link.grape.overrides]]\nto = 12\ndelay_s = 0.1"),
+        &["net.link.grape.overrides[0].to: robot 12 is not in the team of 4 robots"],
+    );
+    rejected(&two("[net.link.grape]\nbogus = 1"), &["bogus"]);
+    rejected(
+        &two("[net.link.grape]"),
+        &["net.link.grape", "an empty table changes nothing"],
+    );
+}

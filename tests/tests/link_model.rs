@@ -5,19 +5,11 @@
 
 use std::path::Path;
 
-use corral_tests::{Scratch, assert_processes_match_the_reference, run_scenario};
-use serde_json::Value;
+use corral_tests::{Scratch, assert_processes_match_the_reference, link_counts, run_scenario};
 
 fn scenario() -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/lossy_radio.toml");
     path.to_str().expect("a UTF-8 path").to_owned()
-}
-
-/// `net.KEY` of a summary.
-fn count(s: &Value, key: &str) -> u64 {
-    s["net"][key]
-        .as_u64()
-        .unwrap_or_else(|| panic!("net.{key} in {}", s["net"]))
 }
 
 #[test]
@@ -32,22 +24,15 @@ fn every_stage_of_the_link_model_is_the_same_through_processes_and_its_counts_ba
     );
     let sm = run_scenario(&scenario(), "1", "memory", &["--no-figures"], m.path());
     assert_processes_match_the_reference(p.path(), m.path());
-    let keys = [
-        "sent",
-        "delivered",
-        "dropped",
-        "duplicated",
-        "congested",
-        "in_flight",
-    ];
-    for key in keys {
-        assert_eq!(count(&sp, key), count(&sm, key), "net.{key} differs");
-    }
+    assert_eq!(
+        link_counts(&sp["net"]),
+        link_counts(&sm["net"]),
+        "(sent, delivered, dropped, duplicated, congested, in flight) differ"
+    );
     for s in [&sp, &sm] {
         // Every packet sent is lost or let through; one let through is one copy, or two if
         // duplicated; every copy is congested, delivered or still travelling at the end.
-        let [sent, delivered, dropped, duplicated, congested, in_flight] =
-            keys.map(|k| count(s, k));
+        let [sent, delivered, dropped, duplicated, congested, in_flight] = link_counts(&s["net"]);
         assert_eq!(
             sent + duplicated,
             dropped + congested + delivered + in_flight,

@@ -16,10 +16,13 @@ use serde::{Deserialize, Serialize};
 /// [[net.link.overrides]]
 /// robots = [4]
 /// loss = { kind = "bernoulli", p = 0.5 }
+///
+/// [net.link.grape]
+/// delay_s = 0.0
 /// ```
 ///
 /// Every field has a default (no delay beyond the one-tick minimum, no jitter, no loss, no
-/// duplicates, no capacity limit, no overrides).
+/// duplicates, no capacity limit, no overrides, GRAPE's messages with the states).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LinkConfig {
@@ -39,6 +42,86 @@ pub struct LinkConfig {
     /// `[[net.link.overrides]]`: other values for some links, applied in order, field by field.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub overrides: Vec<LinkOverride>,
+    /// `[net.link.grape]`: GRAPE's messages on links of their own, with other values than the
+    /// states'. Left out: a leader's GRAPE message travels with its state, one packet, one fate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grape: Option<GrapeLinkConfig>,
+}
+
+/// `[net.link.grape]`: the values of the links GRAPE's messages travel on, apart from the
+/// states, e.g. the states delayed and the clustering not:
+///
+/// ```toml
+/// [net.link]
+/// delay_s = 1.0
+///
+/// [net.link.grape]
+/// delay_s = 0.0
+///
+/// [[net.link.grape.overrides]]
+/// robots = [4]
+/// loss = { kind = "bernoulli", p = 0.5 }
+/// ```
+///
+/// GRAPE's message on the link from → to gets, in this order: the state link's values for that
+/// link (`[net.link]` with every `[[net.link.overrides]]` entry that selects it), then the fields
+/// given here, then every `[[net.link.grape.overrides]]` entry that selects the link, field by
+/// field ([`LinkConfig::resolve_for`] with [`LinkKind::Grape`]). So an override of the state
+/// links applies to both kinds, and this table changes only what it names. Like an override, it
+/// can set a capacity but not lift one.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GrapeLinkConfig {
+    /// GRAPE's constant delay (s) on every link; see [`LinkConfig::delay_s`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delay_s: Option<f64>,
+    /// GRAPE's jitter on every link; see [`LinkConfig::jitter`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jitter: Option<Jitter>,
+    /// GRAPE's loss process on every link; see [`LinkConfig::loss`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss: Option<Loss>,
+    /// GRAPE's duplicate probability on every link; see [`LinkConfig::duplicate_p`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duplicate_p: Option<f64>,
+    /// GRAPE's capacity on every link; see [`LinkConfig::capacity_per_tick`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capacity_per_tick: Option<u32>,
+    /// `[[net.link.grape.overrides]]`: other values for GRAPE's messages on some links, applied
+    /// in order after the fields above, as `[[net.link.overrides]]` are to the states'.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub overrides: Vec<LinkOverride>,
+}
+
+/// What a link model carries: which of a robot's messages, and so which values and draws.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LinkKind {
+    /// The robots' packets: the states, with GRAPE's messages unless `[net.link.grape]` is
+    /// given. Values: `[net.link]` with `[[net.link.overrides]]`; draws keyed by the purpose
+    /// alone.
+    #[default]
+    Packet,
+    /// GRAPE's messages on links of their own (`[net.link.grape]`). Values: the state link's,
+    /// then `[net.link.grape]`'s fields, then `[[net.link.grape.overrides]]`; draws keyed by the
+    /// purpose plus [`GRAPE_PURPOSE_OFFSET`], so independent of the states'.
+    Grape,
+}
+
+/// Added to the purpose key of every draw a [`LinkKind::Grape`] model makes
+/// ([`crate::seeded::Purpose::key`]), so that GRAPE's losses, delays and duplicates are drawn
+/// apart from those of the states on the same link and tick. Larger than every purpose.
+pub const GRAPE_PURPOSE_OFFSET: u64 = 1_000;
+
+impl LinkKind {
+    /// What this kind adds to the purpose key of each of its draws: 0 for
+    /// [`LinkKind::Packet`] (so its draws are those of a model with no kinds), and
+    /// [`GRAPE_PURPOSE_OFFSET`] for [`LinkKind::Grape`].
+    pub const fn purpose_offset(self) -> u64 {
+        match self {
+            LinkKind::Packet => 0,
+            LinkKind::Grape => GRAPE_PURPOSE_OFFSET,
+        }
+    }
 }
 
 /// One `[[net.link.overrides]]` entry: the links it selects and the fields it sets on them.
@@ -250,7 +333,8 @@ pub enum LinkProblem {
         /// Number of robots in the run (ids `0..robots`).
         robots: usize,
     },
-    /// An override selects no link, or sets nothing on the links it selects.
+    /// An override selects no link, or sets nothing on the links it selects (or
+    /// `[net.link.grape]` sets nothing at all).
     #[error("{0}")]
     Override(&'static str),
 }
@@ -379,10 +463,11 @@ impl LinkConfig {
             ..LinkOverride::default()
         };
         base.check_values("net.link")?;
-        for (i, entry) in self.overrides.iter().enumerate() {
-            entry.validate(&format!("net.link.overrides[{i}]"), robots)?;
+        check_overrides("net.link.overrides", &self.overrides, robots)?;
+        match &self.grape {
+            Some(grape) => grape.validate(robots),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     /// `[net.link]`'s own values, before any override.
@@ -396,32 +481,107 @@ impl LinkConfig {
         }
     }
 
-    /// The values of the link from `from` to `to`: the base with every override that selects
-    /// the link applied in order.
+    /// The values of the state link from `from` to `to`: the base with every override that
+    /// selects the link applied in order ([`LinkKind::Packet`]'s values).
     pub fn resolve(&self, from: u32, to: u32) -> LinkParams {
-        self.resolve_from(Some(from), to)
+        self.resolve_for(LinkKind::Packet, from, to)
     }
 
-    /// [`LinkConfig::resolve`] where `from: None` stands for a sender that no override names
+    /// The values of the link from `from` to `to` for messages of `kind`: for
+    /// [`LinkKind::Packet`], [`LinkConfig::resolve`]; for [`LinkKind::Grape`], those, then
+    /// `[net.link.grape]`'s fields, then every `[[net.link.grape.overrides]]` entry that selects
+    /// the link, in order (without `[net.link.grape]`, the state link's values).
+    pub fn resolve_for(&self, kind: LinkKind, from: u32, to: u32) -> LinkParams {
+        self.resolve_from(kind, Some(from), to)
+    }
+
+    /// The kind whose links carry GRAPE's messages, and with them the leaders' heartbeats and
+    /// gossip: [`LinkKind::Grape`] with `[net.link.grape]`, else [`LinkKind::Packet`].
+    pub fn grape_kind(&self) -> LinkKind {
+        match self.grape {
+            Some(_) => LinkKind::Grape,
+            None => LinkKind::Packet,
+        }
+    }
+
+    /// [`LinkConfig::resolve_for`] where `from: None` stands for a sender that no override names
     /// (as `from` or in `robots`): every such sender's link to `to` has these values.
-    pub(super) fn resolve_from(&self, from: Option<u32>, to: u32) -> LinkParams {
+    pub(super) fn resolve_from(&self, kind: LinkKind, from: Option<u32>, to: u32) -> LinkParams {
         let mut params = self.base();
-        for entry in self.overrides.iter().filter(|o| o.selects(from, to)) {
-            entry.apply(&mut params);
+        apply_selecting(&self.overrides, from, to, &mut params);
+        if let (LinkKind::Grape, Some(grape)) = (kind, &self.grape) {
+            grape.fields().apply(&mut params);
+            apply_selecting(&grape.overrides, from, to, &mut params);
         }
         params
     }
 
-    /// Every robot id an override names (as `from`, `to` or in `robots`), ascending, once. Two
-    /// links between robots outside this list have the same values.
+    /// Every robot id an override names (as `from`, `to` or in `robots`, among
+    /// `[[net.link.overrides]]` and `[[net.link.grape.overrides]]`), ascending, once. Two links
+    /// between robots outside this list have the same values, of either kind.
     pub fn named_robots(&self) -> Vec<u32> {
-        let mut ids: Vec<u32> = (self.overrides.iter())
+        let grape = self.grape.iter().flat_map(|g| &g.overrides);
+        let mut ids: Vec<u32> = (self.overrides.iter().chain(grape))
             .flat_map(|o| o.from.iter().chain(&o.to).chain(o.robots.iter().flatten()))
             .copied()
             .collect();
         ids.sort_unstable();
         ids.dedup();
         ids
+    }
+}
+
+/// Applies, in order, every entry of `overrides` that selects the link from `from` (`None`: a
+/// sender no override names) to `to`.
+fn apply_selecting(
+    overrides: &[LinkOverride],
+    from: Option<u32>,
+    to: u32,
+    params: &mut LinkParams,
+) {
+    for entry in overrides.iter().filter(|o| o.selects(from, to)) {
+        entry.apply(params);
+    }
+}
+
+/// Checks every entry of `overrides`, named `{prefix}[i]`, for a run of `robots` robots.
+fn check_overrides(
+    prefix: &str,
+    overrides: &[LinkOverride],
+    robots: usize,
+) -> Result<(), LinkConfigError> {
+    for (i, entry) in overrides.iter().enumerate() {
+        entry.validate(&format!("{prefix}[{i}]"), robots)?;
+    }
+    Ok(())
+}
+
+impl GrapeLinkConfig {
+    /// The fields this table gives, as an override (that selects nothing by itself).
+    fn fields(&self) -> LinkOverride {
+        LinkOverride {
+            delay_s: self.delay_s,
+            jitter: self.jitter,
+            loss: self.loss,
+            duplicate_p: self.duplicate_p,
+            capacity_per_tick: self.capacity_per_tick,
+            ..LinkOverride::default()
+        }
+    }
+
+    /// Checks every field and override, named under `net.link.grape`; a table that sets
+    /// nothing is refused (it would change nothing, yet give GRAPE links of its own).
+    fn validate(&self, robots: usize) -> Result<(), LinkConfigError> {
+        let prefix = "net.link.grape";
+        let fields = self.fields();
+        if fields.sets_nothing() && self.overrides.is_empty() {
+            let problem = "expected at least one of delay_s, jitter, loss, duplicate_p, \
+                           capacity_per_tick or a [[net.link.grape.overrides]] entry: an empty \
+                           table changes nothing";
+            return refuse(prefix.to_owned(), LinkProblem::Override(problem));
+        }
+        fields.check_values(prefix)?;
+        check_overrides("net.link.grape.overrides", &self.overrides, robots)
     }
 }
 
@@ -447,17 +607,21 @@ impl LinkOverride {
     /// Checks the selector and every field given, naming them under `prefix`.
     fn validate(&self, prefix: &str, robots: usize) -> Result<(), LinkConfigError> {
         self.check_selector(prefix, robots)?;
-        let sets_nothing = self.delay_s.is_none()
-            && self.jitter.is_none()
-            && self.loss.is_none()
-            && self.duplicate_p.is_none()
-            && self.capacity_per_tick.is_none();
-        if sets_nothing {
+        if self.sets_nothing() {
             let problem =
                 "expected at least one of delay_s, jitter, loss, duplicate_p, capacity_per_tick";
             return refuse(prefix.to_owned(), LinkProblem::Override(problem));
         }
         self.check_values(prefix)
+    }
+
+    /// Whether this entry gives none of the five values.
+    fn sets_nothing(&self) -> bool {
+        self.delay_s.is_none()
+            && self.jitter.is_none()
+            && self.loss.is_none()
+            && self.duplicate_p.is_none()
+            && self.capacity_per_tick.is_none()
     }
 
     /// Checks `from`, `to` and `robots`: either of the two ways to select links, naming

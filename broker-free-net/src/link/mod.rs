@@ -1,8 +1,11 @@
 //! The link model, applied on the receiving side of every directed link (sender → receiver)
 //! before a robot sees a message: loss (Bernoulli, Gilbert–Elliott bursts or a range-dependent
 //! radio), duplicates, constant delay plus jitter, and a capacity per link and tick, each link
-//! with the values `[net.link]` and its overrides give it. `docs/network.md` tells the whole
-//! model: the stages, the formulas, what reorders, the draws and the counters.
+//! with the values `[net.link]` and its overrides give it. With `[net.link.grape]`, GRAPE's
+//! messages travel on links of their own ([`LinkKind::Grape`]): a second model per receiver,
+//! with its own values, draws, Gilbert–Elliott chains and capacity. `docs/network.md` tells the
+//! whole model: the stages, the formulas, what reorders, the two kinds, the draws and the
+//! counters.
 //!
 //! Time is counted in ticks of `dt` seconds. A message stamped at tick k is delivered at tick
 //! k + max(1, round(delay / dt)), so within a tick the order in which processes run never matters.
@@ -16,7 +19,8 @@ mod inbox;
 mod model;
 
 pub use config::{
-    Jitter, LinkConfig, LinkConfigError, LinkOverride, LinkParams, LinkProblem, Loss,
+    GRAPE_PURPOSE_OFFSET, GrapeLinkConfig, Jitter, LinkConfig, LinkConfigError, LinkKind,
+    LinkOverride, LinkParams, LinkProblem, Loss,
 };
 pub use inbox::{Delivered, Inbox, LinkCounters};
 pub use model::{Admission, Fate, LinkModel, UnknownSender};

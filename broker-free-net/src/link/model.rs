@@ -3,7 +3,7 @@
 
 use std::collections::{HashMap, VecDeque};
 
-use super::config::{Jitter, LinkConfig, LinkConfigError, LinkParams, Loss, check_tick};
+use super::config::{Jitter, LinkConfig, LinkConfigError, LinkKind, LinkParams, Loss, check_tick};
 use crate::by_id::ById;
 use crate::seeded::{self, Purpose};
 
@@ -111,8 +111,13 @@ impl Bookings {
 /// one sender stamped with the same tick meet the same draws). Packets of different senders
 /// may be admitted in any order: no sender's state depends on another's packets.
 ///
-/// The values of each incoming link ([`LinkConfig::resolve`]) are resolved when the model is
-/// made: one set for every sender no override names, and one per named sender whose values
+/// A model carries one [`LinkKind`] of message: the robots' packets, or GRAPE's messages on
+/// links of their own (`[net.link.grape]`), whose draws have keys of their own (the purpose
+/// offset by [`LinkKind::purpose_offset`]) and whose chains and bookings are apart from the
+/// packets' (a model of each kind, each with its state).
+///
+/// The values of each incoming link ([`LinkConfig::resolve_for`] its kind) are resolved when the
+/// model is made: one set for every sender no override names, and one per named sender whose values
 /// differ from it (shared among senders with the same values). Admitting a packet then looks
 /// up its sender's set among the named ones (a binary search over the robots the overrides
 /// name; none without overrides) and allocates nothing once each capacity-limited link has
@@ -121,6 +126,8 @@ impl Bookings {
 pub struct LinkModel {
     /// The run's seed.
     seed: u64,
+    /// What the model carries: which values its links have and how its draws are keyed.
+    kind: LinkKind,
     /// Tick length (s).
     dt_s: f64,
     /// Id of the robot this model serves.
@@ -137,10 +144,24 @@ pub struct LinkModel {
 }
 
 impl LinkModel {
-    /// The model for `receiver` in a run of `n_robots` robots (ids `0..n_robots`) with the given
-    /// seed and tick length `dt_s` (s). Every link starts in the Gilbert–Elliott good state.
-    /// Fails if the configuration (for `n_robots` robots) or `dt_s` is out of range.
+    /// The model of the robots' packets ([`LinkKind::Packet`]) for `receiver` in a run of
+    /// `n_robots` robots (ids `0..n_robots`) with the given seed and tick length `dt_s` (s).
+    /// Every link starts in the Gilbert–Elliott good state. Fails if the configuration (for
+    /// `n_robots` robots) or `dt_s` is out of range.
     pub fn new(
+        config: LinkConfig,
+        seed: u64,
+        dt_s: f64,
+        receiver: u32,
+        n_robots: usize,
+    ) -> Result<Self, LinkConfigError> {
+        Self::for_kind(LinkKind::Packet, config, seed, dt_s, receiver, n_robots)
+    }
+
+    /// [`LinkModel::new`] for messages of `kind`: with [`LinkKind::Grape`], the links have
+    /// GRAPE's values ([`LinkConfig::resolve_for`]) and the draws GRAPE's keys.
+    pub fn for_kind(
+        kind: LinkKind,
         config: LinkConfig,
         seed: u64,
         dt_s: f64,
@@ -149,11 +170,14 @@ impl LinkModel {
     ) -> Result<Self, LinkConfigError> {
         config.validate(n_robots)?;
         check_tick(dt_s)?;
-        let mut profiles = vec![Profile::new(config.resolve_from(None, receiver), dt_s)];
+        let mut profiles = vec![Profile::new(
+            config.resolve_from(kind, None, receiver),
+            dt_s,
+        )];
         let mut named = ById::new();
         let senders = config.named_robots().into_iter();
         for sender in senders.filter(|&s| s != receiver && (s as usize) < n_robots) {
-            let params = config.resolve(sender, receiver);
+            let params = config.resolve_for(kind, sender, receiver);
             let index = match profiles.iter().position(|p| p.params == params) {
                 Some(0) => continue,
                 Some(index) => index,
@@ -166,6 +190,7 @@ impl LinkModel {
         }
         Ok(Self {
             seed,
+            kind,
             dt_s,
             receiver,
             profiles,
@@ -191,11 +216,12 @@ impl LinkModel {
         &self.profiles[index]
     }
 
-    /// The keys of the draw for `purpose` on the packet `sender` stamped at `sent_tick`.
+    /// The keys of the draw for `purpose` on the packet `sender` stamped at `sent_tick`: the
+    /// purpose's key offset by the model's kind ([`LinkKind::purpose_offset`], 0 for packets).
     fn keys(&self, purpose: Purpose, sender: u32, sent_tick: u64) -> [u64; 5] {
         [
             self.seed,
-            purpose.key(),
+            purpose.key() + self.kind.purpose_offset(),
             u64::from(sender),
             u64::from(self.receiver),
             sent_tick,

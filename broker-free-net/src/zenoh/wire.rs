@@ -241,6 +241,7 @@ pub fn encode_control(c: &ControlMsg) -> Vec<u8> {
     w.pair(c.offset);
     c.link_counts.iter().for_each(|&n| w.u64(n));
     c.reject_counts.iter().for_each(|&n| w.u64(n));
+    c.grape_link_counts.iter().for_each(|&n| w.u64(n));
     w.f64(c.gain);
     w.u32(c.weight);
     w.u32(c.reserved_tail);
@@ -274,6 +275,7 @@ pub fn decode_control(bytes: &[u8]) -> Result<ControlMsg, WireError> {
     };
     counts(&mut r, &mut c.link_counts)?;
     counts(&mut r, &mut c.reject_counts)?;
+    counts(&mut r, &mut c.grape_link_counts)?;
     c.gain = r.f64()?;
     c.weight = r.u32()?;
     c.reserved_tail = r.u32()?;
@@ -415,8 +417,11 @@ mod tests {
         c.control = [0.5, f64::NAN];
         c.link_counts = [1, 2, 3, 4, 5, 6];
         c.reject_counts = [7, 8, 9, 10];
+        c.grape_link_counts = [12, 13, 14, 15, 16, 17];
         c.gain = 2.5;
         c.weight = 11;
+        // Every field is on the wire, in its size: the bytes are as many as the struct's.
+        assert_eq!(encode_control(&c).len(), size_of::<ControlMsg>());
         let back = decode_control(&encode_control(&c)).unwrap();
         // NaN is carried as it came (the world's checks refuse it), so compare the bits.
         assert_eq!(back.control[1].to_bits(), c.control[1].to_bits());

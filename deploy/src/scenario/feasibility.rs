@@ -74,7 +74,8 @@ fn longest_delay_ticks(params: &LinkParams, dt: f64) -> f64 {
 
 /// How fast news of a leader travels, in ticks (Remark 7): the slowest leader link's delay d
 /// (jitter included, at least a tick), a gossip round every g = T / 10 and the heartbeat
-/// timeout T.
+/// timeout T. The links are those GRAPE's messages travel on: a leader notes a peer alive on
+/// its GRAPE messages, and the gossip rides on them.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct NewsTiming {
     /// d: the largest delay of a link between two leaders (ticks).
@@ -93,7 +94,10 @@ impl NewsTiming {
 }
 
 impl Scenario {
-    /// The link delay, gossip period and heartbeat timeout of this scenario, in ticks.
+    /// The link delay, gossip period and heartbeat timeout of this scenario, in ticks. The
+    /// delay is that of the links between leaders that carry GRAPE's messages
+    /// ([`Scenario::leader_links`]): with `[net.link.grape]` GRAPE's own links, whose delays
+    /// may differ from the states'.
     pub(crate) fn news_timing(&self) -> NewsTiming {
         let dt = self.world.dt;
         let timeout = (self.agent.heartbeat_timeout_s / dt).ceil();
@@ -104,17 +108,20 @@ impl Scenario {
         }
     }
 
-    /// The longest delay (ticks) of any link between two leaders (joining ones included), with
-    /// `[[net.link.overrides]]` applied.
+    /// The longest delay (ticks) of any link between two leaders (joining ones included) for
+    /// GRAPE's messages, overrides applied ([`Scenario::leader_links`]).
     fn longest_leader_delay(&self) -> f64 {
         (self.leader_links().iter())
             .map(|params| longest_delay_ticks(params, self.world.dt))
             .fold(1.0, f64::max)
     }
 
-    /// The parameters of the links between leaders (joining ones included) that can differ,
-    /// `[[net.link.overrides]]` applied: two leaders that no override names have links alike,
-    /// so the links among the leaders the overrides name and two they do not stand for all.
+    /// The parameters of the links between leaders (joining ones included) that carry GRAPE's
+    /// messages, and with them the heartbeats and the gossip, where they can differ: the state
+    /// links (`[[net.link.overrides]]` applied), or with `[net.link.grape]` GRAPE's own links
+    /// (its fields and `[[net.link.grape.overrides]]` applied on top). Two leaders that no
+    /// override names have links alike, so the links among the leaders the overrides name and
+    /// two they do not stand for all.
     pub(crate) fn leader_links(&self) -> Vec<LinkParams> {
         let link = &self.net.link;
         let first = self.targets.len() as u32;
@@ -127,7 +134,8 @@ impl Scenario {
         let pairs = ids
             .iter()
             .flat_map(|&a| ids.iter().filter(move |&&b| b != a).map(move |&b| (a, b)));
-        pairs.map(|(a, b)| link.resolve(a, b)).collect()
+        let kind = link.grape_kind();
+        pairs.map(|(a, b)| link.resolve_for(kind, a, b)).collect()
     }
 
     /// The leaders' graphs over the run (joining leaders included), if they compile.
@@ -191,8 +199,9 @@ impl Scenario {
     /// apart take each other for gone and edit each other out of the partition: refused, for
     /// every graph of the schedule whose diameter D is known (not a disk graph, connected on
     /// its own), unless the run is no longer than the timeout (then nobody can time out). The
-    /// delay d is that of the slowest link between two leaders. Loss and congestion are not
-    /// counted: they delay news further, by chance.
+    /// delay d is that of the slowest link between two leaders for GRAPE's messages, which carry
+    /// the heartbeats and the gossip: with `[net.link.grape]`, GRAPE's own links, not the
+    /// states'. Loss and congestion are not counted: they delay news further, by chance.
     pub(super) fn check_heartbeat(&self, file: &str) -> Result<(), InputError> {
         let dt = self.world.dt;
         let news = self.news_timing();

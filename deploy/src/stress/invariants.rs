@@ -84,7 +84,8 @@ pub struct RunFacts<'a> {
 /// `corral check`'s bound on news), n the leaders alive at the end, D the diameter of the
 /// leaders' graph in force then (n − 1 if unknown), and w the longest expected wait of a link
 /// between leaders (overrides applied) for a packet that gets through
-/// ([`broker_free_net::link::Loss::expected_wait_ticks`]). The first term is the time for every
+/// ([`broker_free_net::link::Loss::expected_wait_ticks`]); d and w are those of the links that
+/// carry GRAPE's messages (with `[net.link.grape]`, GRAPE's own). The first term is the time for every
 /// survivor to learn of a loss (a leader dead, or cut off by a split): counted only if the
 /// scenario has faults or splits, otherwise only the news' travel d + (D − 1)(d + g). The
 /// second is GRAPE's m iterations, each one the winning partition's trip across D hops:
@@ -137,9 +138,14 @@ pub fn check(dir: &Path, seed: u64, facts: &RunFacts) -> SeedOutcome {
     let empty = Value::Null;
     let s = summary.as_ref().unwrap_or(&empty);
     let number = |v: &Value| v.as_f64();
-    let sent = number(&s["net"]["sent"]).unwrap_or(0.0);
+    // The loss GRAPE's messages met: on their own links with `[net.link.grape]`.
+    let net = match &s["net"]["grape"] {
+        Value::Object(_) => &s["net"]["grape"],
+        _ => &s["net"],
+    };
+    let sent = number(&net["sent"]).unwrap_or(0.0);
     let loss_rate = if sent > 0.0 {
-        number(&s["net"]["dropped"]).unwrap_or(0.0) / sent
+        number(&net["dropped"]).unwrap_or(0.0) / sent
     } else {
         0.0
     };

@@ -81,6 +81,10 @@ pub(super) struct LinkRow {
     from_the_future: u64,
     no_link: u64,
     partitioned: u64,
+    /// The counts of GRAPE's messages on their own links (`[net.link.grape]`), once its GRAPE
+    /// link model has been offered one; left out before, and always without the split.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    grape: Option<LinkCounters>,
 }
 
 impl LinkRow {
@@ -93,6 +97,8 @@ impl LinkRow {
             from_the_future,
             no_link,
             partitioned,
+            grape: (c.grape_link_counts != [0; 6])
+                .then(|| LinkCounters::from_array(c.grape_link_counts)),
         }
     }
 }

@@ -109,23 +109,20 @@ pub(super) fn errors() -> Value {
 }
 
 pub(super) fn link() -> Value {
-    let names = [
-        "id",
+    let counts = [
         "offered",
         "delivered",
         "dropped",
         "duplicated",
         "congested",
         "in_flight",
-        "malformed",
-        "from_the_future",
-        "no_link",
-        "partitioned",
     ];
-    per_robot(
-        "corral.Link",
-        fields("corral.LinkCounts", &names, "integer"),
-    )
+    let rejects = ["malformed", "from_the_future", "no_link", "partitioned"];
+    let names: Vec<&str> = (std::iter::once("id").chain(counts).chain(rejects)).collect();
+    let mut row = fields("corral.LinkCounts", &names, "integer");
+    // Only on a run whose GRAPE messages have links of their own (`[net.link.grape]`).
+    row["properties"]["grape"] = fields("corral.GrapeLinkCounts", &counts, "integer");
+    per_robot("corral.Link", row)
 }
 
 pub(super) fn event() -> Value {
