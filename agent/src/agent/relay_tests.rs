@@ -80,6 +80,7 @@ impl Team {
                     localization: &loc,
                     grid: &grid,
                     heard,
+                    grape: &[],
                 })
             })
             .collect();
