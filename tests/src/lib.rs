@@ -7,22 +7,25 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
-/// The profile this test binary was built with, so the binaries under test match it.
-fn profile() -> &'static str {
-    if cfg!(debug_assertions) {
-        "debug"
-    } else {
-        "release"
-    }
-}
-
-/// The workspace's target directory, found from this test executable (`target/<profile>/deps/…`).
-fn target_dir() -> PathBuf {
+/// The directory the workspace's binaries of this test's profile are in: the one this test
+/// executable is in, `target/<profile>/deps/…` (`debug` for the dev profile, `release`, `ci`).
+fn profile_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("the test executable has a path");
     exe.ancestors()
-        .nth(3)
+        .nth(2)
         .expect("tests run from target/<profile>/deps")
         .to_path_buf()
+}
+
+/// The cargo profile whose binaries are in [`profile_dir`]: its directory's name, but `dev` for
+/// `debug`.
+fn profile() -> String {
+    let dir = profile_dir();
+    let name = dir.file_name().and_then(|n| n.to_str()).unwrap_or("debug");
+    match name {
+        "debug" => "dev".to_string(),
+        other => other.to_string(),
+    }
 }
 
 /// The path of workspace binary `name`, built once per test process with the test's profile.
@@ -50,13 +53,11 @@ pub fn binary(name: &str) -> PathBuf {
                 cmd.env_remove(&*key);
             }
         }
-        if profile() == "release" {
-            cmd.arg("--release");
-        }
+        cmd.args(["--profile", &profile()]);
         let status = cmd.status().expect("cargo can be started");
         assert!(status.success(), "building the workspace's binaries failed");
     });
-    target_dir().join(profile()).join(name)
+    profile_dir().join(name)
 }
 
 /// The program `name` in the directory of the running executable (the test binaries' helpers

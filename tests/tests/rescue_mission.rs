@@ -1,7 +1,9 @@
 //! The search-and-rescue case study of Section IV through real processes: `rescue5` (Fig. 7)
 //! and `rescue` (Fig. 13), their phases in order, the lost robots inside the rescuers' hull at
-//! the end, no collision, regular polygons after a kill and after a merge, for 20 seeds that
-//! move the rescuers' starts by up to 10% of the arena, and a kill that strands a lost robot.
+//! the end, no collision, regular polygons after a kill and after a merge, for seeds that move
+//! the rescuers' starts by up to 10% of the arena, and a kill that strands a lost robot. Every
+//! run of the tests covers seeds 1-4; seeds 5-20 are one flag away:
+//! `cargo test --workspace --profile ci -- --ignored`.
 
 use std::f64::consts::TAU;
 use std::path::Path;
@@ -226,7 +228,7 @@ fn rescue_holds(seed: u64) {
 
 #[test]
 fn rescue5_reaches_the_pentagon_loses_two_rescuers_and_brings_the_lost_robot_home() {
-    rescue5_holds(1);
+    (1..=4).for_each(rescue5_holds);
 }
 
 #[test]
@@ -251,13 +253,20 @@ fn the_default_run_is_rescue_and_draws_its_figures() {
 }
 
 #[test]
+#[ignore = "seeds 5-20 of twenty: run with -- --ignored"]
 fn rescue5_holds_for_twenty_seeds() {
-    (1..=20).for_each(rescue5_holds);
+    (5..=20).for_each(rescue5_holds);
 }
 
 #[test]
+fn rescue_clusters_forms_merges_and_brings_three_lost_robots_home() {
+    (1..=4).for_each(rescue_holds);
+}
+
+#[test]
+#[ignore = "seeds 5-20 of twenty: run with -- --ignored"]
 fn rescue_holds_for_twenty_seeds() {
-    (1..=20).for_each(rescue_holds);
+    (5..=20).for_each(rescue_holds);
 }
 
 #[test]

@@ -62,10 +62,26 @@ pub fn draw(path: &Path, spec: &FigureSpec<'_>, results: &[TrialResult]) -> Resu
     Ok(())
 }
 
-/// Rows and columns for `n` panels, wider than tall.
-fn grid(n: usize) -> (usize, usize) {
+/// Rows and columns for the panels of `variants`: one row per value of the first axis and one
+/// column per value of the second when there are two axes (the first varies slowest), else as
+/// near a square as fits, wider than tall.
+fn grid(variants: &[Vec<String>]) -> (usize, usize) {
+    let n = variants.len().max(1);
+    let distinct = |axis: usize| {
+        let mut seen: Vec<&String> = Vec::new();
+        for label in variants.iter().filter_map(|l| l.get(axis)) {
+            if !seen.contains(&label) {
+                seen.push(label);
+            }
+        }
+        seen.len()
+    };
+    let (first, second) = (distinct(0), distinct(1));
+    if second > 0 && first * second == n {
+        return (first, second);
+    }
     let rows = ((n as f64).sqrt().floor() as usize).max(1);
-    (rows, n.max(1).div_ceil(rows))
+    (rows, n.div_ceil(rows))
 }
 
 fn ok_of(results: &[TrialResult], v: usize) -> Vec<&TrialResult> {
@@ -92,13 +108,13 @@ fn draw_bands(
         .max(1e-9)
         * 1.05;
     for ((panel, b), labels) in area
-        .split_evenly(grid(spec.variants.len()))
+        .split_evenly(grid(spec.variants))
         .iter()
         .zip(&bands)
         .zip(spec.variants)
     {
         let trials = ok_of(results, labels_index(spec, labels)).len();
-        let caption = format!("{} = {} ({trials} trials)", spec.axis, labels.join(" / "));
+        let caption = format!("{} = {} ({trials})", spec.axis, labels.join(" / "));
         let mut chart = ChartBuilder::on(panel)
             .caption(caption, (FONT, 16))
             .margin(10)
@@ -109,6 +125,8 @@ fn draw_bands(
             .configure_mesh()
             .x_desc("t (s)")
             .y_desc(metric_label(spec.metric))
+            .x_labels(6)
+            .y_labels(6)
             .label_style((FONT, 12))
             .axis_desc_style((FONT, 13))
             .light_line_style(WHITE)
@@ -216,6 +234,29 @@ mod tests {
     use super::*;
 
     #[test]
+    fn two_axes_give_a_row_per_first_value_and_a_column_per_second() {
+        let labels = |pairs: &[(&str, &str)]| -> Vec<Vec<String>> {
+            (pairs.iter())
+                .map(|(a, b)| vec![a.to_string(), b.to_string()])
+                .collect()
+        };
+        let sweep = labels(&[
+            ("0", "a"),
+            ("0", "b"),
+            ("0", "c"),
+            ("1", "a"),
+            ("1", "b"),
+            ("1", "c"),
+        ]);
+        assert_eq!(grid(&sweep), (2, 3));
+        let one_axis =
+            |n: usize| -> Vec<Vec<String>> { (0..n).map(|i| vec![i.to_string()]).collect() };
+        assert_eq!(grid(&one_axis(4)), (2, 2));
+        assert_eq!(grid(&one_axis(5)), (2, 3));
+        assert_eq!(grid(&[]), (1, 1));
+    }
+
+    #[test]
     fn metrics_are_labelled_with_their_units() {
         assert_eq!(metric_label("settling_time_s"), "settling time (s)");
         assert_eq!(metric_label("formation_error"), "formation error (m)");
@@ -224,7 +265,5 @@ mod tests {
             metric_label("leader_reversals_per_s"),
             "leader reversals (1/s)"
         );
-        assert_eq!(grid(4), (2, 2));
-        assert_eq!(grid(5), (2, 3));
     }
 }
