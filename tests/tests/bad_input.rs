@@ -551,7 +551,7 @@ fn a_heartbeat_timeout_a_relayed_target_cannot_beat_is_refused() {
         &relayed(3.0, true),
         &[
             "agent.heartbeat_timeout_s",
-            "d_t + D·d = 4.00 s",
+            "d_t + D·d = 4.00 s after the target sent it",
             "at least 4.00 s",
             "agent.target_relay = false",
         ],
@@ -593,12 +593,15 @@ fn grape_links_of_their_own_are_checked_by_field_and_carry_the_heartbeat_check()
         )
     };
     let late = ["agent.heartbeat_timeout_s", "at least 2.00 s"];
-    // The states 2 s late and GRAPE's messages on time: the heartbeats are on time.
-    assert!(
-        check(&two(
-            "[net.link]\ndelay_s = 2.0\n[net.link.grape]\ndelay_s = 0.0"
-        ))
-        .0
+    // The states 2 s late and GRAPE's messages on time: the heartbeats are on time. (Without
+    // relayed targets, whose age would count from the 2 s late states: see
+    // a_heartbeat_timeout_a_relayed_target_cannot_beat_is_refused.)
+    let states_late = "[net.link]\ndelay_s = 2.0\n[net.link.grape]\ndelay_s = 0.0";
+    let unrelayed = two(states_late).replace("[agent]\n", "[agent]\ntarget_relay = false\n");
+    assert!(check(&unrelayed).0);
+    rejected(
+        &two(states_late),
+        &["agent.heartbeat_timeout_s", "relayed target"],
     );
     // GRAPE's messages 2 s late, on every link or on one between the leaders.
     rejected(&two("[net.link.grape]\ndelay_s = 2.0"), &late);

@@ -451,7 +451,10 @@ fn the_realtime_clock_runs_on_the_wall_clock_and_still_forms() {
         timing["max_lag_s"].as_f64().unwrap(),
     );
     assert!(0.0 <= mean && mean <= max, "{timing}");
-    assert!(timing["ticks_behind"].as_u64().unwrap() <= 1_500);
+    // Every tick counted behind was published a period (10 ms) or more after its time, so the
+    // lags of the 1,500 ticks add up to at least that.
+    let behind = timing["ticks_behind"].as_u64().unwrap() as f64;
+    assert!(behind * 0.01 <= mean * 1_500.0 + 1e-9, "{timing}");
     // The line corral prints says it too.
     let printed = String::from_utf8_lossy(&o.stdout);
     assert!(printed.contains("% of answers on time"), "{printed}");

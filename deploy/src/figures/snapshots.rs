@@ -473,11 +473,9 @@ mod tests {
         );
         let circle = circle_outline([1.0, 2.0], 3.0);
         assert_eq!(circle.len(), CIRCLE_VERTICES);
-        assert!(
-            circle
-                .iter()
-                .all(|&(x, y)| { ((x - 1.0).powi(2) + (y - 2.0).powi(2)).sqrt() - 3.0 < 1e-9 })
-        );
+        assert!(circle.iter().all(|&(x, y)| {
+            (((x - 1.0).powi(2) + (y - 2.0).powi(2)).sqrt() - 3.0).abs() < 1e-9
+        }));
         assert_eq!(
             closed(vec![(0.0, 0.0), (1.0, 0.0)]).last(),
             Some(&(0.0, 0.0))

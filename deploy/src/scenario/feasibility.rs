@@ -303,7 +303,12 @@ impl Scenario {
                     file,
                     "agent.heartbeat_timeout_s",
                     format!(
-                        "a relayed target estimate reaches a leader up to d_t + D·d = {:.2} s                          after the target sent it (target link delay d_t = {:.2} s, D = {hops}                          hops of {place}, leader link delay d = {:.2} s), more than the timeout                          of {} s it counts for, so leaders far from the target would never be                          pinned to it: expected a timeout of at least {:.2} s, or                          agent.target_relay = false",
+                        "a relayed target estimate reaches a leader up to d_t + D·d = {:.2} s \
+                         after the target sent it (target link delay d_t = {:.2} s, D = {hops} \
+                         hops of {place}, leader link delay d = {:.2} s), more than the timeout \
+                         of {} s it counts for, so leaders far from the target would never be \
+                         pinned to it: expected a timeout of at least {:.2} s, or \
+                         agent.target_relay = false",
                         age * dt,
                         from_target * dt,
                         between_leaders * dt,
