@@ -89,6 +89,9 @@ enum Command {
     /// Sweep a scenario over one or two axes of values, many trials each, every trial a real
     /// run; writes trials.csv, curves.csv, experiment.json and experiment.png.
     Experiment(corral::experiment::ExperimentArgs),
+    /// Join the shards of one sweep (`corral experiment … --shard K/N`) into what one
+    /// unsharded run writes.
+    Merge(corral::experiment::MergeArgs),
     /// List the built-in experiments.
     Experiments,
     /// Put a team under a stress profile's disturbances (network, churn, a rogue) over many
@@ -161,6 +164,14 @@ fn main() -> ExitCode {
             eprintln!("corral: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// A sweep's table and the files it wrote.
+fn print_sweep(report: &corral::experiment::ExperimentReport, written: &[PathBuf]) {
+    print!("{}", corral::experiment::table(report));
+    for path in written {
+        println!("wrote {}", path.display());
     }
 }
 
@@ -278,8 +289,8 @@ fn execute(command: Command) -> anyhow::Result<()> {
         Command::Node(args) => corral::fleet::node::run(&args),
         Command::Experiment(args) => {
             let outcome = corral::experiment::run(&args)?;
-            for path in &outcome.written {
-                println!("wrote {}", path.display());
+            if !args.quiet {
+                print_sweep(&outcome.report, &outcome.written);
             }
             if outcome.interrupted {
                 bail!(
@@ -293,7 +304,16 @@ fn execute(command: Command) -> anyhow::Result<()> {
                     args.out.join("trials.csv").display()
                 );
             }
-            println!("{} trials run now", outcome.ran);
+            if !args.quiet {
+                println!("{} trials run now", outcome.ran);
+            }
+            Ok(())
+        }
+        Command::Merge(args) => {
+            let merged = corral::experiment::merge(&args)?;
+            if !args.quiet {
+                print_sweep(&merged.report, &merged.written);
+            }
             Ok(())
         }
         Command::Stress(args) if args.list => {
@@ -332,7 +352,9 @@ fn execute(command: Command) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Plot { dir, .. } if corral::experiment::is_sweep(&dir) => {
-            println!("wrote {}", corral::experiment::redraw(&dir)?.display());
+            let (figure, report) = corral::experiment::redraw(&dir)?;
+            print!("{}", corral::experiment::table(&report));
+            println!("wrote {}", figure.display());
             Ok(())
         }
         Command::Plot { dir, log } => {

@@ -312,3 +312,288 @@ fn bad_experiment_files_are_refused_naming_the_field() {
         assert!(listed.contains(name), "{listed}");
     }
 }
+
+/// Two values of Q/R by two laws, three trials each, for 22 s (long enough for the robust
+/// law to settle, at about 18-19 s): a two-axis sweep for shards.
+fn two_axis_sweep() -> String {
+    small_sweep(22.0).replace(
+        "\"agent.target_relay\" = false\n\"agent.gains.delay_aware\" = false\n",
+        "",
+    ) + r#"[[axis]]
+name = "law"
+variants = [
+  { label = "paper", set = { "agent.target_relay" = false, "agent.gains.delay_aware" = false } },
+  { label = "robust", set = { "agent.target_relay" = true, "agent.gains.delay_aware" = true } },
+]
+"#
+}
+
+/// `corral ARGS…`: whether it succeeded, its stdout and its stderr.
+fn corral_says(args: &[&str]) -> (bool, String, String) {
+    let o = corral(args);
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// The outputs a merge must reproduce: trials.csv without its wall times, curves.csv,
+/// experiment.json and the figure.
+fn sweep_outputs(out: &Path) -> (Vec<String>, Vec<u8>, Vec<u8>, Vec<u8>) {
+    let read = |name: &str| std::fs::read(out.join(name)).expect("a sweep output exists");
+    (
+        rows_without_wall_time(out),
+        read("curves.csv"),
+        read("experiment.json"),
+        read("experiment.png"),
+    )
+}
+
+/// Checks that the table of `stdout` shows, for every variant of `out`'s experiment.json, its
+/// trials settled and the median and quartiles of its settling time as the report has them
+/// (to the three digits the table prints).
+fn assert_table_matches_report(stdout: &str, out: &Path) {
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("experiment.json")).unwrap())
+            .unwrap();
+    let close = |printed: &str, value: &serde_json::Value| {
+        let (p, v) = (printed.parse::<f64>().unwrap(), value.as_f64().unwrap());
+        (p - v).abs() <= (0.005 * v.abs()).max(5e-4)
+    };
+    for v in report["variants"].as_array().unwrap() {
+        let labels: Vec<&str> = (v["labels"].as_array().unwrap().iter())
+            .map(|l| l.as_str().unwrap())
+            .collect();
+        let row = stdout
+            .lines()
+            .find(|l| {
+                let cells: Vec<&str> = l
+                    .split("  ")
+                    .map(str::trim)
+                    .filter(|c| !c.is_empty())
+                    .collect();
+                cells.len() > labels.len() && cells[..labels.len()] == labels[..]
+            })
+            .unwrap_or_else(|| panic!("no row for {labels:?} in:\n{stdout}"));
+        let cells: Vec<&str> = row
+            .split("  ")
+            .map(str::trim)
+            .filter(|c| !c.is_empty())
+            .collect();
+        let settling = &v["stats"]["settling_time_s"];
+        let total = v["ok"].as_u64().unwrap() + v["failed"].as_u64().unwrap();
+        let settled = settling["count"].as_u64().unwrap_or(0);
+        assert_eq!(cells[labels.len()], format!("{settled}/{total}"), "{row}");
+        let numbers: Vec<&str> = cells[labels.len() + 1]
+            .split(['[', ']', ',', ' '])
+            .filter(|s| !s.is_empty())
+            .collect();
+        if settled == 0 {
+            assert_eq!(numbers, ["-"], "{row}");
+            continue;
+        }
+        for (printed, key) in numbers.iter().zip(["median", "q1", "q3"]) {
+            assert!(
+                close(printed, &settling[key]),
+                "{key}: {printed} in {row}, {settling}"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_shards_of_a_sweep_merge_into_the_unsharded_result() {
+    let dir = Scratch::new("shards");
+    let file = experiment_file(&dir, &two_axis_sweep());
+    let memory = ["--transport", "memory"];
+    let whole = dir.join("whole");
+    let mut args = vec!["experiment", &file, "--out", whole.to_str().unwrap()];
+    args.extend(memory);
+    let (ok, stdout, err) = corral_says(&args);
+    assert!(ok, "{err}");
+    assert_table_matches_report(&stdout, &whole);
+    let expected = sweep_outputs(&whole);
+    assert_eq!(
+        expected.0.len(),
+        1 + 12,
+        "a header and 4 variants × 3 trials"
+    );
+    // `corral plot` of the sweep prints the same table.
+    let (ok, replot, err) = corral_says(&["plot", whole.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(
+        replot.starts_with(stdout.lines().next().unwrap()),
+        "{replot}"
+    );
+    assert_table_matches_report(&replot, &whole);
+    for n in 1..=3 {
+        let mut shards = Vec::new();
+        for k in 1..=n {
+            let out = dir.join(&format!("shard-{k}-of-{n}"));
+            let shard = format!("{k}/{n}");
+            let mut args = vec!["experiment", &file, "--out", out.to_str().unwrap()];
+            args.extend(["--shard", &shard, "--quiet"]);
+            args.extend(memory);
+            let (ok, stdout, err) = corral_says(&args);
+            assert!(ok, "shard {shard}: {err}");
+            assert_eq!(stdout, "", "--quiet printed");
+            shards.push(out.to_str().unwrap().to_string());
+        }
+        let merged = dir.join(&format!("merged-{n}"));
+        let mut args = vec!["merge", "--out", merged.to_str().unwrap()];
+        // Given in reverse: the order of the directories does not matter.
+        args.extend(shards.iter().rev().map(String::as_str));
+        let (ok, stdout, err) = corral_says(&args);
+        assert!(ok, "merging {n} shards: {err}");
+        assert_table_matches_report(&stdout, &merged);
+        assert!(
+            sweep_outputs(&merged) == expected,
+            "{n} shards merged differ from the whole sweep"
+        );
+        let record: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(merged.join("merge.json")).unwrap())
+                .unwrap();
+        assert_eq!(record.as_array().unwrap().len(), n);
+        assert_eq!(record[0]["transport"], "memory");
+    }
+}
+
+#[test]
+fn a_missing_duplicated_foreign_or_incomplete_shard_is_refused_by_name() {
+    let dir = Scratch::new("shards-bad");
+    let file = experiment_file(&dir, &small_sweep(5.0));
+    let shard = |k: u32, n: u32, extra: &[&str]| {
+        let out = dir.join(&format!("s{k}-{n}{}", extra.join("")));
+        let out_arg = out.to_str().unwrap().to_string();
+        let shard = format!("{k}/{n}");
+        let mut args = vec!["experiment", &file, "--out", &out_arg, "--shard", &shard];
+        args.extend(["--quiet", "--transport", "memory"]);
+        args.extend(extra);
+        let (ok, _, err) = corral_says(&args);
+        assert!(ok, "{err}");
+        out_arg
+    };
+    let (one, two, three) = (shard(1, 3, &[]), shard(2, 3, &[]), shard(3, 3, &[]));
+    let foreign = shard(3, 3, &["--seed", "7"]);
+    let out = dir.join("merged");
+    let merge = |dirs: &[&str]| {
+        let mut args = vec!["merge", "--out", out.to_str().unwrap()];
+        args.extend(dirs);
+        let (ok, _, err) = corral_says(&args);
+        assert!(!ok, "merged {dirs:?}");
+        assert!(
+            !out.join("trials.csv").exists(),
+            "a refused merge wrote trials.csv"
+        );
+        err
+    };
+    let err = merge(&[&one, &two]);
+    assert!(err.contains("shard 3/3 is missing"), "{err}");
+    let err = merge(&[&one, &two, &two, &three]);
+    assert!(
+        err.contains("shard 2/3 is given twice") && err.contains(&two),
+        "{err}"
+    );
+    let err = merge(&[&one, &two, &foreign]);
+    assert!(
+        err.contains(&foreign) && err.contains("another experiment"),
+        "{err}"
+    );
+    let whole = dir.join("whole");
+    let (ok, _, err) = corral_says(&[
+        "experiment",
+        &file,
+        "--out",
+        whole.to_str().unwrap(),
+        "--quiet",
+        "--transport",
+        "memory",
+    ]);
+    assert!(ok, "{err}");
+    let err = merge(&[&one, &two, whole.to_str().unwrap()]);
+    assert!(err.contains("not a shard"), "{err}");
+    std::fs::remove_file(Path::new(&three).join("results").join("1-2.json")).unwrap();
+    let err = merge(&[&one, &two, &three]);
+    assert!(err.contains(&three) && err.contains("incomplete"), "{err}");
+    // A shard's directory keeps to its shard: another one is refused before any trial runs.
+    let (ok, _, err) = corral_says(&[
+        "experiment",
+        &file,
+        "--out",
+        &one,
+        "--shard",
+        "2/3",
+        "--transport",
+        "memory",
+    ]);
+    assert!(!ok && err.contains("shard 1/3, not of shard 2/3"), "{err}");
+    for bad in ["0/3", "4/3", "x"] {
+        let (ok, _, err) = corral_says(&["experiment", &file, "--shard", bad]);
+        assert!(!ok && err.contains("K/N"), "{bad}: {err}");
+    }
+}
+
+#[test]
+fn an_interrupted_shard_resumes_and_merges_to_the_unsharded_result() {
+    let _one = exclusive();
+    let dir = Scratch::new("shard-resume");
+    let file = experiment_file(&dir, &small_sweep(20.0));
+    let memory = ["--quiet", "--transport", "memory", "--jobs", "1"];
+    let run = |out: &Path, extra: &[&str]| {
+        let mut args = vec!["experiment", &file, "--out", out.to_str().unwrap()];
+        args.extend(memory);
+        args.extend(extra);
+        let (ok, _, err) = corral_says(&args);
+        assert!(ok, "{err}");
+    };
+    let whole = dir.join("whole");
+    run(&whole, &[]);
+    let (first, second) = (dir.join("first"), dir.join("second"));
+    run(&second, &["--shard", "2/2"]);
+    let first_arg = first.to_str().unwrap().to_string();
+    let mut child = Command::new(binary("corral"))
+        .args(["experiment", &file, "--out", &first_arg, "--shard", "1/2"])
+        .args(memory)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("corral starts");
+    // Interrupted once its first trial is kept (it owes four: trials 0 and 2 of two values).
+    let results = first.join("results");
+    let kept = || {
+        std::fs::read_dir(&results).map_or(0, |d| {
+            d.flatten()
+                .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
+                .count()
+        })
+    };
+    let started = Instant::now();
+    while kept() < 1 {
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "no trial finished"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    assert!(!child.wait().expect("corral ends").success());
+    let merged = dir.join("merged");
+    let merge = |dirs: [&str; 2]| {
+        let mut args = vec!["merge", "--quiet", "--out", merged.to_str().unwrap()];
+        args.extend(dirs);
+        corral_says(&args)
+    };
+    if kept() < 4 {
+        let (ok, _, err) = merge([&first_arg, second.to_str().unwrap()]);
+        assert!(!ok && err.contains("incomplete"), "{err}");
+    }
+    run(&first, &["--shard", "1/2"]);
+    let (ok, _, err) = merge([&first_arg, second.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(
+        sweep_outputs(&merged) == sweep_outputs(&whole),
+        "the resumed shard's merge differs"
+    );
+}

@@ -19,6 +19,23 @@ fn trace(dir: &Path) -> Vec<u8> {
     std::fs::read(dir.join("trace.csv")).expect("trace.csv exists")
 }
 
+/// Built-in scenario `text` (run for `from` s) written into `dir` as NAME.toml to run for
+/// `seconds` s instead; returns its path. Over Zenoh a lockstep tick costs about a
+/// millisecond of wall time, so the runs here last as long as their phases need: in the
+/// reference `formation` settles at 6.4 s and `clusters` (seed 2) at 11.9 s.
+fn shortened(dir: &Scratch, name: &str, text: &str, (from, seconds): (f64, f64)) -> String {
+    let was = format!("duration_s = {from:.1}");
+    assert!(text.contains(&was), "{name} no longer runs for {from} s");
+    let path = dir.write(
+        &format!("{name}.toml"),
+        &text.replace(&was, &format!("duration_s = {seconds:.1}")),
+    );
+    path.to_str().expect("a UTF-8 path").to_string()
+}
+
+const FORMATION: &str = include_str!("../../deploy/scenarios/formation.toml");
+const CLUSTERS: &str = include_str!("../../deploy/scenarios/clusters.toml");
+
 fn robots(s: &Value) -> u64 {
     ["targets", "leaders", "followers"]
         .iter()
@@ -29,11 +46,21 @@ fn robots(s: &Value) -> u64 {
 #[test]
 fn formation_and_clusters_over_zenoh_write_the_reference_trace() {
     let _one = exclusive();
-    for (scenario, seed) in [("formation", "1"), ("clusters", "2")] {
+    let files = Scratch::new("zenoh-scenarios");
+    for (name, text, seed, seconds) in [
+        ("formation", FORMATION, "1", (40.0, 12.0)),
+        ("clusters", CLUSTERS, "2", (60.0, 15.0)),
+    ] {
+        let scenario = shortened(&files, name, text, seconds);
+        let scenario = scenario.as_str();
         let (z, m) = (Scratch::new("zenoh"), Scratch::new("zenoh-mem"));
         let extra = ["--deadline-ms", PATIENT_DEADLINE_MS];
         let sz = run_scenario(scenario, seed, "zenoh", &extra, z.path());
         let sm = run_scenario(scenario, seed, "memory", &[], m.path());
+        assert!(
+            sm["formation_error"]["settling_time_s"].is_number(),
+            "{scenario}: the run ends before the team settles"
+        );
         assert_eq!(sz["transport"], "zenoh");
         assert!(
             trace(z.path()) == trace(m.path()),
@@ -57,12 +84,13 @@ fn formation_and_clusters_over_zenoh_write_the_reference_trace() {
 fn a_robot_killed_over_zenoh_is_survived_as_in_the_reference() {
     let _one = exclusive();
     let dir = Scratch::new("zenoh-kill");
+    // Settled at 6.4 s, robot 3 killed at 8 s; in the reference the others agree again at
+    // 9.0 s and are back in formation at 10.0 s.
+    let short = shortened(&dir, "formation", FORMATION, (40.0, 16.0));
+    let text = std::fs::read_to_string(&short).unwrap();
     let path = dir.write(
         "formation_fault.toml",
-        &format!(
-            "{}\n[[faults]]\nrobot = 3\nt = 15.0\n",
-            include_str!("../../deploy/scenarios/formation.toml")
-        ),
+        &format!("{text}\n[[faults]]\nrobot = 3\nt = 8.0\n"),
     );
     let (z, m) = (dir.join("zenoh"), dir.join("memory"));
     let extra = ["--deadline-ms", PATIENT_DEADLINE_MS];
@@ -70,6 +98,15 @@ fn a_robot_killed_over_zenoh_is_survived_as_in_the_reference() {
     let s = run_scenario(path, "1", "zenoh", &extra, &z);
     run_scenario(path, "1", "memory", &[], &m);
     assert_eq!(s["processes"]["killed"], 1);
+    assert!(
+        s["events"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| e["kind"] == "reformed"),
+        "the survivors never re-formed: {}",
+        s["events"]
+    );
     // The survivors agree without the dead leader and keep both followers contained.
     let members = s["grape"]["clusters"]["0"].as_array().unwrap();
     assert_eq!(members.len(), 5, "{}", s["grape"]);
@@ -86,8 +123,9 @@ fn a_robot_that_dies_on_its_own_over_zenoh_is_found_crashed_and_the_run_goes_on(
     let _one = exclusive();
     let dir = Scratch::new("zenoh-crash");
     let out = dir.join("out");
+    let scenario = shortened(&dir, "formation", FORMATION, (40.0, 15.0));
     let mut child = Command::new(binary("corral"))
-        .args(["run", "formation", "--transport", "zenoh", "--no-figures"])
+        .args(["run", &scenario, "--transport", "zenoh", "--no-figures"])
         .args(["--deadline-ms", "500", "--out", out.to_str().unwrap()])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -260,10 +298,8 @@ fn a_peer_without_the_fleets_certificate_is_refused_and_the_run_goes_on() {
     };
     // A short formation whose robot 8 joins from "another host": the world waits for it, and
     // meanwhile strangers knock.
-    let short = include_str!("../../deploy/scenarios/formation.toml")
-        .replace("duration_s = 40.0", "duration_s = 0.3");
-    let scenario = dir.write("short.toml", &short);
-    let scenario = scenario.to_str().unwrap();
+    let scenario = shortened(&dir, "short", FORMATION, (40.0, 0.3));
+    let scenario = scenario.as_str();
     // QUIC runs over UDP: a free UDP port.
     let port = std::net::UdpSocket::bind("127.0.0.1:0")
         .and_then(|s| s.local_addr())

@@ -4,23 +4,31 @@
 //!
 //! Trials are paired: trial i of every variant runs with the same seed (the seed moves the
 //! leaders' starts), so a difference between two values is the values', not the starts'.
+//! A sweep may run as shards (`--shard K/N`, [`shard`]) that `corral merge` joins ([`merge`]).
 
 mod edit;
 mod figure;
+mod merge;
 mod results;
+mod shard;
 mod spec;
+mod table;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::{Deserialize, Serialize};
 
 use crate::trials::{self, Ending, TrialJob, TrialOptions};
 pub use edit::set as set_field;
+pub use merge::{MergeArgs, merge};
 pub use results::{CURVE_HEADER, TrialResult, trial_columns};
+pub use shard::Shard;
 pub use spec::{Experiment, resolve};
+pub use table::render as table;
 
 use crate::catalog::{self, BuiltIn};
 use crate::input_error::InputError;
@@ -95,12 +103,19 @@ pub struct ExperimentArgs {
     /// Keep every trial's run directory (trace, recording, summary) under OUT/runs.
     #[arg(long)]
     pub keep_runs: bool,
+    /// Run only shard K of N: the trials i (from 0) with i mod N = K - 1, every variant of
+    /// trial i together; `corral merge` joins the shards' directories.
+    #[arg(long, value_name = "K/N", value_parser = clap::value_parser!(Shard))]
+    pub shard: Option<Shard>,
+    /// Print nothing on success (no table, no progress, no file list).
+    #[arg(long)]
+    pub quiet: bool,
     #[command(flatten)]
     pub live: crate::live::SweepLiveArgs,
 }
 
 /// `experiment.json`: the experiment as run and what came of it.
-#[derive(Serialize, Deserialize)]
+#[derive(Clone, Serialize, Deserialize)]
 pub struct ExperimentReport {
     /// Its name.
     pub name: String,
@@ -120,6 +135,19 @@ pub struct ExperimentReport {
     pub transport: String,
     /// corral's version.
     pub corral_version: String,
+    /// The SHA-256 of what makes the experiment itself ([`shard::SpecIdentity`]): equal for
+    /// the shards of one sweep.
+    #[serde(default)]
+    pub spec_digest: String,
+    /// What the paper says of the sweep.
+    #[serde(default)]
+    pub claim: String,
+    /// What the paper says at a value of the first axis, by its label.
+    #[serde(default)]
+    pub claims: BTreeMap<String, String>,
+    /// The shard these results are of, if the sweep ran as shards.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<Shard>,
     /// Each variant's scenario as run (TOML).
     pub scenarios: Vec<String>,
     /// Each variant's outcome.
@@ -138,6 +166,8 @@ pub struct SweepOutcome {
     pub ran: usize,
     /// Whether it was interrupted before every trial ran.
     pub interrupted: bool,
+    /// `experiment.json` as written.
+    pub report: ExperimentReport,
 }
 
 /// Reads an experiment: a built-in's name or a file.
@@ -151,13 +181,15 @@ pub fn load(spec: &str, trials: Option<u32>, seed: u64) -> Result<Experiment, In
 pub fn run(args: &ExperimentArgs) -> Result<SweepOutcome> {
     let experiment = load(&args.experiment, args.trials, args.seed)?;
     let out = &args.out;
+    let seeds: Vec<u64> = (0..experiment.trials as u64)
+        .map(|i| args.seed + i)
+        .collect();
+    let mut report = ExperimentReport::of(&experiment, &seeds, &args.transport, args.shard);
+    refuse_other_trials(out, &report)?;
     for sub in ["variants", "results", "runs"] {
         std::fs::create_dir_all(out.join(sub))
             .with_context(|| format!("creating {}", out.join(sub).display()))?;
     }
-    let seeds: Vec<u64> = (0..experiment.trials as u64)
-        .map(|i| args.seed + i)
-        .collect();
     let mut jobs = Vec::new();
     let mut keys = Vec::new();
     for (v, variant) in experiment.variants.iter().enumerate() {
@@ -165,6 +197,9 @@ pub fn run(args: &ExperimentArgs) -> Result<SweepOutcome> {
         std::fs::write(&scenario, &variant.toml)
             .with_context(|| format!("writing {}", scenario.display()))?;
         for (trial, &seed) in seeds.iter().enumerate() {
+            if args.shard.is_some_and(|s| !s.holds(trial as u32)) {
+                continue;
+            }
             let key = format!("{v}-{trial}");
             jobs.push(TrialJob {
                 scenario: scenario.clone(),
@@ -190,6 +225,9 @@ pub fn run(args: &ExperimentArgs) -> Result<SweepOutcome> {
         live: args.live.chosen(jobs.len())?,
     };
     let bar = crate::progress::count_bar(&experiment.name, "trials", jobs.len() as u64);
+    if args.quiet {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
     let labels = |v: usize| experiment.variants[v].labels.clone();
     let ran = trials::run_all(
         &jobs,
@@ -224,51 +262,121 @@ pub fn run(args: &ExperimentArgs) -> Result<SweepOutcome> {
         .iter()
         .filter_map(|j| trials::kept(&j.result))
         .collect();
-    let written = write_outputs(&experiment, args, &seeds, &results)?;
-    let failed = results.iter().filter(|r| !r.ok()).count();
+    report.summarize(&results);
+    let written = write_outputs(out, &report, &results)?;
     Ok(SweepOutcome {
         written,
-        failed,
+        failed: report.failed,
         ran,
         interrupted,
+        report,
     })
 }
 
-/// Writes every output of the sweep from the trials kept so far; returns the paths.
+impl ExperimentReport {
+    /// The report of `experiment` run with `seeds` through `transport` (as `shard`), before
+    /// any trial: no variant summarized yet.
+    fn of(experiment: &Experiment, seeds: &[u64], transport: &str, shard: Option<Shard>) -> Self {
+        let mut report = ExperimentReport {
+            name: experiment.name.clone(),
+            description: experiment.description.clone(),
+            base: experiment.base.clone(),
+            metric: experiment.metric.clone(),
+            axes: (experiment.axes.iter())
+                .map(|a| {
+                    (
+                        a.name.clone(),
+                        a.points.iter().map(|p| p.label.clone()).collect(),
+                    )
+                })
+                .collect(),
+            trials: experiment.trials,
+            seeds: seeds.to_vec(),
+            transport: transport.to_string(),
+            corral_version: env!("CARGO_PKG_VERSION").to_string(),
+            spec_digest: String::new(),
+            claim: experiment.claim.clone(),
+            claims: experiment.claims.clone(),
+            shard,
+            scenarios: experiment.variants.iter().map(|v| v.toml.clone()).collect(),
+            variants: Vec::new(),
+            failed: 0,
+        };
+        report.spec_digest = report.identity().digest();
+        report
+    }
+
+    /// What makes this experiment itself, whatever ran it and however sharded.
+    fn identity(&self) -> shard::SpecIdentity<'_> {
+        shard::SpecIdentity {
+            name: &self.name,
+            description: &self.description,
+            base: &self.base,
+            metric: &self.metric,
+            axes: &self.axes,
+            trials: self.trials,
+            seeds: &self.seeds,
+            scenarios: &self.scenarios,
+        }
+    }
+
+    /// Each variant's labels, in the sweep's order.
+    fn variant_labels(&self) -> Vec<Vec<String>> {
+        let mut grid: Vec<Vec<String>> = vec![vec![]];
+        for (_, labels) in &self.axes {
+            grid = (grid.into_iter())
+                .flat_map(|at| {
+                    labels
+                        .iter()
+                        .map(move |l| [at.clone(), vec![l.clone()]].concat())
+                })
+                .collect();
+        }
+        grid
+    }
+
+    /// Fills in what came of `results`: each variant's summary and the failures.
+    fn summarize(&mut self, results: &[TrialResult]) {
+        self.variants = results::summarize(results, &self.variant_labels());
+        self.failed = results.iter().filter(|r| !r.ok()).count();
+    }
+}
+
+/// Refuses to run `report`'s trials into `out` if it holds another experiment's or another
+/// shard's (the results of both would be mixed).
+fn refuse_other_trials(out: &Path, report: &ExperimentReport) -> Result<()> {
+    let path = out.join("experiment.json");
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(());
+    };
+    let there: ExperimentReport =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let shard_name =
+        |s: Option<Shard>| s.map_or("the whole sweep".into(), |s| format!("shard {s}"));
+    if there.spec_digest != report.spec_digest {
+        bail!(
+            "{} holds the trials of another experiment (or of other seeds or trials): give \
+             another --out",
+            out.display()
+        );
+    }
+    if there.shard != report.shard {
+        bail!(
+            "{} holds the trials of {}, not of {}: give another --out",
+            out.display(),
+            shard_name(there.shard),
+            shard_name(report.shard)
+        );
+    }
+    Ok(())
+}
+
+/// Writes every output of the sweep into `out` from the trials kept so far; returns the paths.
 fn write_outputs(
-    experiment: &Experiment,
-    args: &ExperimentArgs,
-    seeds: &[u64],
+    out: &Path,
+    report: &ExperimentReport,
     results: &[TrialResult],
 ) -> Result<Vec<PathBuf>> {
-    let out = &args.out;
-    let variant_labels: Vec<Vec<String>> = experiment
-        .variants
-        .iter()
-        .map(|v| v.labels.clone())
-        .collect();
-    let summaries = results::summarize(results, &variant_labels);
-    let report = ExperimentReport {
-        name: experiment.name.clone(),
-        description: experiment.description.clone(),
-        base: experiment.base.clone(),
-        metric: experiment.metric.clone(),
-        axes: (experiment.axes.iter())
-            .map(|a| {
-                (
-                    a.name.clone(),
-                    a.points.iter().map(|p| p.label.clone()).collect(),
-                )
-            })
-            .collect(),
-        trials: experiment.trials,
-        seeds: seeds.to_vec(),
-        transport: args.transport.clone(),
-        corral_version: env!("CARGO_PKG_VERSION").to_string(),
-        scenarios: experiment.variants.iter().map(|v| v.toml.clone()).collect(),
-        failed: results.iter().filter(|r| !r.ok()).count(),
-        variants: summaries,
-    };
     let mut written = Vec::new();
     let mut put = |name: &str, text: String| -> Result<()> {
         let path = out.join(name);
@@ -282,9 +390,9 @@ fn write_outputs(
     put("curves.csv", results::curves_csv(results))?;
     put(
         "experiment.json",
-        serde_json::to_string_pretty(&report)? + "\n",
+        serde_json::to_string_pretty(report)? + "\n",
     )?;
-    written.push(draw_figure(out, &report, results)?);
+    written.push(draw_figure(out, report, results)?);
     Ok(written)
 }
 
@@ -313,15 +421,20 @@ pub fn is_sweep(dir: &Path) -> bool {
     dir.join("experiment.json").exists()
 }
 
-/// `corral plot DIR` of a sweep: redraws `experiment.png` from its CSV files.
-pub fn redraw(dir: &Path) -> Result<PathBuf> {
+/// Reads `experiment.json` of the sweep in `dir`.
+pub fn read_report(dir: &Path) -> Result<ExperimentReport> {
     let path = dir.join("experiment.json");
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let report: ExperimentReport =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+/// `corral plot DIR` of a sweep: redraws `experiment.png` from its CSV files; returns its path
+/// and the report.
+pub fn redraw(dir: &Path) -> Result<(PathBuf, ExperimentReport)> {
+    let report = read_report(dir)?;
     let results = results::read_csvs(dir)?;
-    draw_figure(dir, &report, &results)
+    Ok((draw_figure(dir, &report, &results)?, report))
 }
 
 #[cfg(test)]
@@ -338,6 +451,7 @@ mod tests {
                 e.variants.len()
             );
             assert_eq!(e.trials, 3);
+            assert!(!e.claim.is_empty(), "{name} says nothing of the paper");
         }
     }
 }

@@ -7,6 +7,7 @@
 //! base = "rescue10"          # a built-in scenario, or a path relative to this file
 //! trials = 50
 //! metric = "formation_error" # a curve over time, or a column of trials.csv
+//! claim = "decays within 15 s up to 2 s of delay" # what the paper says, under the table
 //! [set]                      # applied to every variant
 //! "run.duration_s" = 50.0
 //! [[axis]]
@@ -19,8 +20,11 @@
 //!   { label = "ring", set = { "net.graph" = { kind = "ring" } } },
 //!   { label = "complete", set = { "net.graph" = { kind = "complete" } } },
 //! ]
+//! [claims]                   # what it says at a value of the first axis, beside its rows
+//! "0.0" = "to zero within 15 s"
 //! ```
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::Deserialize;
@@ -65,6 +69,12 @@ pub struct ExperimentFile {
     pub set: toml::Table,
     /// One or two axes.
     pub axis: Vec<AxisFile>,
+    /// What the paper (or whoever the experiment checks) says of the whole sweep.
+    #[serde(default)]
+    pub claim: String,
+    /// What it says at a value of the first axis, keyed by the value's label.
+    #[serde(default)]
+    pub claims: BTreeMap<String, String>,
 }
 
 /// One `[[axis]]` as written: a field and its values, or a list of whole variants.
@@ -141,6 +151,10 @@ pub struct Experiment {
     pub axes: Vec<Axis>,
     /// Every variant, the first axis varying slowest.
     pub variants: Vec<Variant>,
+    /// What the paper says of the whole sweep (may be empty).
+    pub claim: String,
+    /// What the paper says at a value of the first axis, by its label.
+    pub claims: BTreeMap<String, String>,
 }
 
 impl Experiment {
@@ -274,6 +288,15 @@ pub fn resolve(
     let axes: Vec<Axis> = (spec.axis.iter().enumerate())
         .map(|(i, a)| a.resolve(file, &format!("axis[{i}]")))
         .collect::<Result<_, _>>()?;
+    if let Some(label) =
+        (spec.claims.keys()).find(|k| !axes[0].points.iter().any(|p| &p.label == *k))
+    {
+        return Err(invalid(
+            file,
+            format!("claims.{label}"),
+            format!("no value of the first axis is labelled {label:?}"),
+        ));
+    }
     let (base, base_label) = scenario::base_text(&spec.base, dir, file)?;
     let base: toml::Table = base
         .parse()
@@ -326,6 +349,8 @@ pub fn resolve(
         metric: spec.metric,
         axes,
         variants,
+        claim: spec.claim,
+        claims: spec.claims,
     })
 }
 
@@ -406,6 +431,10 @@ values = [0.0, 0.5]
             (format!("{SMALL}extra = 1\n"), "extra"),
             (SMALL.replace("[0.0, 0.5]", "[-1.0, 0.5]"), "net.link"),
             (SMALL.replace("[0.0, 0.5]", "[0.5, 0.5]"), "used twice"),
+            (
+                format!("{SMALL}[claims]\n\"0.7\" = \"fast\"\n"),
+                "claims.0.7",
+            ),
         ];
         for (text, named) in cases {
             let err = error(&text);
