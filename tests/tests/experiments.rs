@@ -175,15 +175,16 @@ fn settling_is_faster_on_a_better_connected_graph_and_at_a_larger_q_over_r() {
 fn a_failing_trial_is_recorded_and_the_sweep_goes_on() {
     let _one = exclusive();
     let dir = Scratch::new("sweep-fail");
-    // The second variant runs 10⁵ s of simulated time (10⁷ ticks): far beyond a 30 s trial
-    // timeout on any machine, while the first's 5 s take a few seconds.
+    // The second variant runs 10⁵ s of simulated time (10⁷ ticks): far beyond a 10 s trial
+    // timeout on any machine, while the first's 5 s take about a second (three at once on two
+    // cores: 2-3 s).
     let text = small_sweep(5.0).replace(
         "\"agent.gains.q\" = 0.02 }",
         "\"agent.gains.q\" = 0.02, \"run.duration_s\" = 100000.0 }",
     );
     let file = experiment_file(&dir, &text);
     let out = dir.join("out");
-    let (ok, err) = sweep(&file, &out, &["--jobs", "2", "--trial-timeout-s", "30"]);
+    let (ok, err) = sweep(&file, &out, &["--jobs", "3", "--trial-timeout-s", "10"]);
     assert!(!ok, "a sweep with failed trials must exit non-zero");
     assert!(err.contains("3 trial(s) failed"), "{err}");
     let status = column(&out, "status");

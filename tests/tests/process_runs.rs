@@ -591,12 +591,13 @@ struct Interrupted {
 /// Runs `corral bench` at 4 robots and sends it `signal` once its 4 children are the peers of
 /// the bare row they name as `peer_word` (`barrier-peer`, `floor-peer`) and, if `with_files`,
 /// the row's files are there. The bench itself is the world of those rows: no world process is
-/// there to clean up after an interrupt. 150,000 ticks keep each row up for seconds.
+/// there to clean up after an interrupt. Only the bare rows run (`--kinds bare`: the barrier,
+/// then the floor); 150,000 ticks keep each up for seconds.
 fn interrupt_bench_in(peer_word: &str, with_files: bool, signal: libc::c_int) -> Interrupted {
     let dir = Scratch::new("bench-interrupt");
     let mut child = Command::new(binary("corral"))
         .args(["bench", "--out", dir.path().to_str().unwrap()])
-        .args(["--kinds", "processes", "--sizes", "4", "--ticks", "150000"])
+        .args(["--kinds", "bare", "--sizes", "4", "--ticks", "150000"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()

@@ -14,7 +14,8 @@
 //! The `processes` sizes also get `reference`, `idle`, `barrier` and `floor` rows of the same
 //! scenario and tick count; the `processes` rows carry their per-tick cost relative to the
 //! barrier, the floor and the reference, the `idle` rows theirs relative to the barrier and the
-//! floor, the `barrier` rows theirs relative to the floor.
+//! floor, the `barrier` rows theirs relative to the floor. `--kinds bare` runs the `barrier`
+//! and `floor` rows alone.
 
 mod barrier;
 mod grape;
@@ -29,7 +30,7 @@ use anyhow::Context;
 
 pub use barrier::{barrier_row, floor_row};
 pub use grape::{grape_row, grape_rows};
-pub use processes::{process_rows, realtime_rows, zenoh_rows};
+pub use processes::{bare_rows, process_rows, realtime_rows, zenoh_rows};
 pub use reference::{reference_row, reference_rows, reference_scenario};
 pub use row::{BenchRow, table};
 
@@ -73,6 +74,9 @@ pub enum BenchKind {
     Grape,
     /// The `processes` team on the realtime clock: the share of answers that keep up.
     Realtime,
+    /// The bare iceoryx2 barrier and the floor alone, at the sizes and ticks of the
+    /// `processes` rows (what this machine's IPC costs, without any robot).
+    Bare,
 }
 
 impl BenchKind {
@@ -113,6 +117,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<Vec<BenchRow>> {
         rows.extend(zenoh_rows(args.quick, sizes, args.ticks, &args.out)?);
     } else if wants(BenchKind::Processes) {
         rows.extend(process_rows(args.quick, sizes, args.ticks, &args.out)?);
+    }
+    if wants(BenchKind::Bare) && !wants(BenchKind::Processes) {
+        rows.extend(bare_rows(args.quick, sizes, args.ticks)?);
     }
     if wants(BenchKind::Realtime) {
         rows.extend(realtime_rows(args.quick, sizes, args.ticks, &args.out)?);
@@ -158,6 +165,8 @@ mod tests {
         ])
         .expect("valid");
         assert_eq!(some.kinds, [BenchKind::Processes, BenchKind::Grape]);
+        let bare = parse(&["--kinds", "bare"]).expect("valid");
+        assert_eq!(bare.kinds, [BenchKind::Bare]);
         assert_eq!(some.sizes, Some(vec![4, 500]));
         assert_eq!(some.ticks, Some(8_000));
         for (bad, kind) in [
@@ -165,6 +174,7 @@ mod tests {
             (&["--sizes", "2001"], ValueValidation),
             (&["--sizes", "ten"], ValueValidation),
             (&["--kinds", "barrier"], InvalidValue),
+            (&["--kinds", "floor"], InvalidValue),
             (&["--ticks", "0"], ValueValidation),
             (&["--ticks", "10000001"], ValueValidation),
         ] {

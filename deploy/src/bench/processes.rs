@@ -152,17 +152,41 @@ pub fn process_rows(
         let ticks = ticks.unwrap_or_else(|| process_ticks(n, quick));
         let (reference, mut processes) = reference_and_processes(n, ticks, out)?;
         let mut idle = idle_row(n, ticks, out)?;
-        let mut barrier =
-            barrier_row(n, ticks).with_context(|| format!("barrier benchmark, {n} robots"))?;
-        let floor = floor_row(n, ticks).with_context(|| format!("floor benchmark, {n} robots"))?;
+        let (barrier, floor) = barrier_and_floor(n, ticks)?;
         for row in [&mut processes, &mut idle] {
             row.vs_barrier = per_tick_ratio(row, &barrier);
             row.vs_floor = per_tick_ratio(row, &floor);
         }
-        barrier.vs_floor = per_tick_ratio(&barrier, &floor);
         rows.extend([reference, processes, idle, barrier, floor]);
     }
     Ok(rows)
+}
+
+/// For every size of `sizes` (as [`process_rows`]): a `barrier` and a `floor` row of the same
+/// tick count as [`process_rows`]' (the barrier with its ratio to the floor), with no robot.
+pub fn bare_rows(
+    quick: bool,
+    sizes: Option<&[u64]>,
+    ticks: Option<u64>,
+) -> anyhow::Result<Vec<BenchRow>> {
+    let sizes = process_sizes(quick, sizes);
+    let mut rows = Vec::with_capacity(2 * sizes.len());
+    for n in sizes {
+        let ticks = ticks.unwrap_or_else(|| process_ticks(n, quick));
+        let (barrier, floor) = barrier_and_floor(n, ticks)?;
+        rows.extend([barrier, floor]);
+    }
+    Ok(rows)
+}
+
+/// The `barrier` and `floor` rows of `n` robots and `ticks` ticks, the barrier with its ratio
+/// to the floor.
+fn barrier_and_floor(n: usize, ticks: u64) -> anyhow::Result<(BenchRow, BenchRow)> {
+    let mut barrier =
+        barrier_row(n, ticks).with_context(|| format!("barrier benchmark, {n} robots"))?;
+    let floor = floor_row(n, ticks).with_context(|| format!("floor benchmark, {n} robots"))?;
+    barrier.vs_floor = per_tick_ratio(&barrier, &floor);
+    Ok((barrier, floor))
 }
 
 /// For every size of `sizes` (as [`process_rows`]): a `reference`, a `processes` (iceoryx2) and
