@@ -60,3 +60,63 @@ fn every_built_in_shown_checks_as_the_built_in_and_an_unknown_name_is_refused() 
         "{error}"
     );
 }
+
+#[test]
+fn the_readmes_scenario_runs_as_the_readme_says() {
+    // README.md's "Scenario format in brief": its TOML block, and the phases it promises.
+    let readme = include_str!("../../README.md");
+    let section = readme
+        .split("## Scenario format in brief")
+        .nth(1)
+        .expect("README has the section");
+    let toml = section
+        .split("```toml\n")
+        .nth(1)
+        .and_then(|s| s.split("```").next())
+        .expect("the section has a TOML block");
+    let dir = Scratch::new("readme");
+    let path = dir.write("square.toml", toml);
+    let out = dir.join("out");
+    // `corral run` on it, as README says (its own seed), in memory.
+    let o = corral(&[
+        "run",
+        path.to_str().unwrap(),
+        "--transport",
+        "memory",
+        "--no-figures",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = corral_tests::summary(&out);
+    let events: Vec<(String, f64)> = (s["events"].as_array().unwrap().iter())
+        .map(|e| {
+            (
+                e["kind"].as_str().unwrap().to_string(),
+                e["t"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    let first = |kind: &str| {
+        let (_, t) = (events.iter())
+            .find(|(k, _)| k == kind)
+            .unwrap_or_else(|| panic!("no {kind} in {events:?}"));
+        *t
+    };
+    // As README rounds them: to a tenth of a second.
+    for (kind, said) in [
+        ("clustered", 0.5),
+        ("contained", 4.4),
+        ("formed", 4.8),
+        ("kill", 12.0),
+        ("reformed", 14.2),
+    ] {
+        let t = first(kind);
+        assert!(
+            (t - said).abs() <= 0.05,
+            "{kind} at {t} s, README says {said} s"
+        );
+        assert!(section.contains(&format!("at {said} s")) || kind == "kill");
+    }
+    assert_eq!(s["containment"]["followers_inside_hull"], 1);
+}
