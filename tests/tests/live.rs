@@ -23,6 +23,9 @@ use tungstenite::{Message, WebSocket};
 
 /// The subprotocol Foxglove's clients offer (advertisements carry their schemas inline).
 const SUBPROTOCOL: &str = "foxglove.sdk.v1";
+/// The same protocol's first name, all that `@foxglove/ws-protocol` 0.8 and older Lichtblick
+/// releases offer.
+const FIRST_NAME: &str = "foxglove.websocket.v1";
 /// Every channel of run.mcap, which the live view serves too.
 const TOPICS: [&str; 6] = [
     "/localization",
@@ -122,21 +125,36 @@ type Client = WebSocket<MaybeTlsStream<TcpStream>>;
 
 /// Connects to `url` offering Foxglove's subprotocol, and checks that the server chose it.
 fn connect(url: &str) -> Client {
-    try_connect(url).expect("the live view accepts")
+    connect_offering(url, SUBPROTOCOL)
+}
+
+/// Connects to `url` offering subprotocol `name` alone, and checks that the server chose it.
+fn connect_offering(url: &str, name: &str) -> Client {
+    try_connect_offering(url, name).expect("the live view accepts")
 }
 
 /// [`connect`], or why it could not.
 fn try_connect(url: &str) -> tungstenite::Result<Client> {
+    try_connect_offering(url, SUBPROTOCOL)
+}
+
+/// [`connect_offering`], or why it could not. Reads time out after two minutes, so that a
+/// run that never ends fails the test rather than hangs it.
+fn try_connect_offering(url: &str, name: &str) -> tungstenite::Result<Client> {
     let mut request = url.into_client_request()?;
     request
         .headers_mut()
-        .insert("Sec-WebSocket-Protocol", SUBPROTOCOL.parse().unwrap());
+        .insert("Sec-WebSocket-Protocol", name.parse().unwrap());
     let (client, response) = tungstenite::connect(request)?;
     assert_eq!(
         response.headers()["Sec-WebSocket-Protocol"],
-        SUBPROTOCOL,
-        "the server speaks Foxglove's subprotocol"
+        name,
+        "the server speaks the subprotocol offered"
     );
+    let MaybeTlsStream::Plain(stream) = client.get_ref() else {
+        unreachable!("ws:// is plain TCP")
+    };
+    stream.set_read_timeout(Some(Duration::from_secs(120)))?;
     Ok(client)
 }
 
@@ -199,6 +217,22 @@ fn next_message(client: &mut Client, id: u32) -> (u64, Value) {
         {
             let payload = serde_json::from_slice(&m.data).expect("a JSON message");
             return (m.log_time, payload);
+        }
+    }
+}
+
+/// How many data messages, of any subscription, arrive until the server ends the connection.
+fn data_messages_until_closed(client: &mut Client) -> usize {
+    let mut arrived = 0;
+    loop {
+        match client.read() {
+            Ok(Message::Binary(bytes)) => {
+                if let Ok(ServerMessage::MessageData(_)) = ServerMessage::parse_binary(&bytes) {
+                    arrived += 1;
+                }
+            }
+            Ok(_) => {}
+            Err(_) => return arrived,
         }
     }
 }
@@ -317,6 +351,40 @@ fn a_client_sees_every_channel_and_the_scene_of_each_robot() {
     assert!(leftovers(&run_name(out.path())).is_empty());
 }
 
+/// Foxglove's JS client `@foxglove/ws-protocol` 0.8, older Lichtblick releases and the tools
+/// built on that client offer only the protocol's first name, `foxglove.websocket.v1`, which the
+/// SDK does not negotiate. The world's listener renames it on the way in and out: such a client
+/// is answered in the name it offered, greeted, sent every channel with its schema inline, and
+/// served the scene.
+#[test]
+fn a_client_offering_only_the_first_name_of_the_protocol_is_served() {
+    let _one = exclusive();
+    let out = Scratch::new("live-first-name");
+    let run = LiveRun::start("formation", &out, &["--seed", "3", "--pace", "8"]);
+    let mut client = connect_offering(&run.url, FIRST_NAME);
+    let (name, channels) = greeting(&mut client);
+    assert_eq!(name, "corral");
+    assert_eq!(channels.len(), TOPICS.len(), "every channel, once");
+    for topic in TOPICS {
+        assert_eq!(channels[topic].encoding, "json", "{topic}");
+        assert!(
+            channels[topic].schema.is_object(),
+            "{topic}'s schema inline"
+        );
+    }
+    assert_eq!(channels["/scene"].schema_name, "foxglove.SceneUpdate");
+    subscribe(&mut client, &[channels["/scene"].id]);
+    for _ in 0..3 {
+        let (_, update) = next_message(&mut client, 1);
+        assert_eq!(robot_entities(&update), 9, "one entity per robot: {update}");
+    }
+    drop(client);
+    run.finish(Duration::from_secs(120));
+    let live = &summary(out.path())["live"];
+    assert_eq!(live["connections"], 1, "{live}");
+    assert!(leftovers(&run_name(out.path())).is_empty());
+}
+
 /// Shrinks the receive buffer of `client`'s socket, so that a client that never reads fills
 /// the server's outbox after a few messages rather than after megabytes.
 fn shrink_receive_buffer(client: &Client) {
@@ -340,7 +408,7 @@ fn shrink_receive_buffer(client: &Client) {
 /// A client that subscribes to every channel and then never reads: the 6,512 messages of the
 /// rescue mission (1,300 scenes, 5,200 data messages) are more than its 4 KiB receive buffer,
 /// the kernel's send buffer and the server's 1024-message outbox hold, so the outbox fills and
-/// drops (measured once by draining the client afterwards: 1,666 of 6,512 arrived). The world
+/// drops (the client is drained after the run, and what arrived printed). The world
 /// must not wait for it: the run ends within 1.5× (+ 3 s: the 1 s the end of a run lingers for
 /// its clients, and the start-up of 13 processes on 2 cores) of the same live run without a
 /// client, run just before, and its trace is the reference's. A world that waited for that
@@ -375,7 +443,10 @@ fn a_client_that_never_reads_neither_slows_nor_changes_the_run() {
     assert!(trace(&stalled) == trace(&reference), "the run changed");
     assert!(trace(&alone) == trace(&reference), "the run changed");
     let live = &summary(stalled.path())["live"];
-    eprintln!("stalled client: {wall_stalled:.2} s against {wall_alone:.2} s alone; {live}");
+    let arrived = data_messages_until_closed(&mut client);
+    eprintln!(
+        "stalled client: {wall_stalled:.2} s against {wall_alone:.2} s alone; {arrived} messages arrived; {live}"
+    );
     assert!(
         live["messages_served"].as_u64().expect("counted") > 6000,
         "the stalled client was not subscribed to every channel all along: {live}"

@@ -6,8 +6,13 @@
 //! to each subscribed client's outbox and returns: a slow client's outbox drops its oldest
 //! messages when full, and never holds up the world. With no client subscribed a channel has no
 //! sink, and logging is one atomic load.
+//!
+//! Clients connect to the world's own listener, which relays them to the SDK's server on a
+//! loopback port and lets clients that offer the protocol's first name in (see [`bridge`]).
+//!
+//! [`bridge`]: super::bridge
 
-use std::net::SocketAddr;
+use std::net::{Ipv4Addr, SocketAddr};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
@@ -19,6 +24,7 @@ use foxglove::{
 };
 use serde::{Deserialize, Serialize};
 
+use super::bridge::Bridge;
 use super::sink::Topic;
 
 /// Messages a client's outbox holds before the oldest are dropped: 10 s of every channel at
@@ -54,14 +60,17 @@ pub enum LiveError {
         /// What the SDK reported.
         source: foxglove::FoxgloveError,
     },
-    /// The server could not bind its address.
+    /// The address to serve on could not be bound.
     #[error("serving the live view on {addr}: {source}")]
     Bind {
         /// The address asked for.
         addr: SocketAddr,
-        /// What the SDK reported.
-        source: foxglove::FoxgloveError,
+        /// What the system reported.
+        source: std::io::Error,
     },
+    /// The SDK's server could not start on its loopback port.
+    #[error("starting the live view's server on loopback: {0}")]
+    Server(#[source] foxglove::FoxgloveError),
 }
 
 /// Counts what clients do, from the server's own threads.
@@ -85,11 +94,17 @@ impl ServerListener for ClientCounts {
 /// never reads would hold a graceful shutdown forever; after this its connection is dropped.
 const LINGER: Duration = Duration::from_secs(1);
 
+/// The server's tasks, until the run ends.
+struct Serving {
+    runtime: tokio::runtime::Runtime,
+    server: WebSocketServerHandle,
+    bridge: Bridge,
+}
+
 /// The Foxglove WebSocket server of one run and its channels, one per recorder [`Topic`].
 pub struct LiveView {
-    /// The server's tasks; `None` once shut down.
-    runtime: Option<tokio::runtime::Runtime>,
-    server: Option<WebSocketServerHandle>,
+    /// `None` once shut down.
+    serving: Option<Serving>,
     /// The context the channels and the server share: channels are advertised while it lives.
     _context: Arc<Context>,
     channels: Vec<Arc<RawChannel>>,
@@ -103,6 +118,10 @@ impl LiveView {
     /// Serves the recording's channels on `addr` (port 0: any free port, see [`LiveView::url`]).
     /// The server's tasks run on one thread of their own, so the robots keep the cores.
     pub fn start(addr: SocketAddr) -> Result<LiveView, LiveError> {
+        let listener = std::net::TcpListener::bind(addr)
+            .and_then(|l| Ok((l.local_addr()?, l)))
+            .map_err(|source| LiveError::Bind { addr, source });
+        let (bound, listener) = listener?;
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
             .thread_name("corral-live")
@@ -118,21 +137,26 @@ impl LiveView {
         let server = WebSocketServer::new()
             .name("corral")
             .context(&context)
-            .bind(addr.ip().to_string(), addr.port())
+            .bind(Ipv4Addr::LOCALHOST.to_string(), 0)
             .capabilities([Capability::Time])
             .message_backlog_size(OUTBOX_MESSAGES)
             .listener(counts.clone())
             .tokio_runtime(runtime.handle())
             .start_blocking()
+            .map_err(LiveError::Server)?;
+        let sdk = SocketAddr::from((Ipv4Addr::LOCALHOST, server.port()));
+        let bridge = Bridge::start(&runtime, listener, sdk)
             .map_err(|source| LiveError::Bind { addr, source })?;
-        let url = format!("ws://{}", SocketAddr::new(addr.ip(), server.port()));
         Ok(LiveView {
-            runtime: Some(runtime),
-            server: Some(server),
+            serving: Some(Serving {
+                runtime,
+                server,
+                bridge,
+            }),
             _context: context,
             channels,
             counts,
-            url,
+            url: format!("ws://{bound}"),
             served: 0,
             unwatched: 0,
         })
@@ -156,8 +180,8 @@ impl LiveView {
 
     /// Tells clients the simulated time (ns), so Foxglove's clock follows the run.
     pub(super) fn broadcast_time(&self, log_time: u64) {
-        if let Some(server) = &self.server {
-            server.broadcast_time(log_time);
+        if let Some(serving) = &self.serving {
+            serving.server.broadcast_time(log_time);
         }
     }
 
@@ -174,14 +198,26 @@ impl LiveView {
 }
 
 impl Drop for LiveView {
-    /// Stops the server, gives the clients [`LINGER`] to take what is queued for them, then
-    /// drops every connection left.
+    /// Stops taking connections and stops the server, gives the clients [`LINGER`] to take what
+    /// is queued for them, then drops every connection left.
     fn drop(&mut self) {
-        let (Some(server), Some(runtime)) = (self.server.take(), self.runtime.take()) else {
+        let Some(Serving {
+            runtime,
+            server,
+            mut bridge,
+        }) = self.serving.take()
+        else {
             return;
         };
+        bridge.stop_accepting();
         let shutdown = server.stop();
-        let _ = runtime.block_on(async { tokio::time::timeout(LINGER, shutdown.wait()).await });
+        let _ = runtime.block_on(async {
+            let closed = async {
+                shutdown.wait().await;
+                bridge.closed().await;
+            };
+            tokio::time::timeout(LINGER, closed).await
+        });
         runtime.shutdown_background();
     }
 }
@@ -218,6 +254,132 @@ mod tests {
         let report = live.report();
         assert_eq!((report.messages_served, report.messages_unwatched), (0, 2));
         assert_eq!(report.connections, 0);
+    }
+
+    /// The HTTP head a server answers `request` with on a new connection to `view`, or what
+    /// it sent before closing; `None` if it sent nothing.
+    fn answer(view: &LiveView, request: &[u8]) -> Option<String> {
+        answer_on(view, request).0
+    }
+
+    /// [`answer`], and the connection.
+    fn answer_on(view: &LiveView, request: &[u8]) -> (Option<String>, std::net::TcpStream) {
+        use std::io::{Read, Write};
+        let addr = view.url().trim_start_matches("ws://");
+        let mut stream = std::net::TcpStream::connect(addr).unwrap();
+        stream
+            .set_read_timeout(Some(Duration::from_secs(20)))
+            .unwrap();
+        // The server may close before it read everything (a head too large): a failed write is
+        // not the test's business, what came back is.
+        let _ = stream.write_all(request);
+        let mut got = Vec::new();
+        let mut chunk = [0; 1024];
+        while !got.windows(4).any(|w| w == b"\r\n\r\n") {
+            match stream.read(&mut chunk) {
+                Ok(0) | Err(_) => break,
+                Ok(n) => got.extend_from_slice(&chunk[..n]),
+            }
+        }
+        let head = (!got.is_empty()).then(|| String::from_utf8_lossy(&got).into_owned());
+        (head, stream)
+    }
+
+    fn upgrade(protocols: &str) -> Vec<u8> {
+        format!(
+            "GET / HTTP/1.1\r\nHost: localhost\r\nConnection: Upgrade\r\nUpgrade: websocket\r\n\
+             Sec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\
+             Sec-WebSocket-Protocol: {protocols}\r\n\r\n"
+        )
+        .into_bytes()
+    }
+
+    /// Returns once the server counted a connection (after it sent `serverInfo`).
+    fn wait_for_a_connection(view: &LiveView) {
+        let waiting = std::time::Instant::now();
+        while view.report().connections == 0 {
+            assert!(
+                waiting.elapsed() < Duration::from_secs(20),
+                "never connected"
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// The subprotocol a `101` answer chose.
+    fn chosen(answer: &str) -> Option<&str> {
+        assert!(answer.starts_with("HTTP/1.1 101"), "{answer}");
+        answer.lines().find_map(|l| {
+            let (name, value) = l.split_once(':')?;
+            name.eq_ignore_ascii_case("sec-websocket-protocol")
+                .then(|| value.trim())
+        })
+    }
+
+    #[test]
+    fn either_name_of_the_protocol_is_answered_in_the_name_offered() {
+        let view = LiveView::start("127.0.0.1:0".parse().unwrap()).unwrap();
+        let ask = |protocols| answer(&view, &upgrade(protocols)).expect("an answer");
+        let old = ask("foxglove.websocket.v1");
+        assert_eq!(chosen(&old), Some("foxglove.websocket.v1"));
+        assert!(
+            old.contains("s3pPLMBiTxaQ9kYGzzhZRbK+xOo="),
+            "the key's accept: {old}"
+        );
+        assert_eq!(chosen(&ask("foxglove.sdk.v1")), Some("foxglove.sdk.v1"));
+        assert_eq!(
+            chosen(&ask("foxglove.websocket.v1, foxglove.sdk.v1.1")),
+            Some("foxglove.sdk.v1.1")
+        );
+        assert!(ask("something.else").starts_with("HTTP/1.1 400"));
+    }
+
+    #[test]
+    fn bad_requests_end_their_connection_and_the_view_goes_on() {
+        let view = LiveView::start("127.0.0.1:0".parse().unwrap()).unwrap();
+        let garbage = answer(&view, b"\x00\xff\xfe garbage \r\n\r\n").unwrap_or_default();
+        assert!(!garbage.starts_with("HTTP/1.1 101"), "{garbage}");
+        let mut huge = b"GET / HTTP/1.1\r\nX-Filler: ".to_vec();
+        huge.resize(2 * super::super::bridge::HEAD_LIMIT, b'a');
+        let refused = answer(&view, &huge).expect("an answer");
+        assert!(refused.starts_with("HTTP/1.1 431"), "{refused}");
+        // Clients that go away before their head is whole, at once or half-way.
+        let addr = view.url().trim_start_matches("ws://");
+        drop(std::net::TcpStream::connect(addr).unwrap());
+        let mut cut = std::net::TcpStream::connect(addr).unwrap();
+        std::io::Write::write_all(&mut cut, b"GET / HTTP/1.1\r\nSec-WebSocket-Pro").unwrap();
+        drop(cut);
+        let (old, _open) = answer_on(&view, &upgrade("foxglove.websocket.v1"));
+        assert_eq!(
+            chosen(&old.expect("an answer")),
+            Some("foxglove.websocket.v1")
+        );
+        wait_for_a_connection(&view);
+        assert_eq!(
+            view.report().connections,
+            1,
+            "only the upgrade reached the server"
+        );
+    }
+
+    #[test]
+    fn the_end_of_the_view_does_not_wait_for_a_client_stuck_in_its_request() {
+        use std::io::Write;
+        let view = LiveView::start("127.0.0.1:0".parse().unwrap()).unwrap();
+        let addr = view.url().trim_start_matches("ws://").to_string();
+        let mut stuck = std::net::TcpStream::connect(&addr).unwrap();
+        stuck.write_all(b"GET / HTTP/1.1\r\n").unwrap();
+        let mut served = std::net::TcpStream::connect(&addr).unwrap();
+        served.write_all(&upgrade("foxglove.sdk.v1")).unwrap();
+        wait_for_a_connection(&view);
+        let started = std::time::Instant::now();
+        drop(view);
+        let took = started.elapsed();
+        assert!(took < LINGER + Duration::from_secs(1), "{took:?}");
+        assert!(
+            std::net::TcpStream::connect(&addr).is_err(),
+            "still listening"
+        );
     }
 
     #[test]

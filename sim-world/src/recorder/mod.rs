@@ -15,6 +15,7 @@
 //! ([`LiveView`]) logs every message on the same topic, schema and log time over the Foxglove
 //! WebSocket protocol as well.
 
+mod bridge;
 mod foxglove;
 mod live;
 mod rows;
