@@ -221,6 +221,27 @@ fn next_message(client: &mut Client, id: u32) -> (u64, Value) {
     }
 }
 
+/// Every data message of subscription `id` until the server ends the connection (or a read
+/// times out): their log times and JSON payloads.
+fn messages_until_closed(client: &mut Client, id: u32) -> Vec<(u64, Value)> {
+    let mut got = Vec::new();
+    loop {
+        match client.read() {
+            Ok(Message::Binary(bytes)) => {
+                if let ServerMessage::MessageData(m) =
+                    ServerMessage::parse_binary(&bytes).expect("binary")
+                    && m.subscription_id == id
+                {
+                    let payload = serde_json::from_slice(&m.data).expect("a JSON message");
+                    got.push((m.log_time, payload));
+                }
+            }
+            Ok(_) => {}
+            Err(_) => return got,
+        }
+    }
+}
+
 /// How many data messages, of any subscription, arrive until the server ends the connection.
 fn data_messages_until_closed(client: &mut Client) -> usize {
     let mut arrived = 0;
@@ -235,6 +256,22 @@ fn data_messages_until_closed(client: &mut Client) -> usize {
             Err(_) => return arrived,
         }
     }
+}
+
+/// Every message of a run's `run.mcap`, and those on `/events`: their log times and JSON.
+fn recorded(dir: &Scratch) -> (usize, Vec<(u64, Value)>) {
+    let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
+    let mut total = 0;
+    let mut events = Vec::new();
+    for message in mcap::MessageStream::new(&bytes).expect("an MCAP file") {
+        let message = message.expect("a readable message");
+        total += 1;
+        if message.channel.topic == "/events" {
+            let payload = serde_json::from_slice(&message.data).expect("a JSON event");
+            events.push((message.log_time, payload));
+        }
+    }
+    (total, events)
 }
 
 /// Every panel of the layout that `deploy/` ships is placed, and every topic and field its
@@ -382,6 +419,66 @@ fn a_client_offering_only_the_first_name_of_the_protocol_is_served() {
     run.finish(Duration::from_secs(120));
     let live = &summary(out.path())["live"];
     assert_eq!(live["connections"], 1, "{live}");
+    assert!(leftovers(&run_name(out.path())).is_empty());
+}
+
+/// A client that subscribes to `/events` after the run's first events is sent those first, to
+/// it alone, then the others as they happen: it gets every event of run.mcap once, in order,
+/// like a client there from the start, which sees none of them twice. The late client connects
+/// once the early one has been sent an event. The summary counts what was sent again, and the
+/// run is the reference's.
+#[test]
+fn a_client_that_subscribes_late_is_sent_the_events_so_far_alone() {
+    let _one = exclusive();
+    let reference = Scratch::new("live-late-reference");
+    run_scenario("formation", "3", "memory", &[], reference.path());
+    let out = Scratch::new("live-late");
+    let run = LiveRun::start("formation", &out, &["--seed", "3", "--pace", "4"]);
+    let mut early = connect(&run.url);
+    let (_, channels) = greeting(&mut early);
+    subscribe(&mut early, &[channels["/events"].id]);
+    let first = next_message(&mut early, 1);
+    let rest = std::thread::spawn(move || messages_until_closed(&mut early, 1));
+
+    let mut late = connect_offering(&run.url, FIRST_NAME);
+    let (_, channels) = greeting(&mut late);
+    subscribe(&mut late, &[channels["/events"].id]);
+    let late_got = messages_until_closed(&mut late, 1);
+    let mut early_got = vec![first];
+    early_got.extend(rest.join().expect("the early client reads to the end"));
+    run.finish(Duration::from_secs(120));
+
+    let (total, events) = recorded(&out);
+    assert!(
+        events.len() >= 2,
+        "formation has several events: {events:?}"
+    );
+    assert!(
+        early_got == events,
+        "the early client got every event once, in order: {early_got:?} against {events:?}"
+    );
+    assert!(
+        late_got == events,
+        "the late client got the earlier events, then the others, each once: {late_got:?} against {events:?}"
+    );
+    let live = &summary(out.path())["live"];
+    assert_eq!(live["connections"], 2, "{live}");
+    assert_eq!(live["subscriptions"], 2, "{live}");
+    let logged =
+        live["messages_served"].as_u64().unwrap() + live["messages_unwatched"].as_u64().unwrap();
+    let sent_again = logged - total as u64;
+    assert!(
+        (1..=2 * events.len() as u64).contains(&sent_again),
+        "every message of run.mcap logged once, and the late client's earlier events counted: {live}, {total} recorded"
+    );
+    eprintln!(
+        "late client: {} events, {sent_again} sent again on subscribing; {live}",
+        events.len()
+    );
+    assert!(
+        trace(&out) == trace(&reference),
+        "the live run is the reference run"
+    );
     assert!(leftovers(&run_name(out.path())).is_empty());
 }
 

@@ -10,16 +10,20 @@
 //! Clients connect to the world's own listener, which relays them to the SDK's server on a
 //! loopback port and lets clients that offer the protocol's first name in (see [`bridge`]).
 //!
+//! A client that subscribes to `/events` is first sent, alone, every event so far: the world
+//! keeps the events' JSON, and sends each new one to the clients subscribed to `/events` one by
+//! one, so that every client gets every event once whenever it subscribed.
+//!
 //! [`bridge`]: super::bridge
 
 use std::net::{Ipv4Addr, SocketAddr};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
 use foxglove::websocket::{Capability, ChannelView, Client, ServerListener};
 use foxglove::{
-    ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer,
+    ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, SinkId, WebSocketServer,
     WebSocketServerHandle,
 };
 use serde::{Deserialize, Serialize};
@@ -38,7 +42,8 @@ pub struct LiveReport {
     pub url: String,
     /// Client connections over the run.
     pub connections: u64,
-    /// Messages the world logged while at least one client was subscribed to their channel.
+    /// Messages the world logged while at least one client was subscribed to their channel,
+    /// and the earlier events sent to each client that subscribed to `/events`.
     pub messages_served: u64,
     /// Messages the world logged with no client subscribed to their channel (never sent).
     pub messages_unwatched: u64,
@@ -73,16 +78,89 @@ pub enum LiveError {
     Server(#[source] foxglove::FoxgloveError),
 }
 
-/// Counts what clients do, from the server's own threads.
-#[derive(Default)]
-struct ClientCounts {
+/// What the server's threads share with the world's: what clients did, and the events so far
+/// with the clients they have been sent to.
+struct Clients {
     connections: AtomicU64,
     subscriptions: AtomicU64,
+    /// Earlier events sent to clients as they subscribed to `/events`.
+    replayed: AtomicU64,
+    /// The `/events` channel.
+    events: Arc<RawChannel>,
+    log: Mutex<EventLog>,
 }
 
-impl ServerListener for ClientCounts {
-    fn on_subscribe(&self, _client: Client, _channel: ChannelView) {
+/// The events so far and who has them. Whoever holds the lock either sends a new event to every
+/// watcher, or sends a new watcher every event so far: each client gets each event once.
+#[derive(Default)]
+struct EventLog {
+    /// Every event so far: its JSON and its log time.
+    past: Vec<(Vec<u8>, u64)>,
+    /// The clients subscribed to `/events`, by sink.
+    watchers: Vec<SinkId>,
+}
+
+impl Clients {
+    fn new(events: Arc<RawChannel>) -> Clients {
+        Clients {
+            connections: AtomicU64::new(0),
+            subscriptions: AtomicU64::new(0),
+            replayed: AtomicU64::new(0),
+            events,
+            log: Mutex::new(EventLog::default()),
+        }
+    }
+
+    /// The event log; a thread that panicked holding it left it whole (each change to it is one
+    /// push or one retain).
+    fn log(&self) -> MutexGuard<'_, EventLog> {
+        self.log.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Keeps an event and sends it to every client subscribed to `/events`; whether there was
+    /// one.
+    fn log_event(&self, payload: &[u8], log_time: u64) -> bool {
+        let mut log = self.log();
+        log.past.push((payload.to_vec(), log_time));
+        for &sink in &log.watchers {
+            self.send_event(payload, log_time, sink);
+        }
+        !log.watchers.is_empty()
+    }
+
+    fn send_event(&self, payload: &[u8], log_time: u64, sink: SinkId) {
+        let meta = PartialMetadata::with_log_time(log_time);
+        self.events.log_with_meta_to_sink(payload, meta, Some(sink));
+    }
+}
+
+impl ServerListener for Clients {
+    /// Counts the subscription; a client new on `/events` is sent every event so far, alone.
+    /// The SDK has subscribed it before it calls this.
+    fn on_subscribe(&self, client: Client, channel: ChannelView) {
         self.subscriptions.fetch_add(1, Ordering::Relaxed);
+        let Some(sink) = client.sink_id() else {
+            return;
+        };
+        if channel.id() != self.events.id() {
+            return;
+        }
+        let mut log = self.log();
+        for (payload, log_time) in &log.past {
+            self.send_event(payload, *log_time, sink);
+        }
+        self.replayed
+            .fetch_add(log.past.len() as u64, Ordering::Relaxed);
+        log.watchers.push(sink);
+    }
+
+    /// A client that leaves `/events` (or the server) is sent no more events.
+    fn on_unsubscribe(&self, client: Client, channel: ChannelView) {
+        if channel.id() == self.events.id()
+            && let Some(sink) = client.sink_id()
+        {
+            self.log().watchers.retain(|&w| w != sink);
+        }
     }
 
     fn on_client_connect(&self) {
@@ -108,7 +186,7 @@ pub struct LiveView {
     /// The context the channels and the server share: channels are advertised while it lives.
     _context: Arc<Context>,
     channels: Vec<Arc<RawChannel>>,
-    counts: Arc<ClientCounts>,
+    clients: Arc<Clients>,
     url: String,
     served: u64,
     unwatched: u64,
@@ -133,14 +211,14 @@ impl LiveView {
             .iter()
             .map(|&topic| channel(&context, topic))
             .collect::<Result<Vec<_>, _>>()?;
-        let counts = Arc::new(ClientCounts::default());
+        let clients = Arc::new(Clients::new(channels[Topic::Events as usize].clone()));
         let server = WebSocketServer::new()
             .name("corral")
             .context(&context)
             .bind(Ipv4Addr::LOCALHOST.to_string(), 0)
             .capabilities([Capability::Time])
             .message_backlog_size(OUTBOX_MESSAGES)
-            .listener(counts.clone())
+            .listener(clients.clone())
             .tokio_runtime(runtime.handle())
             .start_blocking()
             .map_err(LiveError::Server)?;
@@ -155,7 +233,7 @@ impl LiveView {
             }),
             _context: context,
             channels,
-            counts,
+            clients,
             url: format!("ws://{bound}"),
             served: 0,
             unwatched: 0,
@@ -170,8 +248,15 @@ impl LiveView {
     /// Logs `payload` (a JSON message of `topic`) at `log_time` (ns of simulated time).
     pub(super) fn log(&mut self, topic: Topic, payload: &[u8], log_time: u64) {
         let channel = &self.channels[topic as usize];
-        if channel.has_sinks() {
+        let watched = if matches!(topic, Topic::Events) {
+            self.clients.log_event(payload, log_time)
+        } else if channel.has_sinks() {
             channel.log_with_meta(payload, PartialMetadata::with_log_time(log_time));
+            true
+        } else {
+            false
+        };
+        if watched {
             self.served += 1;
         } else {
             self.unwatched += 1;
@@ -189,10 +274,10 @@ impl LiveView {
     pub fn report(&self) -> LiveReport {
         LiveReport {
             url: self.url.clone(),
-            connections: self.counts.connections.load(Ordering::Relaxed),
-            messages_served: self.served,
+            connections: self.clients.connections.load(Ordering::Relaxed),
+            messages_served: self.served + self.clients.replayed.load(Ordering::Relaxed),
             messages_unwatched: self.unwatched,
-            subscriptions: self.counts.subscriptions.load(Ordering::Relaxed),
+            subscriptions: self.clients.subscriptions.load(Ordering::Relaxed),
         }
     }
 }
