@@ -242,22 +242,6 @@ fn messages_until_closed(client: &mut Client, id: u32) -> Vec<(u64, Value)> {
     }
 }
 
-/// How many data messages, of any subscription, arrive until the server ends the connection.
-fn data_messages_until_closed(client: &mut Client) -> usize {
-    let mut arrived = 0;
-    loop {
-        match client.read() {
-            Ok(Message::Binary(bytes)) => {
-                if let Ok(ServerMessage::MessageData(_)) = ServerMessage::parse_binary(&bytes) {
-                    arrived += 1;
-                }
-            }
-            Ok(_) => {}
-            Err(_) => return arrived,
-        }
-    }
-}
-
 /// Every message of a run's `run.mcap`, and those on `/events`: their log times and JSON.
 fn recorded(dir: &Scratch) -> (usize, Vec<(u64, Value)>) {
     let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
@@ -540,10 +524,10 @@ fn a_client_that_never_reads_neither_slows_nor_changes_the_run() {
     assert!(trace(&stalled) == trace(&reference), "the run changed");
     assert!(trace(&alone) == trace(&reference), "the run changed");
     let live = &summary(stalled.path())["live"];
-    let arrived = data_messages_until_closed(&mut client);
-    eprintln!(
-        "stalled client: {wall_stalled:.2} s against {wall_alone:.2} s alone; {arrived} messages arrived; {live}"
-    );
+    // Not read to its end: the world has exited, but its last bytes and its FIN wait behind
+    // the client's zero window, and the kernel's window probes back off to tens of seconds.
+    eprintln!("stalled client: {wall_stalled:.2} s against {wall_alone:.2} s alone; {live}");
+    drop(client);
     assert!(
         live["messages_served"].as_u64().expect("counted") > 6000,
         "the stalled client was not subscribed to every channel all along: {live}"
