@@ -195,6 +195,25 @@ fn run_with_hanging_follower(dir: &Scratch, program: &str) -> (Value, Duration, 
     run_with_rogue(dir, FOLLOWER, program, 2.0, "20")
 }
 
+/// Asserts that robot `robot` is the one child of the run that did not exit cleanly, and
+/// that the summary says it ended as `ending` (exactly: no reason of the launcher's where none
+/// is given).
+fn assert_ended(s: &Value, robot: u32, ending: &str) {
+    let not_clean = s["processes"]["not_clean"].as_array().expect("a list");
+    assert_eq!(not_clean.len(), 1, "{}", s["processes"]);
+    assert_eq!(not_clean[0]["process"], format!("robot {robot}"));
+    let said = not_clean[0]["ending"].as_str().expect("words");
+    let exact = !ending.contains(':');
+    assert!(
+        if exact {
+            said == ending
+        } else {
+            said.starts_with(ending)
+        },
+        "robot {robot} ended as {said:?}, expected {ending:?}"
+    );
+}
+
 /// Asserts that the run went its full length, that [`FOLLOWER`] was reported late and never
 /// moved, and that the rest of the team did.
 fn assert_follower_held_still(s: &Value, trace: &str) {
@@ -267,6 +286,7 @@ fn a_hung_agent_is_held_still_and_the_run_completes() {
     assert_eq!(s["processes"]["spawned"], 10);
     assert_eq!(s["processes"]["exited_clean"], 9);
     assert_eq!(s["processes"]["killed"], 0);
+    assert_ended(&s, FOLLOWER, "signal 15 (SIGTERM): terminated at shutdown");
     assert_nothing_left(&dir.join("out"));
 }
 
@@ -316,6 +336,7 @@ fn an_agent_ignoring_sigterm_is_killed_at_shutdown() {
     assert_eq!(s["processes"]["spawned"], 10);
     assert_eq!(s["processes"]["exited_clean"], 9);
     assert_eq!(s["processes"]["killed"], 1);
+    assert_ended(&s, FOLLOWER, "signal 9 (SIGKILL): killed at shutdown");
     assert_nothing_left(&dir.join("out"));
 }
 
@@ -342,6 +363,8 @@ fn an_agent_whose_process_dies_on_its_own_becomes_a_stopped_body_and_is_clustere
     assert!(!members.contains(&Value::from(3)));
     assert_eq!(s["processes"]["spawned"], 10);
     assert_eq!(s["processes"]["exited_clean"], 9);
+    // It ended by itself, with its error: the launcher's kill after the crash found it gone.
+    assert_ended(&s, 3, "exit code 1");
     assert_nothing_left(&out);
 }
 
@@ -402,6 +425,7 @@ fn a_robot_killed_while_everyone_waits_on_the_clock_costs_one_deadline() {
     assert!(controls[VANISH_TICK..].iter().all(|&u| u == 0.0));
     assert_eq!(s["processes"]["spawned"], 10);
     assert_eq!(s["processes"]["exited_clean"], 9);
+    assert_ended(&s, FOLLOWER, "signal 9 (SIGKILL)");
     assert_nothing_left(&dir.join("out"));
 }
 
@@ -428,5 +452,6 @@ fn a_robot_killed_between_its_answer_and_its_count_is_answered_at_the_deadline()
     );
     assert_eq!(s["processes"]["spawned"], 10);
     assert_eq!(s["processes"]["exited_clean"], 9);
+    assert_ended(&s, FOLLOWER, "signal 9 (SIGKILL)");
     assert_nothing_left(&dir.join("out"));
 }

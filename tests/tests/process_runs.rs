@@ -83,6 +83,7 @@ fn processes_reproduce_the_reference_trace_exactly() {
             + sp["robots"]["followers"].as_u64().unwrap();
         assert_eq!(sp["processes"]["spawned"].as_u64(), Some(n + 1));
         assert_eq!(sp["processes"]["exited_clean"].as_u64(), Some(n + 1));
+        assert_eq!(sp["processes"]["not_clean"], serde_json::json!([]));
         assert!(leftovers(&run_name(p.path())).is_empty());
         assert!(clock_holders(&run_name(p.path())).is_empty());
     }
@@ -744,6 +745,7 @@ fn a_thousand_robots_start_and_finish() {
     assert_eq!(s["ticks"].as_u64(), Some(20));
     assert_eq!(s["processes"]["spawned"].as_u64(), Some(1_001));
     assert_eq!(s["processes"]["exited_clean"].as_u64(), Some(1_001));
+    assert_eq!(s["processes"]["not_clean"], serde_json::json!([]));
     let events = s["events"].as_array().unwrap();
     assert!(
         !events.iter().any(|e| e["kind"] == "deadline_missed"),

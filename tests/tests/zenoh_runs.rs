@@ -98,6 +98,13 @@ fn a_robot_killed_over_zenoh_is_survived_as_in_the_reference() {
     let s = run_scenario(path, "1", "zenoh", &extra, &z);
     run_scenario(path, "1", "memory", &[], &m);
     assert_eq!(s["processes"]["killed"], 1);
+    let not_clean = &s["processes"]["not_clean"];
+    assert_eq!(not_clean.as_array().map(Vec::len), Some(1), "{not_clean}");
+    assert_eq!(not_clean[0]["process"], "robot 3");
+    assert_eq!(
+        not_clean[0]["ending"],
+        "signal 9 (SIGKILL): killed for the scenario's fault"
+    );
     assert!(
         s["events"]
             .as_array()

@@ -20,6 +20,59 @@ pub(super) struct Child {
     pub(super) robot: Option<u32>,
     /// An agent's standard output, where it reports its own memory as it ends.
     report: Option<BufReader<ChildStdout>>,
+    /// Why the launcher last signalled it while it ran, if it did.
+    signalled: Option<Signalled>,
+}
+
+/// Why the launcher signalled a child.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Signalled {
+    /// SIGKILL for a scenario's fault.
+    Fault,
+    /// SIGKILL once the world had found it crashed and stopped its body.
+    Crashed,
+    /// SIGTERM at shutdown: still running 2 s after the world ended.
+    ShutdownTerm,
+    /// SIGKILL at shutdown: still running 3 s after the world ended.
+    ShutdownKill,
+    /// SIGKILL as the run ended (an extra program, which never ends by itself).
+    RunEnded,
+}
+
+impl Signalled {
+    /// Why, in words.
+    fn words(self) -> &'static str {
+        match self {
+            Signalled::Fault => "killed for the scenario's fault",
+            Signalled::Crashed => "killed after the world found it crashed",
+            Signalled::ShutdownTerm => {
+                "terminated at shutdown, still running 2 s after the world ended"
+            }
+            Signalled::ShutdownKill => {
+                "killed at shutdown, still running 3 s after the world ended"
+            }
+            Signalled::RunEnded => "killed as the run ended",
+        }
+    }
+}
+
+/// A signal's number with its name, where it is one a child of the run may end by.
+fn signal_name(signal: libc::c_int) -> String {
+    let name = match signal {
+        libc::SIGKILL => "SIGKILL",
+        libc::SIGTERM => "SIGTERM",
+        libc::SIGINT => "SIGINT",
+        libc::SIGSEGV => "SIGSEGV",
+        libc::SIGABRT => "SIGABRT",
+        libc::SIGBUS => "SIGBUS",
+        libc::SIGILL => "SIGILL",
+        libc::SIGFPE => "SIGFPE",
+        libc::SIGPIPE => "SIGPIPE",
+        libc::SIGALRM => "SIGALRM",
+        libc::SIGHUP => "SIGHUP",
+        _ => return format!("signal {signal}"),
+    };
+    format!("signal {signal} ({name})")
 }
 
 /// How a reaped child ended, as [`ProcessCounts`](super::ProcessCounts) counts it.
@@ -46,6 +99,7 @@ impl Child {
             exited: None,
             robot,
             report,
+            signalled: None,
         }
     }
 
@@ -86,6 +140,23 @@ impl Child {
         }
     }
 
+    /// How it ended, in words: `exit code 3`, `signal 9 (SIGKILL)`, `not reaped`, with why the
+    /// launcher signalled it where it did.
+    pub(super) fn ending_words(&self) -> String {
+        let how = match self.exited {
+            None => "not reaped".to_string(),
+            Some((status, _)) if libc::WIFEXITED(status) => {
+                format!("exit code {}", libc::WEXITSTATUS(status))
+            }
+            Some((status, _)) if libc::WIFSIGNALED(status) => signal_name(libc::WTERMSIG(status)),
+            Some((status, _)) => format!("wait status {status}"),
+        };
+        match self.signalled {
+            Some(why) => format!("{how}: {}", why.words()),
+            None => how,
+        }
+    }
+
     /// The memory of an exited child: what it reported itself on its standard output, else
     /// [`Child::waited_memory`].
     pub(super) fn memory(&mut self) -> MemoryReport {
@@ -106,12 +177,17 @@ impl Child {
         }
     }
 
-    /// Sends `signal` to it unless it has been reaped (its pid may then be another process's).
-    pub(super) fn signal(&self, signal: libc::c_int) {
-        if self.exited.is_none() {
-            // SAFETY: signalling our own child.
-            unsafe { libc::kill(self.pid, signal) };
+    /// Sends `signal` to it for `why` unless it has exited (reaped, its pid may be another
+    /// process's; a zombie, it ended by itself and keeps its own ending). Returns whether it
+    /// sent it.
+    pub(super) fn signal(&mut self, signal: libc::c_int, why: Signalled) -> bool {
+        if self.reap(false) {
+            return false;
         }
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(self.pid, signal) };
+        self.signalled = Some(why);
+        true
     }
 }
 
@@ -179,14 +255,18 @@ pub(super) fn shut_down(children: &mut [Child]) {
         }
         let waited = started.elapsed();
         if waited > Duration::from_secs(3) {
-            children.iter().for_each(|a| a.signal(libc::SIGKILL));
+            for a in children.iter_mut() {
+                a.signal(libc::SIGKILL, Signalled::ShutdownKill);
+            }
             children.iter_mut().for_each(|a| {
                 a.reap(true);
             });
             return;
         }
         if waited > Duration::from_secs(2) && !termed {
-            children.iter().for_each(|a| a.signal(libc::SIGTERM));
+            for a in children.iter_mut() {
+                a.signal(libc::SIGTERM, Signalled::ShutdownTerm);
+            }
             termed = true;
         }
         std::thread::sleep(Duration::from_millis(2));

@@ -43,6 +43,21 @@ pub struct ProcessCounts {
     pub exited_clean: usize,
     /// Children ended by SIGKILL (faults, or a child that ignored SIGTERM at shutdown).
     pub killed: usize,
+    /// Every child that did not exit with status 0, with how it ended: empty in a clean run.
+    pub not_clean: Vec<ChildEnding>,
+}
+
+/// How a child that did not exit cleanly ended.
+#[derive(Clone, Debug, Serialize)]
+pub struct ChildEnding {
+    /// Which process: `world`, `robot 5`, `extra program 0`.
+    pub process: String,
+    /// Its pid.
+    pub pid: i32,
+    /// How it ended: `exit code 3`, `signal 9 (SIGKILL)`, `not reaped`, and why the launcher
+    /// signalled it where it did (`killed for the scenario's fault`, `terminated at shutdown,
+    /// still running 2 s after the world ended`, …).
+    pub ending: String,
 }
 
 /// What the launcher measured about the processes of a run.

@@ -16,10 +16,10 @@ use broker_free_net::memory::MemoryReport;
 use corral_world::plan::WorldPlan;
 use corral_world::process::ProcessReport;
 
-use super::child::{Child, Ending, shut_down, spawn};
+use super::child::{Child, Ending, Signalled, shut_down, spawn};
 use super::interrupt::{AGENTS_GROUP, PipeEnd, WORLD_PID, allow_for_clean_up, on_interrupt};
 use super::pids::{PidFile, RunState};
-use super::{Intruders, ProcessCounts, ProcessStats};
+use super::{ChildEnding, Intruders, ProcessCounts, ProcessStats};
 use corral_agent::process::robot_arg;
 use corral_agent::process::zenoh::ZENOH_VAR;
 
@@ -214,9 +214,9 @@ impl<'a> Supervisor<'a> {
         Ok(ready)
     }
 
-    /// SIGKILLs robot `id`'s running process, if it has one, and reaps it. Returns whether it
-    /// had one.
-    fn end_robot(&mut self, id: usize) -> bool {
+    /// SIGKILLs robot `id`'s running process for `why`, if it has one, and reaps it. Returns
+    /// whether it killed one (not one that had just ended by itself).
+    fn end_robot(&mut self, id: usize, why: Signalled) -> bool {
         let current = self
             .agents
             .iter_mut()
@@ -225,9 +225,9 @@ impl<'a> Supervisor<'a> {
         let Some(a) = current else {
             return false;
         };
-        a.signal(libc::SIGKILL);
+        let signalled = a.signal(libc::SIGKILL, why);
         a.reap(true);
-        true
+        signalled
     }
 
     /// Rewrites `pids.json` with every running agent's pid.
@@ -267,7 +267,7 @@ impl<'a> Supervisor<'a> {
                 }
                 Some(WorldRequest::Tick(tick)) => progress::advance(&bar, tick, dt),
                 Some(WorldRequest::Kill(id)) => {
-                    if self.end_robot(id) {
+                    if self.end_robot(id, Signalled::Fault) {
                         self.killed_by_fault += 1;
                     }
                     self.write_pids()?;
@@ -286,7 +286,7 @@ impl<'a> Supervisor<'a> {
                 Some(WorldRequest::Crashed(id)) => {
                     // Its process is gone, or as good as gone: the world stopped its body and
                     // will never wait for it again, so a process it took for dead is ended.
-                    self.end_robot(id);
+                    self.end_robot(id, Signalled::Crashed);
                     self.write_pids()?;
                 }
                 None => {}
@@ -302,7 +302,9 @@ impl<'a> Supervisor<'a> {
         let ended = Instant::now();
         self.world.reap(true);
         shut_down(&mut self.agents);
-        self.extras.iter().for_each(|c| c.signal(libc::SIGKILL));
+        for c in self.extras.iter_mut() {
+            c.signal(libc::SIGKILL, Signalled::RunEnded);
+        }
         self.extras.iter_mut().for_each(|c| {
             c.reap(true);
         });
@@ -317,12 +319,27 @@ impl<'a> Supervisor<'a> {
             spawned: self.agents.len() + self.extras.len() + 1,
             ..Default::default()
         };
-        let children = self.agents.iter().chain(&self.extras);
-        for c in children.chain(std::iter::once(&self.world)) {
+        let agents = self.agents.iter().map(|a| {
+            let who = a
+                .robot
+                .map_or("an agent".to_string(), |r| format!("robot {r}"));
+            (who, a)
+        });
+        let extras =
+            (self.extras.iter().enumerate()).map(|(i, c)| (format!("extra program {i}"), c));
+        let world = std::iter::once(("world".to_string(), &self.world));
+        for (process, c) in agents.chain(extras).chain(world) {
             match c.ending() {
                 Ending::Clean => counts.exited_clean += 1,
                 Ending::Killed => counts.killed += 1,
                 Ending::Other => {}
+            }
+            if c.ending() != Ending::Clean {
+                counts.not_clean.push(ChildEnding {
+                    process,
+                    pid: c.pid,
+                    ending: c.ending_words(),
+                });
             }
         }
         debug_assert!(counts.killed >= self.killed_by_fault);
